@@ -1,0 +1,220 @@
+"""The `tbg-hil run` configuration: a TOML file -> validated, frozen dataclasses.
+
+Sections (all optional; defaults are the paper's Sec. IV.B experiment on the embedded emulator):
+[experiment] backend, port, timing, target; [controller] the TBG law (Theorem 3.2 or 3.3, Prop. 3.4 or
+3.5); [model] the controller's pendulum model (hil.pendulum.PendulumParams); [limits] safety limits;
+[recording]; [emulator] the true plant and emulated servo (validated by sim_backend.EmulatorConfig);
+[motor] overrides for the driver's DC-motor model; [sequence] the multi-start run of Fig. 4.
+
+Every error names the file, the dotted key, the value and the fix (hil.schema.from_mapping).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil.errors import ConfigError, UserError
+from hil.pendulum import PendulumParams
+from hil.schema import from_mapping, rng
+
+DEFAULT_CONFIG_NAME = "pendulum.toml"
+
+
+@dataclass(frozen=True, slots=True)
+class ExperimentConfig:
+    """What to run and where: backend, port, loop rate, TBG settling time and target."""
+
+    backend: str = field(default="emulator", metadata=rng(choices=("emulator", "hardware")))
+    port: str = ""
+    baudrate: int = field(default=1_000_000, metadata=rng(lo=9600, hi=4_500_000, unit="bit/s"))
+    protocol: int = field(default=2, metadata=rng(choices=(2,)))
+    servo_id: int = field(default=1, metadata=rng(lo=0, hi=252))
+    rate_hz: float = field(default=1000.0, metadata=rng(lo=10.0, hi=4000.0, unit="Hz"))
+    tau_s: float = field(default=3.0, metadata=rng(lo=0.05, hi=600.0, unit="s"))
+    hold_s: float = field(default=2.0, metadata=rng(lo=0.0, hi=3600.0, unit="s"))
+    theta_d: float = field(default=math.pi, metadata=rng(lo=-4 * math.pi, hi=4 * math.pi, unit="rad"))
+    settle_angle_tol: float = field(default=0.01, metadata=rng(lo=0.0, lo_open=True, unit="rad"))
+    settle_speed_tol: float = field(default=0.05, metadata=rng(lo=0.0, lo_open=True, unit="rad/s"))
+    realtime: bool = True
+    cpu: int = field(default=-1, metadata=rng(lo=-1, hi=1023))
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerConfig:
+    """The TBG law on e = [q - theta_d, dq].
+
+    law "linear": Theorem 3.2, u = K_t e_i - K_f (e - H e_i), K_f must make A - B K_f Hurwitz.
+    law "super_twisting": Theorem 3.3 with gains k1, k2 and K_fr (n - 1 = 1 entries).
+    tbg "optimal": Prop. 3.5 with polynomial degree `degree` (the paper uses s = 8); "poly": Prop. 3.4.
+    Q (diagonal) and R weigh Prop. 3.5's cost (21).
+    """
+
+    law: str = field(default="linear", metadata=rng(choices=("linear", "super_twisting")))
+    tbg: str = field(default="optimal", metadata=rng(choices=("optimal", "poly")))
+    degree: int = field(default=8, metadata=rng(lo=6, hi=20))
+    K_f: tuple[float, float] = (11.0, 1.1)
+    k1: float = field(default=1.5, metadata=rng(lo=0.0, lo_open=True))
+    k2: float = field(default=1.1, metadata=rng(lo=0.0, lo_open=True))
+    K_fr: tuple[float] = (6.0,)
+    Q: tuple[float, float] = (1.0, 1.0)
+    R: float = field(default=1.0, metadata=rng(lo=0.0, lo_open=True))
+
+
+@dataclass(frozen=True, slots=True)
+class LimitsConfig:
+    """Safety limits. Any violation ends the run through safe stop, with the limit named.
+
+    angle_window: allowed pendulum angle q [rad] (0 hanging); speed_max [rad/s]; torque_max [N m]
+    (0 = the servo's capability at the measured voltage); a torque demand clamped for longer than
+    torque_clamp_trip_s [s] is a violation; max_run_s [s] bounds the whole run; max_missed_reads
+    consecutive failed reads mean the link is lost; feasibility_margin: the fraction of the servo's
+    capability the planned reference may use.
+    """
+
+    angle_window: tuple[float, float] = (-2.0, 5.3)
+    speed_max: float = field(default=8.0, metadata=rng(lo=0.0, lo_open=True, unit="rad/s"))
+    torque_max: float = field(default=0.0, metadata=rng(lo=0.0, hi=10.0, unit="N m"))
+    torque_clamp_trip_s: float = field(default=0.25, metadata=rng(lo=0.0, unit="s"))
+    max_run_s: float = field(default=60.0, metadata=rng(lo=0.1, unit="s"))
+    max_missed_reads: int = field(default=5, metadata=rng(lo=1, hi=1000))
+    feasibility_margin: float = field(default=0.8, metadata=rng(lo=0.05, hi=1.0))
+
+    def __post_init__(self) -> None:
+        lo, hi = self.angle_window
+        if not lo < hi:
+            raise ValueError(f"angle_window must be [low, high] with low < high, got {self.angle_window}")
+
+
+@dataclass(frozen=True, slots=True)
+class RecordingConfig:
+    """Where the run goes: a Parquet file (empty = none unless --record) and the Rerun mode."""
+
+    path: str = ""
+    rerun: str = field(default="off", metadata=rng(choices=("off", "save", "serve", "connect", "spawn")))
+    rerun_target: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class SequenceConfig:
+    """Fig. 4: starts [[q0, dq0], ...] [rad, rad/s], each reached first (a TBG move of reach_tau_s,
+    then reach_hold_s at rest), then the experiment's tau_s move to theta_d and its hold."""
+
+    starts: tuple[tuple[float, float], ...] = ()
+    reach_tau_s: float = field(default=2.0, metadata=rng(lo=0.05, unit="s"))
+    reach_hold_s: float = field(default=0.5, metadata=rng(lo=0.0, unit="s"))
+    compare: str = field(default="none", metadata=rng(choices=("none", "polyakov")))
+
+
+@dataclass(frozen=True, slots=True)
+class AppConfig:
+    """The whole configuration. `emulator` and `motor` stay mappings here: their schemas belong to
+    sim_backend.EmulatorConfig and drivers.motor_model, which validate them when they are built."""
+
+    source: str
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    model: PendulumParams = field(default_factory=PendulumParams)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+    sequence: SequenceConfig | None = None
+    emulator: Mapping[str, Any] = field(default_factory=dict)
+    motor: Mapping[str, Any] = field(default_factory=dict)
+
+
+_SECTIONS: dict[str, type] = {
+    "experiment": ExperimentConfig,
+    "controller": ControllerConfig,
+    "model": PendulumParams,
+    "limits": LimitsConfig,
+    "recording": RecordingConfig,
+    "sequence": SequenceConfig,
+}
+_RAW_SECTIONS = ("emulator", "motor")
+
+
+def _check_hurwitz(where: str, K_f: tuple[float, ...]) -> None:
+    """Theorem 3.2 needs A - B K_f Hurwitz (A, B of paper (2))."""
+    n = len(K_f)
+    A = np.diag(np.ones(n - 1), k=1)
+    B = np.zeros((n, 1))
+    B[-1, 0] = 1.0
+    eig = np.linalg.eigvals(A - B @ np.asarray(K_f, dtype=float).reshape(1, n))
+    if not np.all(eig.real < 0):
+        raise ConfigError(
+            where,
+            "controller.K_f",
+            list(K_f),
+            "A - B K_f must be Hurwitz (for n = 2: both gains > 0), e.g. K_f = [11.0, 1.1]",
+        )
+
+
+def _check_string_choices(section: object, where: str, prefix: str) -> None:
+    """hil.schema checks `choices` for numbers only; strings with a choice list are checked here."""
+    for f in dataclasses.fields(section):  # type: ignore[arg-type]
+        choices = f.metadata.get("choices") if f.metadata else None
+        value = getattr(section, f.name)
+        if choices is not None and isinstance(value, str) and value not in choices:
+            raise ConfigError(where, prefix + f.name, value, "use one of " + ", ".join(map(repr, choices)))
+
+
+def config_from_mapping(data: Mapping[str, Any], where: str) -> AppConfig:
+    """Validate a parsed TOML document."""
+    unknown = sorted(set(data) - set(_SECTIONS) - set(_RAW_SECTIONS))
+    if unknown:
+        known = ", ".join(f"[{s}]" for s in (*_SECTIONS, *_RAW_SECTIONS))
+        raise ConfigError(where, unknown[0], data[unknown[0]], f"unknown section; known sections: {known}")
+    kwargs: dict[str, Any] = {}
+    for name, cls in _SECTIONS.items():
+        if name in data:
+            kwargs[name] = from_mapping(cls, data[name], where, prefix=f"{name}.")
+            _check_string_choices(kwargs[name], where, f"{name}.")
+    for name in _RAW_SECTIONS:
+        if name in data:
+            if not isinstance(data[name], Mapping):
+                raise ConfigError(where, name, data[name], f"expected a table [{name}]")
+            kwargs[name] = dict(data[name])
+    cfg = AppConfig(source=where, **kwargs)
+    _check_hurwitz(where, cfg.controller.K_f)
+    if cfg.experiment.backend == "hardware" and not cfg.experiment.port:
+        raise ConfigError(
+            where, "experiment.port", "", "backend = 'hardware' needs a port, e.g. port = '/dev/ttyUSB0'"
+        )
+    return cfg
+
+
+def load_config(path: str | Path | None = None) -> AppConfig:
+    """Read and validate a config file; None = the packaged default (hil/data/pendulum.toml)."""
+    if path is None:
+        text = resources.files("hil").joinpath("data", DEFAULT_CONFIG_NAME).read_text(encoding="utf-8")
+        where = f"<default {DEFAULT_CONFIG_NAME}>"
+    else:
+        p = Path(path)
+        where = str(p)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise UserError(
+                f"{p}: no such config file; pass an existing .toml path (e.g. configs/pendulum.toml)"
+            ) from None
+        except OSError as exc:
+            raise UserError(
+                f"{p}: cannot read the config file ({exc.strerror}); check the path and permissions"
+            ) from None
+    return loads_config(text, where)
+
+
+def loads_config(text: str, where: str = "<string>") -> AppConfig:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{where}: not valid TOML ({exc}); fix the syntax at that line") from None
+    return config_from_mapping(data, where)

@@ -1,0 +1,189 @@
+"""Fixed-rate pacing for the 1 kHz loop, timing statistics, and real-time hardening.
+
+Pacing: absolute deadlines t_k = t0 + k T, so rounding and jitter never accumulate into drift.
+Each wait goes through the injected `Clock` (`RealClock` sleeps, then spins the tail; `VirtualClock`
+jumps, which also advances the emulator's physics in lock step).
+
+Overrun policy: if the next deadline has already passed when the cycle's work is done, that
+deadline is skipped and counted; the loop resumes on the first future deadline t0 + k T, never
+"catches up" with a burst of back-to-back cycles (which would feed the servo stale, bunched commands).
+
+Phase timing (read, compute, write, log) uses `time.perf_counter`: the real cost of the work, even
+when the loop itself runs in virtual time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import math
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from hil.clock import Clock
+
+
+class Pacer:
+    """Absolute-deadline pacing: `start()` once, then `wait()` at the end of every cycle."""
+
+    def __init__(self, clock: Clock, rate_hz: float) -> None:
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
+        self.clock = clock
+        self.period = 1.0 / rate_hz
+        self.t0 = 0.0
+        self.k = 0
+        self.overruns = 0
+
+    def start(self, t0: float | None = None) -> float:
+        """Fix the deadline grid at t0 (default: now); returns t0, the deadline of cycle 0."""
+        self.t0 = self.clock.now() if t0 is None else float(t0)
+        self.k = 0
+        self.overruns = 0
+        return self.t0
+
+    def deadline(self, k: int) -> float:
+        return self.t0 + k * self.period
+
+    def wait(self) -> float:
+        """Sleep until the next deadline not yet passed; returns that deadline.
+
+        A deadline already in the past is an overrun: skipped and counted.
+        """
+        k_next = self.k + 1
+        now = self.clock.now()
+        if now > self.deadline(k_next):
+            k_due = math.ceil((now - self.t0) / self.period)
+            if self.deadline(k_due) <= now:
+                k_due += 1
+            self.overruns += k_due - k_next
+            k_next = k_due
+        self.k = k_next
+        t = self.deadline(k_next)
+        self.clock.sleep_until(t)
+        return t
+
+
+@dataclass(frozen=True, slots=True)
+class LoopStats:
+    """Loop timing over a run: actual periods between cycle starts and per-phase costs [us].
+
+    drift_s: the last cycle's start minus its ideal time t0 + k T (0 for a perfect loop).
+    """
+
+    cycles: int
+    overruns: int
+    period_p50_us: float
+    period_p99_us: float
+    period_max_us: float
+    period_err_p99_us: float
+    drift_s: float
+    read_p99_us: float
+    compute_p99_us: float
+    write_p99_us: float
+    log_p99_us: float
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {name: getattr(self, name) for name in self.__slots__}
+
+
+class TimingLog:
+    """Preallocated per-cycle timing arrays (no allocation on the hot path)."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = max(int(capacity), 1)
+        self.start = np.zeros(self.capacity)
+        self.phases = np.zeros((self.capacity, 4))  # read, compute, write, log [s]
+        self.n = 0
+        self._dropped = 0
+
+    def record(self, t_start: float, t_read: float, t_compute: float, t_write: float, t_log: float) -> None:
+        i = self.n
+        if i >= self.capacity:
+            self._dropped += 1
+            return
+        self.start[i] = t_start
+        ph = self.phases[i]
+        ph[0], ph[1], ph[2], ph[3] = t_read, t_compute, t_write, t_log
+        self.n = i + 1
+
+    def periods(self) -> np.ndarray:
+        return np.diff(self.start[: self.n])
+
+    def stats(self, period: float, overruns: int, t0: float) -> LoopStats:
+        n = self.n
+        per = self.periods()
+
+        def pct(a: np.ndarray, q: float) -> float:
+            return float(np.percentile(a, q) * 1e6) if a.size else 0.0
+
+        ph = self.phases[:n]
+        drift = 0.0
+        if n:
+            k_last = round((self.start[n - 1] - t0) / period)
+            drift = float(self.start[n - 1] - (t0 + k_last * period))
+        return LoopStats(
+            cycles=n + self._dropped,
+            overruns=overruns,
+            period_p50_us=pct(per, 50),
+            period_p99_us=pct(per, 99),
+            period_max_us=float(per.max() * 1e6) if per.size else 0.0,
+            period_err_p99_us=pct(np.abs(per - period), 99),
+            drift_s=drift,
+            read_p99_us=pct(ph[:, 0], 99),
+            compute_p99_us=pct(ph[:, 1], 99),
+            write_p99_us=pct(ph[:, 2], 99),
+            log_p99_us=pct(ph[:, 3], 99),
+        )
+
+
+@contextlib.contextmanager
+def realtime_hardening(enable: bool = True, cpu: int = -1, priority: int = 50) -> Iterator[list[str]]:
+    """SCHED_FIFO, CPU affinity and a frozen, disabled garbage collector for the duration.
+
+    Yields a list of one-line notes on what could not be applied (e.g. SCHED_FIFO needs
+    CAP_SYS_NICE or an rtprio limit); everything is restored on exit.
+    """
+    notes: list[str] = []
+    if not enable:
+        yield notes
+        return
+    old_policy: tuple[int, os.sched_param] | None = None
+    old_affinity: set[int] | None = None
+    if hasattr(os, "sched_setscheduler"):
+        try:
+            old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (PermissionError, OSError) as exc:
+            old_policy = None
+            notes.append(f"SCHED_FIFO not permitted ({exc.strerror or exc}); running at normal priority")
+    else:
+        notes.append("SCHED_FIFO not available on this platform")
+    if hasattr(os, "sched_setaffinity"):
+        try:
+            cpus = sorted(os.sched_getaffinity(0))
+            target = cpus[-1] if cpu < 0 else cpu
+            old_affinity = set(cpus)
+            os.sched_setaffinity(0, {target})
+        except (PermissionError, OSError, ValueError) as exc:
+            old_affinity = None
+            notes.append(f"CPU affinity not applied ({exc})")
+    gc_was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield notes
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+        gc.unfreeze()
+        if old_affinity is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(0, old_affinity)
+        if old_policy is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, old_policy[0], old_policy[1])
