@@ -1,0 +1,321 @@
+"""Run recording: every cycle to Parquet, written so that a crash or SIGKILL loses at most ~100 ms.
+
+A Parquet file has no readable footer until it is closed, so while the run is going the rows live in
+a journal next to it, `<path>.partial.arrows`: an Arrow IPC stream to which a background thread
+appends one record batch every `flush_interval` (50 ms by default) and flushes to the OS. The OS
+keeps what was flushed even if the process is killed outright, so at most one interval plus one
+batch is lost. `close()` turns the journal into the final `<path>` Parquet (atomically, via a
+temporary file) and removes it. `load_recording` reads either, and reads a journal whose last batch
+was cut short by the kill up to the last complete batch.
+
+Lifecycle events go the same way into `<path>.partial.events.jsonl`, and at close into the Parquet
+file's metadata.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import sys
+import threading
+from collections import deque
+from collections.abc import Mapping, Sequence
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from hil.errors import UserError
+from hil.telemetry.ring import RowRing
+from hil.telemetry.schema import COLUMN_UNITS, CYCLE_COLUMNS, Event, check_level
+
+JOURNAL_SUFFIX = ".partial.arrows"
+EVENTS_SUFFIX = ".partial.events.jsonl"
+_EVENTS_KEY = b"tbg_hil.events"
+
+
+def journal_path(path: Path) -> Path:
+    """Where the crash-safe journal of the recording at `path` lives while the run is going."""
+    return path.with_name(path.name + JOURNAL_SUFFIX)
+
+
+def events_journal_path(path: Path) -> Path:
+    return path.with_name(path.name + EVENTS_SUFFIX)
+
+
+def arrow_schema(columns: Sequence[str]) -> pa.Schema:
+    """All float64; each field carries its unit so the file explains itself."""
+    fields = [
+        pa.field(name, pa.float64(), nullable=False, metadata={"unit": COLUMN_UNITS.get(name, "")})
+        for name in columns
+    ]
+    return pa.schema(fields, metadata={"tbg_hil.format": "cycles-v1"})
+
+
+class RunRecorder:
+    """A `Sink` that records every cycle to `path` (Parquet), incrementally and crash-safely.
+
+    `append` copies the row into a preallocated ring (`capacity` rows, 65 s at 1 kHz by default) and
+    returns; a background thread drains the ring into the journal every `flush_interval` seconds.
+    Should the writer fall `capacity` rows behind (a disk stalled for a minute), rows are dropped
+    and counted in `dropped` rather than blocking the loop.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        columns: Sequence[str] = CYCLE_COLUMNS,
+        flush_interval: float = 0.05,
+        capacity: int = 1 << 16,
+    ) -> None:
+        self.path = Path(path)
+        self.columns: tuple[str, ...] = tuple(columns)
+        if not self.path.parent.is_dir():
+            raise UserError(
+                f"recording {self.path}: directory {self.path.parent} does not exist; "
+                "create it or pass another --record PATH"
+            )
+        if self.path.suffix != ".parquet":
+            raise UserError(f"recording {self.path}: the file name must end in .parquet, e.g. run.parquet")
+        if not 0.0 < flush_interval <= 0.05:
+            # The 100 ms loss bound is one interval plus the batch in flight; keep it honest.
+            raise ValueError(f"RunRecorder: flush_interval must be in (0, 0.05] s, got {flush_interval}")
+        self.journal = journal_path(self.path)
+        self.events_journal = events_journal_path(self.path)
+        self.flush_interval = flush_interval
+        self._schema = arrow_schema(self.columns)
+        self._ring = RowRing(capacity, len(self.columns))
+        self._events: deque[Event] = deque()
+        self._all_events: list[Event] = []
+        self.rows_written = 0
+        self.write_errors = 0
+        self.last_error: str | None = None
+        self._closed = False
+        self._close_lock = threading.Lock()
+        self._io_lock = threading.Lock()  # the writer thread and flush() callers share the files
+        try:
+            self._file = pa.OSFile(str(self.journal), "wb")
+            self._writer = pa.ipc.new_stream(self._file, self._schema)
+            self._file.flush()
+            self._events_file = open(self.events_journal, "w", encoding="utf-8")  # noqa: SIM115
+        except OSError as exc:
+            raise UserError(f"recording {self.path}: cannot write the journal {self.journal}: {exc}") from exc
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="tbg-hil-recorder", daemon=True)
+        self._thread.start()
+
+    # --- the loop's side -------------------------------------------------------------------------
+    def append(self, row: np.ndarray) -> None:
+        """Hot path: one copy into the ring."""
+        self._ring.push(row)
+
+    def event(self, t: float, text: str, level: str = "info") -> None:
+        self._events.append(Event(float(t), str(text), check_level(level)))
+
+    @property
+    def dropped(self) -> int:
+        return self._ring.dropped
+
+    @property
+    def rows(self) -> int:
+        """Rows accepted so far (written or about to be)."""
+        return self._ring.pushed
+
+    # --- the writer thread -------------------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.wait(self.flush_interval):
+            self.flush()
+        self.flush()
+
+    def flush(self) -> None:
+        """Write everything appended so far to the journal. Blocking I/O: not for the loop thread."""
+        with self._io_lock:
+            if self._closed:
+                return
+            rows = self._ring.take()
+            try:
+                if len(rows):
+                    batch = pa.RecordBatch.from_arrays(
+                        [pa.array(rows[:, k]) for k in range(rows.shape[1])], schema=self._schema
+                    )
+                    self._writer.write_batch(batch)
+                    self._file.flush()
+                    self.rows_written += len(rows)
+                while self._events:
+                    ev = self._events.popleft()
+                    self._all_events.append(ev)
+                    self._events_file.write(json.dumps(dataclasses.asdict(ev)) + "\n")
+                    self._events_file.flush()
+            except Exception as exc:  # a full disk must not kill the thread; close() reports it
+                self.write_errors += 1
+                self.last_error = f"{type(exc).__name__}: {exc}"
+
+    # --- the end -----------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Drain, then write the final Parquet and remove the journal. Idempotent; never raises.
+
+        If the Parquet cannot be written the journal stays, `load_recording` still reads it, and one
+        line on stderr says so.
+        """
+        with self._close_lock:
+            if self._closed:
+                return
+            self._stop.set()
+            self._thread.join()
+            self.flush()
+            with self._io_lock:
+                self._closed = True
+                for closer in (self._writer.close, self._file.close, self._events_file.close):
+                    with contextlib.suppress(Exception):
+                        closer()
+            try:
+                finalize_journal(self.path, self._all_events)
+            except Exception as exc:
+                self.write_errors += 1
+                self.last_error = f"{type(exc).__name__}: {exc}"
+            if self.write_errors or self.dropped:
+                last = f" (last: {self.last_error}; journal kept)" if self.last_error else ""
+                msg = f"{self.dropped} rows dropped, {self.write_errors} write errors{last}"
+                print(f"recording {self.path}: {msg}", file=sys.stderr)
+
+    def __enter__(self) -> RunRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def write_summary(self, summary: Mapping[str, Any]) -> Path:
+        """The run's summary as JSON next to the recording (`path.with_suffix(".json")`).
+
+        Adds a `recording` entry (path, rows, dropped) unless the caller gave one. NaN and infinity
+        become null, so the file is strict JSON.
+        """
+        out = dict(summary)
+        stats = {"path": str(self.path), "rows": self.rows, "dropped": self.dropped}
+        out.setdefault("recording", {**stats, "write_errors": self.write_errors})
+        target = self.path.with_suffix(".json")
+        tmp = target.with_name(target.name + ".tmp")
+        tmp.write_text(json.dumps(_jsonable(out), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        os.replace(tmp, target)
+        return target
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return _jsonable(dataclasses.asdict(obj))
+    if isinstance(obj, Enum):
+        return obj.name
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _read_journal(journal: Path) -> pa.Table:
+    """Every complete batch of a journal; a batch cut short by a kill ends the read, silently."""
+    batches: list[pa.RecordBatch] = []
+    with pa.OSFile(str(journal), "rb") as f:
+        try:
+            reader = pa.ipc.open_stream(f)
+        except (pa.ArrowInvalid, OSError) as exc:
+            raise UserError(f"recording journal {journal}: unreadable ({exc}); it holds no data") from exc
+        schema = reader.schema
+        while True:
+            try:
+                batches.append(reader.read_next_batch())
+            except StopIteration:
+                break
+            except (pa.ArrowInvalid, OSError, EOFError):
+                break  # the torn tail of a killed run: everything before it is intact
+    return pa.Table.from_batches(batches, schema=schema)
+
+
+def _read_events_journal(path: Path) -> list[Event]:
+    events: list[Event] = []
+    if not path.exists():
+        return events
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            events.append(Event(**json.loads(line)))
+        except (ValueError, TypeError):
+            break  # a torn last line
+    return events
+
+
+def finalize_journal(path: Path | str, events: Sequence[Event] | None = None) -> Path:
+    """Turn `<path>.partial.arrows` into the Parquet file `path`, then remove the journal.
+
+    Also the way to salvage a killed run into a normal recording. The Parquet appears atomically:
+    a reader sees either no file or the whole file.
+    """
+    path = Path(path)
+    journal = journal_path(path)
+    ev_journal = events_journal_path(path)
+    table = _read_journal(journal)
+    if events is None:
+        events = _read_events_journal(ev_journal)
+    meta = dict(table.schema.metadata or {})
+    meta[_EVENTS_KEY] = json.dumps([dataclasses.asdict(e) for e in events]).encode()
+    table = table.replace_schema_metadata(meta)
+    tmp = path.with_name(path.name + ".tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+    journal.unlink(missing_ok=True)
+    ev_journal.unlink(missing_ok=True)
+    return path
+
+
+def _resolve(path: Path | str) -> tuple[Path, Path]:
+    """(final parquet path, journal path) from either of them."""
+    path = Path(path)
+    if path.name.endswith(JOURNAL_SUFFIX):
+        base = path.with_name(path.name[: -len(JOURNAL_SUFFIX)])
+        return base, path
+    return path, journal_path(path)
+
+
+def _open_table(path: Path | str) -> tuple[pa.Table, Path]:
+    final, journal = _resolve(path)
+    if final.exists() and not Path(path).name.endswith(JOURNAL_SUFFIX):
+        try:
+            return pq.read_table(final), final
+        except (pa.ArrowInvalid, OSError) as exc:
+            if not journal.exists():
+                raise UserError(f"recording {final}: not a readable Parquet file ({exc})") from exc
+    if journal.exists():
+        return _read_journal(journal), journal
+    raise UserError(
+        f"recording {final}: no such file, and no journal {journal.name} to recover from; "
+        "check the path given to --record"
+    )
+
+
+def load_recording(path: Path | str) -> dict[str, np.ndarray]:
+    """Columns of a recording as float64 arrays, from the final Parquet or, after a crash, the journal."""
+    table, _ = _open_table(path)
+    return {name: table.column(name).to_numpy().astype(np.float64, copy=False) for name in table.column_names}
+
+
+def load_events(path: Path | str) -> list[Event]:
+    """The lifecycle events of a recording (final Parquet metadata, or the events journal)."""
+    table, source = _open_table(path)
+    if source.suffix == ".parquet":
+        raw = (table.schema.metadata or {}).get(_EVENTS_KEY)
+        return [Event(**e) for e in json.loads(raw)] if raw else []
+    final, _ = _resolve(path)
+    return _read_events_journal(events_journal_path(final))
