@@ -1,0 +1,535 @@
+"""Physics of the emulated MX-28T: DC motor behind a 193:1 gearbox, gear friction, a pendulum or inertia load,
+a first-order winding temperature, and the encoder / velocity quantization of the control table.
+
+Model (joint side, SI units; theta is the servo's own angle before the driver's Homing Offset):
+
+    J * domega/dt = tau_m - tau_f(omega) - tau_load(theta, omega)
+    J             = rotor_inertia * gear_ratio**2 + J_load
+    tau_m         = k_t * i,   i = (d * V - k_e * omega) / R          (bridge driven at duty d in [-1, 1])
+                    i = 0                                             (bridge open: torque off)
+
+Electrical dynamics are neglected: for a small coreless motor L/R is a few tens of microseconds, far below
+the 0.1 ms integration step and the 1 ms control period, so the current follows the voltage algebraically.
+k_t, k_e and R are the joint-side values derived from the datasheet (facts/dynamixel-mx28.md): stall torque
+k_t V / R = 2.5 N m and no-load speed V / k_e = 55 rpm at 12 V.
+
+Duty semantics (what the H-bridge does):
+- duty d (a float): the bridge applies the average voltage d * V. d = 0 therefore shorts the winding through
+  the low-side switches and brakes through back-EMF (i = -k_e omega / R): this is what an MX-28 in PWM mode
+  does with Goal PWM = 0.
+- duty None: the bridge is open (Torque Enable = 0, or a hardware-error shutdown): no current at all. The
+  freewheel diodes would conduct only if the back-EMF exceeded the supply (|omega| > V / k_e, about 5.8
+  rad/s at 12 V); this is not modelled.
+
+Friction (gearbox and bearings, referred to the joint), a smooth Stribeck curve:
+
+    tau_f(omega) = (F_c + (F_s - F_c) * exp(-(omega / v_s)**2)) * tanh(omega / v_eps) + b_v * omega
+
+F_c Coulomb, F_s stiction (only when F_s > F_c), v_s the Stribeck velocity, v_eps the smoothing velocity.
+The tanh replaces the sign function so RK4 at 0.1 ms sees a Lipschitz right-hand side (no chatter); its cost
+is a slow creep instead of true sticking when a load torque below F_s is held: the creep speed is at most
+v_eps * atanh(tau_load / F_s), i.e. below v_eps (5e-3 rad/s by default, a fifth of one Present Velocity
+LSB). `PhysicsParams` checks that step * (largest friction/back-EMF slope) / J stays well inside RK4's
+stability region.
+
+Backlash (0.33 deg on the datasheet) is not modelled yet: the field exists so configs can carry it, and a
+nonzero value is rejected with a message (see `FrictionParams`).
+
+Loads:
+- `PendulumLoad`, the paper's rig (Sec. IV.B): point mass m at length l, J_load = m l**2, gravity torque
+  m g l sin(theta - mount_angle) (mount_angle = servo angle at which the pendulum hangs straight down), and
+  the paper's damping constant k [kg/s] taken as a viscous drag force k * (l * omega) at the bob, i.e. a
+  joint torque k l**2 omega. The controller's model uses the same convention.
+- `InertiaLoad`: a bare inertia (a disc on the horn, or nothing: inertia = 0 leaves the rotor alone).
+
+Integration: fixed-step classical RK4 on (theta, omega) with a step of at most 0.1 ms on a time grid
+anchored at the last `set_state` (or construction). The duty is a zero-order hold per grid step, asked for
+once per step. `advance_to(t)` integrates whole grid steps and, if t falls between grid points, reports the
+state at t through a partial step from the last grid point without committing it, so the trajectory does not
+depend on how the time axis is cut into calls: the emulator integrates lazily to the clock's now() whenever
+a packet arrives, and lock-step (virtual) and real-time emulation are one code path.
+
+Temperature: one lumped first-order node driven by the copper loss I^2 R,
+tau_th dT/dt = (T_amb - T) + R_th I^2 R, integrated exactly per step (exponential decay) with the step's
+current held. The winding resistance is taken as temperature independent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hil.errors import ConfigError
+from hil.schema import from_mapping as _schema_from_mapping
+from hil.schema import rng
+
+TICKS_PER_REV = 4096
+RAD_PER_TICK = 2.0 * math.pi / TICKS_PER_REV
+RPM_PER_VELOCITY_UNIT = 0.229
+# 0.229 rpm exactly, as the e-manual's Present Velocity unit (= 0.02398082 rad/s).
+RAD_S_PER_VELOCITY_UNIT = RPM_PER_VELOCITY_UNIT * 2.0 * math.pi / 60.0
+
+# Half of RK4's real-axis stability limit (2.785): past it the friction tanh would ring step to step.
+_MAX_STEP_STIFFNESS = 1.4
+# Requests closer than this fraction of a step to a grid point are taken as on the grid, so that
+# t = 1e-3 after ten 1e-4 steps does not leave a 1e-19 s partial step behind.
+_GRID_SNAP = 1e-9
+
+DutySource = Callable[["PhysicsState"], float | None] | float | None
+
+
+def position_ticks(theta: float) -> int:
+    """Present Position for a joint angle: the nearest point of the 4096 ticks/rev grid, halves away from
+    zero, signed and unbounded (multi-turn; wrapping to the operating mode's range is the control table's
+    job). e-manual MX-28(2.0) "Present Position (132)": 1 tick = 360/4096 deg = 0.088 deg."""
+    x = theta / RAD_PER_TICK
+    return math.floor(x + 0.5) if x >= 0.0 else -math.floor(-x + 0.5)
+
+
+def velocity_units(omega: float) -> int:
+    """Present Velocity for a joint speed, in 0.229 rpm units (e-manual MX-28(2.0) "Present Velocity
+    (128)"), truncated toward zero as the firmware's integer conversion does: |reported| <= |true|, and any
+    speed below one unit (0.024 rad/s) reads 0, in both directions."""
+    return int(omega / RAD_S_PER_VELOCITY_UNIT)
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """Joint-side DC motor model behind the gearbox (facts/dynamixel-mx28.md, derived at 12 V).
+
+    rotor_inertia is motor side; the joint sees rotor_inertia * gear_ratio**2. ROBOTIS does not publish it.
+    The MX-28 uses a maxon coreless motor (e-manual MX-28 specifications); maxon's 17 mm coreless (RE-max 17
+    class) datasheets list rotor inertias of about 0.8-0.9 g cm^2, so we take 0.87 g cm^2 = 8.7e-8 kg m^2,
+    which reflects to 3.2e-3 kg m^2 at 193:1: comparable to the paper's pendulum m l^2 = 4.4e-3 kg m^2, so
+    a controller that omits it underestimates the joint inertia by about 40 %. Identify it on the real servo.
+    """
+
+    supply_voltage: float = field(default=12.0, metadata=rng(lo=0.0, lo_open=True, unit="V"))
+    k_t: float = field(default=1.79, metadata=rng(lo=0.0, lo_open=True, unit="N m/A"))
+    k_e: float = field(default=2.08, metadata=rng(lo=0.0, lo_open=True, unit="V s/rad"))
+    resistance: float = field(default=8.6, metadata=rng(lo=0.0, lo_open=True, unit="ohm"))
+    gear_ratio: float = field(default=193.0, metadata=rng(lo=0.0, lo_open=True))
+    rotor_inertia: float = field(default=8.7e-8, metadata=rng(lo=0.0, unit="kg m^2"))
+
+    @property
+    def reflected_inertia(self) -> float:
+        """Rotor inertia seen at the joint [kg m^2]."""
+        return self.rotor_inertia * self.gear_ratio**2
+
+    @property
+    def back_emf_damping(self) -> float:
+        """k_t k_e / R [N m s/rad]: the braking slope of a driven (or shorted) bridge, 0.434 by default."""
+        return self.k_t * self.k_e / self.resistance
+
+
+@dataclass(frozen=True)
+class FrictionParams:
+    """Gear friction referred to the joint (see the module docstring for the curve).
+
+    coulomb and viscous are rough guesses for an MX-28 gear train (not published); they lower the default
+    no-load speed by about 2.5 % below the ideal V / k_e. stiction (> coulomb to take effect, 0 = off) peaks
+    the friction at low speed over stribeck_velocity. smoothing_velocity is the tanh width. backlash [rad]
+    is reserved: the datasheet's 0.33 deg, not modelled yet, so only 0 is accepted.
+    """
+
+    coulomb: float = field(default=0.03, metadata=rng(lo=0.0, unit="N m"))
+    viscous: float = field(default=0.005, metadata=rng(lo=0.0, unit="N m s/rad"))
+    stiction: float = field(default=0.0, metadata=rng(lo=0.0, unit="N m"))
+    backlash: float = field(default=0.0, metadata=rng(lo=0.0, unit="rad"))
+    smoothing_velocity: float = field(default=5e-3, metadata=rng(lo=0.0, lo_open=True, unit="rad/s"))
+    stribeck_velocity: float = field(default=0.05, metadata=rng(lo=0.0, lo_open=True, unit="rad/s"))
+
+    def __post_init__(self) -> None:
+        if self.stiction and self.stiction < self.coulomb:
+            raise ValueError(
+                f"stiction = {self.stiction} is below coulomb = {self.coulomb}: use stiction >= coulomb, "
+                "or 0 to turn it off"
+            )
+        if self.backlash:
+            raise ValueError("backlash is not modelled by this emulator yet: use backlash = 0")
+
+    @property
+    def peak(self) -> float:
+        """Largest friction torque at low speed [N m]: the stiction if used, else the Coulomb level."""
+        return max(self.coulomb, self.stiction)
+
+
+@dataclass(frozen=True)
+class PendulumLoad:
+    """The paper's rotational pendulum (Sec. IV.B): l = 0.20 m, m = 0.11 kg, k = 0.11 kg/s.
+
+    A point mass at the rod's end: inertia m l^2. The damping k [kg/s] is a viscous drag k * (l * omega) on
+    the bob, so the joint torque is k l^2 omega (the controller uses the same convention). mount_angle is
+    the servo angle [rad] at which the pendulum hangs straight down; gravity torque m g l sin(theta - mount).
+    """
+
+    mass: float = field(default=0.11, metadata=rng(lo=0.0, unit="kg"))
+    length: float = field(default=0.20, metadata=rng(lo=0.0, unit="m"))
+    damping: float = field(default=0.11, metadata=rng(lo=0.0, unit="kg/s"))
+    gravity: float = field(default=9.81, metadata=rng(lo=0.0, unit="m/s^2"))
+    mount_angle: float = field(default=0.0, metadata=rng(unit="rad"))
+
+    @property
+    def inertia(self) -> float:
+        return self.mass * self.length**2
+
+    @property
+    def joint_damping(self) -> float:
+        """k l^2 [N m s/rad]."""
+        return self.damping * self.length**2
+
+    @property
+    def gravity_torque_max(self) -> float:
+        """m g l [N m]."""
+        return self.mass * self.gravity * self.length
+
+
+@dataclass(frozen=True)
+class InertiaLoad:
+    """A bare inertia on the horn [kg m^2]; 0 leaves only the reflected rotor."""
+
+    inertia: float = field(default=0.0, metadata=rng(lo=0.0, unit="kg m^2"))
+
+
+_PLANT_SCALARS = ("step", "ambient_temperature", "thermal_resistance", "thermal_time_constant")
+_PLANT_KEYS = ("motor", "friction", "pendulum", "inertia", *_PLANT_SCALARS)
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """Everything the emulated plant needs; built from a config section by `from_mapping`.
+
+    step: the fixed RK4 step [s], at most 0.1 ms. The thermal node (thermal_resistance winding-to-ambient
+    [K/W], thermal_time_constant [s]) is lumped: at the 1.4 A stall (17 W) it passes the 80 deg C limit in
+    about 20 s, while a 0.3 A holding current settles near 45 deg C. Rough, for the overheating error.
+    """
+
+    motor: MotorParams = field(default_factory=MotorParams)
+    friction: FrictionParams = field(default_factory=FrictionParams)
+    load: PendulumLoad | InertiaLoad = field(default_factory=PendulumLoad)
+    step: float = field(default=1e-4, metadata=rng(lo=0.0, hi=1e-4, lo_open=True, unit="s"))
+    ambient_temperature: float = field(default=25.0, metadata=rng(lo=-50.0, hi=100.0, unit="deg C"))
+    thermal_resistance: float = field(default=30.0, metadata=rng(lo=0.0, lo_open=True, unit="K/W"))
+    thermal_time_constant: float = field(default=200.0, metadata=rng(lo=0.0, lo_open=True, unit="s"))
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.step <= 1e-4:
+            raise ValueError(f"step = {self.step} s: use 0 < step <= 1e-4")
+        if self.total_inertia <= 0.0:
+            raise ValueError("the joint has no inertia: give motor.rotor_inertia > 0 or a load with inertia")
+        stiffness = self.step * self.max_slope / self.total_inertia
+        if stiffness > _MAX_STEP_STIFFNESS:
+            raise ValueError(
+                f"step * (largest torque slope) / inertia = {stiffness:.2f} is too stiff for RK4 (max "
+                f"{_MAX_STEP_STIFFNESS}): raise friction.smoothing_velocity, lower step or add inertia"
+            )
+
+    @property
+    def total_inertia(self) -> float:
+        """Joint inertia [kg m^2]: reflected rotor plus load."""
+        return self.motor.reflected_inertia + self.load.inertia
+
+    @property
+    def max_slope(self) -> float:
+        """Upper bound of |d torque / d omega| [N m s/rad] over the model (tanh slope at 0 dominates)."""
+        load_damping = self.load.joint_damping if isinstance(self.load, PendulumLoad) else 0.0
+        return (
+            self.motor.back_emf_damping
+            + self.friction.viscous
+            + load_damping
+            + self.friction.peak / self.friction.smoothing_velocity
+        )
+
+    @classmethod
+    def from_mapping(cls, d: Mapping[str, Any], where: str, prefix: str = "") -> PhysicsParams:
+        """Build from a TOML section such as `[emulator.plant]` with optional subtables `motor`, `friction`
+        and either `pendulum` (default: the paper's rig) or `inertia` (a table with key `inertia`, or a
+        plain number). `where` names the file; `prefix` is the section's dotted path for messages, e.g.
+        "emulator.plant.". Unknown keys and bad values raise `ConfigError` naming the dotted key."""
+        if not isinstance(d, Mapping):
+            raise ConfigError(where, prefix.rstrip(".") or "<root>", d, "expected a table")
+        unknown = sorted(set(d) - set(_PLANT_KEYS))
+        if unknown:
+            raise ConfigError(
+                where,
+                prefix + unknown[0],
+                d[unknown[0]],
+                f"unknown key; known keys: {', '.join(_PLANT_KEYS)}",
+            )
+        if "pendulum" in d and "inertia" in d:
+            raise ConfigError(
+                where, prefix + "inertia", d["inertia"], "give either a pendulum or an inertia load, not both"
+            )
+        motor = _schema_from_mapping(MotorParams, d.get("motor", {}), where, prefix + "motor.")
+        friction = _schema_from_mapping(FrictionParams, d.get("friction", {}), where, prefix + "friction.")
+        load: PendulumLoad | InertiaLoad
+        if "inertia" in d:
+            raw = d["inertia"]
+            if isinstance(raw, int | float) and not isinstance(raw, bool):
+                raw = {"inertia": raw}
+                load = _schema_from_mapping(InertiaLoad, raw, where, prefix)
+            else:
+                load = _schema_from_mapping(InertiaLoad, raw, where, prefix + "inertia.")
+        else:
+            load = _schema_from_mapping(PendulumLoad, d.get("pendulum", {}), where, prefix + "pendulum.")
+        scalars = {k: d[k] for k in _PLANT_SCALARS if k in d}
+        base = _schema_from_mapping(_PlantScalars, scalars, where, prefix)
+        try:
+            return cls(motor=motor, friction=friction, load=load, **vars(base))
+        except ValueError as exc:
+            raise ConfigError(where, prefix.rstrip(".") or "<root>", dict(d), str(exc)) from None
+
+
+@dataclass(frozen=True)
+class _PlantScalars:
+    """The scalar keys of a plant section, validated with PhysicsParams' own ranges."""
+
+    step: float = field(default=1e-4, metadata=PhysicsParams.__dataclass_fields__["step"].metadata)
+    ambient_temperature: float = field(
+        default=25.0, metadata=PhysicsParams.__dataclass_fields__["ambient_temperature"].metadata
+    )
+    thermal_resistance: float = field(
+        default=30.0, metadata=PhysicsParams.__dataclass_fields__["thermal_resistance"].metadata
+    )
+    thermal_time_constant: float = field(
+        default=200.0, metadata=PhysicsParams.__dataclass_fields__["thermal_time_constant"].metadata
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class PhysicsState:
+    """The plant at time t. theta [rad] is the servo's own angle (before Homing Offset and Drive Mode),
+    omega [rad/s]; current [A] and torque_motor = k_t * current [N m at the joint, before friction] follow
+    the duty in force at t (0 with the bridge open); voltage is the supply [V]; temperature the winding
+    [deg C]."""
+
+    t: float
+    theta: float
+    omega: float
+    current: float
+    torque_motor: float
+    voltage: float
+    temperature: float
+
+
+class _Coefficients:
+    """Plain floats for the hot loop, derived once from PhysicsParams."""
+
+    def __init__(self, p: PhysicsParams) -> None:
+        m, f, load = p.motor, p.friction, p.load
+        self.inv_j = 1.0 / p.total_inertia
+        self.kt = m.k_t
+        self.ke = m.k_e
+        self.inv_r = 1.0 / m.resistance
+        self.r = m.resistance
+        self.kb = m.back_emf_damping
+        self.fc = f.coulomb
+        self.fs_extra = f.stiction - f.coulomb if f.stiction > f.coulomb else 0.0
+        self.inv_eps = 1.0 / f.smoothing_velocity
+        self.inv_vs = 1.0 / f.stribeck_velocity
+        if isinstance(load, PendulumLoad):
+            self.b = f.viscous + load.joint_damping
+            self.mgl = load.gravity_torque_max
+            self.mount = load.mount_angle
+        else:
+            self.b = f.viscous
+            self.mgl = 0.0
+            self.mount = 0.0
+
+
+def _friction(c: _Coefficients, omega: float) -> float:
+    """tau_f(omega) without the viscous term (that one is folded into c.b)."""
+    level = c.fc + c.fs_extra * math.exp(-((omega * c.inv_vs) ** 2)) if c.fs_extra else c.fc
+    return level * math.tanh(omega * c.inv_eps)
+
+
+def equations_of_motion(params: PhysicsParams) -> Callable[[float, np.ndarray, float | None], np.ndarray]:
+    """f(t, x, volts) -> dx/dt for x = (theta, omega), for `scipy.integrate.solve_ivp` references.
+
+    volts is the applied winding voltage d * V, or None for an open bridge (no current). Written
+    independently of the RK4 loop in `ServoPhysics` (same model, separate code), so comparing the two tests
+    the integrator and its bookkeeping."""
+    c = _Coefficients(params)
+
+    def f(t: float, x: np.ndarray, volts: float | None) -> np.ndarray:
+        theta, omega = float(x[0]), float(x[1])
+        tau_m = 0.0 if volts is None else c.kt * (volts - c.ke * omega) * c.inv_r
+        tau = tau_m - _friction(c, omega) - c.b * omega - c.mgl * math.sin(theta - c.mount)
+        return np.array([omega, tau * c.inv_j])
+
+    return f
+
+
+class ServoPhysics:
+    """The plant of one emulated servo, integrated lazily on a fixed grid (see the module docstring)."""
+
+    def __init__(self, params: PhysicsParams, t0: float = 0.0, theta0: float = 0.0, omega0: float = 0.0):
+        self._p = params
+        self._c = _Coefficients(params)
+        self._h = params.step
+        self._decay = math.exp(-params.step / params.thermal_time_constant)
+        self._voltage = params.motor.supply_voltage
+        self._temp = params.ambient_temperature
+        self._duty_step: float | None = None  # the held duty of the current grid step
+        self._duty_known = False  # whether _duty_step was already asked for this step
+        self._duty_prev: float | None = None  # the duty of the previous step, for the state given to duty()
+        self._anchor(float(t0), float(theta0), float(omega0))
+
+    # -- public API -------------------------------------------------------------------------------------
+
+    @property
+    def params(self) -> PhysicsParams:
+        return self._p
+
+    @property
+    def state(self) -> PhysicsState:
+        """The state at the last time advanced to (or set)."""
+        return self._last
+
+    def advance_to(self, t: float, duty: DutySource) -> PhysicsState:
+        """Integrate from the last time to t and return the state at t; t <= last time is a no-op.
+
+        duty is a callable given the state at the start of each grid step (asked once per step, held for
+        the step, clipped to [-1, 1]; None = bridge open), or a constant float, or None (torque off) for
+        the whole interval. A constant skips building a PhysicsState per step, the cheap path for PWM mode.
+        """
+        if t <= self._last.t:
+            return self._last
+        h = self._h
+        n_target = math.floor((t - self._t_anchor) / h + _GRID_SNAP)
+        c = self._c
+        while self._k < n_target:
+            d = self._step_duty(duty)
+            self._th, self._om, self._temp = self._rk4(c, self._th, self._om, self._temp, h, self._decay, d)
+            self._k += 1
+            self._duty_known = False
+            self._duty_prev = d
+        dt = t - (self._t_anchor + self._k * h)
+        if dt > _GRID_SNAP * h:
+            d = self._step_duty(duty)
+            decay = math.exp(-dt / self._p.thermal_time_constant)
+            th, om, temp = self._rk4(c, self._th, self._om, self._temp, dt, decay, d)
+        else:
+            th, om, temp = self._th, self._om, self._temp
+            d = self._duty_step if self._duty_known else self._duty_prev
+        self._last = self._make_state(t, th, om, temp, d)
+        return self._last
+
+    def set_state(self, theta: float, omega: float) -> None:
+        """Put the joint at (theta, omega) at the current time (a test's initial condition, or a hand moving
+        the pendulum). Restarts the step grid there; temperature and supply are kept."""
+        self._anchor(self._last.t, float(theta), float(omega))
+
+    def set_supply_voltage(self, v: float) -> None:
+        """Change the supply from the current time on (a brown-out, a sagging battery)."""
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"supply voltage {v!r}: use a finite value >= 0")
+        last = self._last
+        self._voltage = float(v)
+        self._temp = last.temperature
+        self._anchor(last.t, last.theta, last.omega)
+
+    # -- internals --------------------------------------------------------------------------------------
+
+    def _anchor(self, t: float, theta: float, omega: float) -> None:
+        self._t_anchor = t
+        self._k = 0
+        self._th = theta
+        self._om = omega
+        self._duty_known = False
+        self._last = self._make_state(t, theta, omega, self._temp, self._duty_prev)
+
+    def _step_duty(self, duty: DutySource) -> float | None:
+        """The duty held over the current grid step: asked for once, then reused by partial steps."""
+        if self._duty_known:
+            return self._duty_step
+        if callable(duty):
+            t = self._t_anchor + self._k * self._h
+            d = duty(self._make_state(t, self._th, self._om, self._temp, self._duty_prev))
+        else:
+            d = duty
+        if d is not None:
+            d = float(d)
+            if not -1.0 <= d <= 1.0:
+                if math.isnan(d):
+                    raise ValueError("duty is NaN")
+                d = 1.0 if d > 0.0 else -1.0
+        self._duty_step = d
+        self._duty_known = True
+        return d
+
+    def _make_state(self, t: float, th: float, om: float, temp: float, d: float | None) -> PhysicsState:
+        c = self._c
+        i = 0.0 if d is None else (d * self._voltage - c.ke * om) * c.inv_r
+        return PhysicsState(t, th, om, i, c.kt * i, self._voltage, temp)
+
+    def _rk4(
+        self, c: _Coefficients, th: float, om: float, temp: float, h: float, decay: float, d: float | None
+    ) -> tuple[float, float, float]:
+        """One classical RK4 step of (theta, omega) with the duty held, and the exact thermal update."""
+        if d is None:
+            u, kb = 0.0, 0.0
+            power = 0.0
+        else:
+            u = c.kt * d * self._voltage * c.inv_r
+            kb = c.kb
+            i = (d * self._voltage - c.ke * om) * c.inv_r
+            power = i * i * c.r
+        b = kb + c.b
+        fc, fs, inv_eps, inv_vs = c.fc, c.fs_extra, c.inv_eps, c.inv_vs
+        mgl, mount, inv_j = c.mgl, c.mount, c.inv_j
+        tanh, sin, exp = math.tanh, math.sin, math.exp
+        hh = 0.5 * h
+        # Four inlined evaluations of domega/dt = (u - b om - tau_c(om) - mgl sin(th - mount)) / J: a local
+        # function call per stage would cost a third of the step.
+        if fs:
+            a1 = (
+                u
+                - b * om
+                - (fc + fs * exp(-((om * inv_vs) ** 2))) * tanh(om * inv_eps)
+                - mgl * sin(th - mount)
+            ) * inv_j
+            om2 = om + hh * a1
+            th2 = th + hh * om
+            a2 = (
+                u
+                - b * om2
+                - (fc + fs * exp(-((om2 * inv_vs) ** 2))) * tanh(om2 * inv_eps)
+                - mgl * sin(th2 - mount)
+            ) * inv_j
+            om3 = om + hh * a2
+            th3 = th + hh * om2
+            a3 = (
+                u
+                - b * om3
+                - (fc + fs * exp(-((om3 * inv_vs) ** 2))) * tanh(om3 * inv_eps)
+                - mgl * sin(th3 - mount)
+            ) * inv_j
+            om4 = om + h * a3
+            th4 = th + h * om3
+            a4 = (
+                u
+                - b * om4
+                - (fc + fs * exp(-((om4 * inv_vs) ** 2))) * tanh(om4 * inv_eps)
+                - mgl * sin(th4 - mount)
+            ) * inv_j
+        else:
+            a1 = (u - b * om - fc * tanh(om * inv_eps) - mgl * sin(th - mount)) * inv_j
+            om2 = om + hh * a1
+            th2 = th + hh * om
+            a2 = (u - b * om2 - fc * tanh(om2 * inv_eps) - mgl * sin(th2 - mount)) * inv_j
+            om3 = om + hh * a2
+            th3 = th + hh * om2
+            a3 = (u - b * om3 - fc * tanh(om3 * inv_eps) - mgl * sin(th3 - mount)) * inv_j
+            om4 = om + h * a3
+            th4 = th + h * om3
+            a4 = (u - b * om4 - fc * tanh(om4 * inv_eps) - mgl * sin(th4 - mount)) * inv_j
+        h6 = h / 6.0
+        th_new = th + h6 * (om + 2.0 * om2 + 2.0 * om3 + om4)
+        om_new = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        t_ss = self._p.ambient_temperature + self._p.thermal_resistance * power
+        return th_new, om_new, t_ss + (temp - t_ss) * decay

@@ -1,0 +1,323 @@
+"""The emulated plant: integration accuracy, the motor model, quantization, lazy integration, config."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from hil.errors import ConfigError
+from sim_backend.physics import (
+    RAD_PER_TICK,
+    RAD_S_PER_VELOCITY_UNIT,
+    TICKS_PER_REV,
+    FrictionParams,
+    InertiaLoad,
+    MotorParams,
+    PendulumLoad,
+    PhysicsParams,
+    PhysicsState,
+    ServoPhysics,
+    equations_of_motion,
+    position_ticks,
+    velocity_units,
+)
+
+PAPER_RIG = PhysicsParams(load=PendulumLoad(mass=0.11, length=0.20, damping=0.11, mount_angle=0.3))
+BARE = PhysicsParams(load=InertiaLoad(inertia=0.0))
+
+
+def _reference(params: PhysicsParams, x0: tuple[float, float], t_end: float, volts: float | None, ts):
+    f = equations_of_motion(params)
+    sol = solve_ivp(
+        f, (0.0, t_end), list(x0), method="DOP853", t_eval=ts, rtol=1e-11, atol=1e-12, args=(volts,)
+    )
+    assert sol.success
+    return sol.y
+
+
+# -- the model itself ---------------------------------------------------------------------------------------
+
+
+def test_equations_of_motion_are_the_papers_pendulum_plus_the_servo():
+    """J th'' = -m g l sin(th - mount) - k l^2 th' - tau_f(th') + k_t (V - k_e th') / R,
+    J = J_rotor N^2 + m l^2."""
+    p = PAPER_RIG
+    m, l, k, g = 0.11, 0.20, 0.11, 9.81
+    j = 8.7e-8 * 193.0**2 + m * l**2
+    f = equations_of_motion(p)
+    rng = np.random.default_rng(3)
+    for th, om, volts in zip(
+        rng.uniform(-4, 4, 20), rng.uniform(-6, 6, 20), rng.uniform(-12, 12, 20), strict=True
+    ):
+        tau_f = 0.03 * math.tanh(om / 5e-3) + 0.005 * om
+        tau_m = 1.79 * (volts - 2.08 * om) / 8.6
+        expected = (tau_m - m * g * l * math.sin(th - 0.3) - k * l**2 * om - tau_f) / j
+        dx = f(0.0, np.array([th, om]), float(volts))
+        assert dx[0] == pytest.approx(om, rel=1e-14)
+        assert dx[1] == pytest.approx(expected, rel=1e-12, abs=1e-12)
+        assert f(0.0, np.array([th, om]), None)[1] == pytest.approx(expected - tau_m / j, rel=1e-12, abs=1e-9)
+
+
+def test_datasheet_stall_torque_current_and_no_load_speed_at_12_v():
+    """The default motor reproduces the MX-28 datasheet at 12 V: 2.5 N m, 1.4 A stall; 55 rpm no load."""
+    stalled = ServoPhysics(BARE).advance_to(1e-7, 1.0)  # from rest: omega ~ 1e-4 rad/s
+    assert stalled.torque_motor == pytest.approx(2.5, rel=0.01)
+    assert stalled.current == pytest.approx(1.4, rel=0.01)
+    frictionless = PhysicsParams(load=InertiaLoad(), friction=FrictionParams(coulomb=0.0, viscous=0.0))
+    free = ServoPhysics(frictionless).advance_to(0.5, 1.0)
+    assert free.omega * 60 / (2 * math.pi) == pytest.approx(55.0, rel=0.01)
+
+
+# -- integration accuracy -----------------------------------------------------------------------------------
+
+
+def test_free_pendulum_torque_off_matches_solve_ivp_to_1e4_rad_over_5_s():
+    x0 = (0.3 + 1.2, -0.5)
+    ts = np.arange(0.0, 5.0 + 1e-9, 1e-3)
+    ref = _reference(PAPER_RIG, x0, 5.0, None, ts)
+    plant = ServoPhysics(PAPER_RIG, theta0=x0[0], omega0=x0[1])
+    # Sampled like the loop samples it: the emulator advances lazily to each 1 ms read.
+    got = np.array([[s.theta, s.omega] for s in (plant.advance_to(t, None) for t in ts[1:])]).T
+    err = np.abs(got[0] - ref[0, 1:])
+    assert err.max() < 1e-4
+    assert np.abs(got[1] - ref[1, 1:]).max() < 1e-3
+    # The pendulum really swung (so the comparison is not between two resting states).
+    assert np.ptp(ref[0]) > 1.0
+    assert plant.state.current == 0.0 and plant.state.torque_motor == 0.0
+
+
+def test_driven_pendulum_with_stiction_matches_solve_ivp():
+    p = PhysicsParams(load=PendulumLoad(), friction=FrictionParams(coulomb=0.03, viscous=0.01, stiction=0.06))
+    ts = np.arange(0.0, 3.0 + 1e-9, 1e-3)
+    ref = _reference(p, (0.0, 0.0), 3.0, 0.1 * 12.0, ts)
+    plant = ServoPhysics(p)
+    got = np.array([plant.advance_to(t, 0.1).theta for t in ts[1:]])
+    assert np.abs(got - ref[0, 1:]).max() < 1e-4
+    assert np.ptp(ref[0]) > 0.1
+
+
+def test_duty_zero_brakes_through_back_emf_torque_off_does_not():
+    """Goal PWM 0 shorts the winding (i = -k_e omega / R) and over-damps the pendulum; torque off leaves the
+    bridge open and it swings through the bottom."""
+    braked = ServoPhysics(PAPER_RIG, theta0=1.3)
+    free = ServoPhysics(PAPER_RIG, theta0=1.3)
+    ts = np.arange(1e-3, 1.0, 1e-3)
+    b = [braked.advance_to(t, 0.0) for t in ts]
+    f = [free.advance_to(t, None) for t in ts]
+    assert all(s.current == pytest.approx(-2.08 * s.omega / 8.6, rel=1e-12) for s in b)
+    assert all(s.torque_motor == pytest.approx(1.79 * s.current, rel=1e-12) for s in b)
+    assert min(s.theta for s in b) > 0.3  # never passes the bottom
+    assert min(s.theta for s in f) < 0.3 - 0.2
+    assert all(s.current == 0.0 for s in f)
+
+
+def test_pendulum_rests_at_its_mount_angle():
+    plant = ServoPhysics(PAPER_RIG, theta0=0.3)
+    s = plant.advance_to(2.0, None)
+    assert s.theta == pytest.approx(0.3, abs=1e-12) and s.omega == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("duty", [1.0, 0.5, -0.7, 0.2])
+def test_steady_speed_at_constant_duty_matches_the_motor_model_within_1_percent(duty):
+    """At steady state k_t (d V - k_e w) / R = F_c sign(w) + b_v w,
+    so w = (k_t d V / R - F_c) / (k_t k_e / R + b_v)."""
+    p = PhysicsParams(load=InertiaLoad(inertia=2e-3), friction=FrictionParams(coulomb=0.03, viscous=0.005))
+    s = ServoPhysics(p).advance_to(1.0, duty)
+    kt, ke, r, v = 1.79, 2.08, 8.6, 12.0
+    predicted = math.copysign((kt * abs(duty) * v / r - 0.03) / (kt * ke / r + 0.005), duty)
+    assert s.omega == pytest.approx(predicted, rel=0.01)
+    assert s.torque_motor == pytest.approx(0.03 * math.copysign(1, duty) + 0.005 * s.omega, rel=0.01)
+
+
+def test_duty_is_clipped_to_full_scale_and_nan_is_refused():
+    over = ServoPhysics(BARE).advance_to(0.2, 3.0)
+    full = ServoPhysics(BARE).advance_to(0.2, 1.0)
+    assert over == full
+    under = ServoPhysics(BARE).advance_to(0.2, lambda s: -7.0)
+    assert under.omega == pytest.approx(-full.omega, rel=1e-12)
+    with pytest.raises(ValueError, match="NaN"):
+        ServoPhysics(BARE).advance_to(0.2, math.nan)
+
+
+def test_supply_voltage_change_sets_the_new_no_load_speed():
+    plant = ServoPhysics(BARE)
+    plant.advance_to(0.5, 1.0)
+    plant.set_supply_voltage(14.8)
+    s = plant.advance_to(1.0, 1.0)
+    assert s.voltage == 14.8
+    assert s.omega == pytest.approx((1.79 * 14.8 / 8.6 - 0.03) / (1.79 * 2.08 / 8.6 + 0.005), rel=0.01)
+
+
+def test_winding_temperature_follows_the_first_order_model():
+    """tau_th dT/dt = T_amb - T + R_th I^2 R: one time constant at steady current: 63 % of the rise."""
+    p = PhysicsParams(load=InertiaLoad(inertia=1e-3), thermal_resistance=30.0, thermal_time_constant=0.5)
+    plant = ServoPhysics(p)
+    plant.advance_to(0.2, 0.6)  # spin up to the steady speed first (mechanical time constant ~10 ms)
+    t0, temp0 = plant.state.t, plant.state.temperature
+    s = plant.advance_to(t0 + 0.5, 0.6)
+    rise = 30.0 * s.current**2 * 8.6
+    expected = 25.0 + rise + (temp0 - 25.0 - rise) * math.exp(-1.0)
+    assert s.temperature == pytest.approx(expected, rel=1e-6)
+    assert rise > 0.1
+    s = plant.advance_to(t0 + 5.0, None)  # bridge open: no copper loss, cools back toward ambient
+    assert s.temperature - 25.0 < 0.01 * (temp0 - 25.0 + rise)
+
+
+# -- lazy integration ---------------------------------------------------------------------------------------
+
+
+class _Pd:
+    """A stateful, state-dependent duty source (like the servo's own PID): counts its calls."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+        self.times: list[float] = []
+
+    def __call__(self, s: PhysicsState) -> float:
+        self.calls += 1
+        self.times.append(s.t)
+        return -2.0 * (s.theta - 1.0) - 0.1 * s.omega + 0.01 * (self.calls % 7)
+
+
+def test_one_call_and_many_uneven_calls_give_the_same_state():
+    t_end = 0.8
+    one_src, many_src = _Pd(), _Pd()
+    one = ServoPhysics(PAPER_RIG, t0=2.0).advance_to(2.0 + t_end, one_src)
+    many = ServoPhysics(PAPER_RIG, t0=2.0)
+    rng = np.random.default_rng(7)
+    cuts = np.sort(rng.uniform(2.0, 2.0 + t_end, 2000))
+    for t in cuts:
+        s = many.advance_to(float(t), many_src)
+        assert s.t == float(t)
+    many.advance_to(2.0 + t_end, many_src)
+    last = many.state
+    assert abs(last.theta - one.theta) <= 1e-12 and abs(last.omega - one.omega) <= 1e-12
+    assert abs(last.temperature - one.temperature) <= 1e-12
+    # The duty source sees each internal step exactly once, at the same grid times, in both cases.
+    assert one_src.calls == many_src.calls == round(t_end / 1e-4)
+    assert one_src.times == many_src.times
+    assert abs(one.theta - 1.0) < 0.5  # the PD did move the pendulum toward 1 rad
+
+
+def test_advancing_backwards_or_to_the_same_time_is_a_no_op():
+    plant = ServoPhysics(PAPER_RIG, theta0=1.0)
+    s = plant.advance_to(0.123, None)
+    src = _Pd()
+    assert plant.advance_to(0.1, src) is s
+    assert plant.advance_to(0.123, src) is s
+    assert src.calls == 0
+
+
+def test_set_state_takes_effect_at_the_current_time():
+    plant = ServoPhysics(PAPER_RIG, theta0=1.0)
+    plant.advance_to(0.25, None)
+    plant.set_state(0.3, 0.0)
+    assert plant.state.t == 0.25 and plant.state.theta == 0.3
+    s = plant.advance_to(1.0, None)
+    assert s.theta == pytest.approx(0.3, abs=1e-12)
+
+
+# -- quantization -------------------------------------------------------------------------------------------
+
+
+def test_units():
+    assert TICKS_PER_REV == 4096
+    assert pytest.approx(2 * math.pi / 4096) == RAD_PER_TICK
+    assert pytest.approx(0.229 * 2 * math.pi / 60) == RAD_S_PER_VELOCITY_UNIT
+
+
+@pytest.mark.parametrize(
+    ("ticks", "expected"),
+    [
+        (0.0, 0),
+        (0.49, 0),
+        (0.51, 1),
+        (1.0, 1),
+        (-0.49, 0),
+        (-0.51, -1),
+        (-1.0, -1),
+        (2048.0, 2048),
+        (4095.6, 4096),
+        (3 * 4096 + 0.2, 12288),
+        (-4096.0, -4096),
+        (0.5, 1),
+        (-0.5, -1),
+    ],
+)
+def test_position_ticks_round_to_the_4096_grid_with_sign(ticks, expected):
+    assert position_ticks(ticks * RAD_PER_TICK) == expected
+
+
+def test_position_ticks_at_known_angles():
+    assert position_ticks(math.pi) == 2048
+    assert position_ticks(-math.pi / 2) == -1024
+    assert position_ticks(math.radians(90.0) + 0.4 * RAD_PER_TICK) == 1024
+
+
+@pytest.mark.parametrize(
+    ("units", "expected"),
+    [
+        (0.0, 0),
+        (0.99, 0),
+        (-0.99, 0),
+        (1.001, 1),
+        (-1.001, -1),
+        (1.999, 1),
+        (-1.999, -1),
+        (-2.5, -2),
+        (1000.4, 1000),
+    ],
+)
+def test_velocity_units_truncate_toward_zero(units, expected):
+    assert velocity_units(units * RAD_S_PER_VELOCITY_UNIT) == expected
+
+
+def test_velocity_units_at_the_no_load_speed():
+    assert velocity_units(55.0 * 2 * math.pi / 60) == 240  # 55 / 0.229 = 240.17
+
+
+# -- configuration ------------------------------------------------------------------------------------------
+
+
+def test_from_mapping_builds_every_part():
+    p = PhysicsParams.from_mapping(
+        {
+            "motor": {"supply_voltage": 11.1, "rotor_inertia": 1e-7},
+            "friction": {"coulomb": 0.05, "viscous": 0.02, "stiction": 0.08},
+            "pendulum": {"mass": 0.2, "length": 0.15, "mount_angle": 1.0},
+            "step": 5e-5,
+            "thermal_time_constant": 100.0,
+        },
+        "plant.toml",
+    )
+    assert p.motor == MotorParams(supply_voltage=11.1, rotor_inertia=1e-7)
+    assert p.friction == FrictionParams(coulomb=0.05, viscous=0.02, stiction=0.08)
+    assert p.load == PendulumLoad(mass=0.2, length=0.15, mount_angle=1.0)
+    assert p.step == 5e-5 and p.thermal_time_constant == 100.0
+    assert PhysicsParams.from_mapping({}, "x.toml") == PhysicsParams()
+    assert PhysicsParams.from_mapping({"inertia": {"inertia": 0.01}}, "x.toml").load == InertiaLoad(0.01)
+    assert PhysicsParams.from_mapping({"inertia": 0.01}, "x.toml").load == InertiaLoad(0.01)
+
+
+@pytest.mark.parametrize(
+    ("section", "key"),
+    [
+        ({"motor": {"kt": 1.8}}, "emulator.plant.motor.kt"),
+        ({"pendulum": {"mass": -0.11}}, "emulator.plant.pendulum.mass"),
+        ({"pendulm": {}}, "emulator.plant.pendulm"),
+        ({"step": 1e-3}, "emulator.plant.step"),
+        ({"inertia": {"inertia": -1.0}}, "emulator.plant.inertia.inertia"),
+        ({"inertia": 1e-3, "pendulum": {}}, "emulator.plant.inertia"),
+        ({"motor": {"resistance": "8.6"}}, "emulator.plant.motor.resistance"),
+        ({"friction": {"coulomb": 0.05, "stiction": 0.01}}, "emulator.plant.friction"),
+        ({"friction": {"smoothing_velocity": 1e-7}}, "emulator.plant"),
+    ],
+)
+def test_from_mapping_errors_name_the_key(section, key):
+    with pytest.raises(ConfigError) as info:
+        PhysicsParams.from_mapping(section, "configs/pendulum.toml", prefix="emulator.plant.")
+    assert info.value.key == key
+    assert "configs/pendulum.toml" in str(info.value) and key in str(info.value)
