@@ -1,0 +1,213 @@
+"""Control laws on the error e of the integrator chain (1): Lemma 3.1, Theorem 3.2, Theorem 3.3.
+
+Every law has `step(t, e) -> u` on arrays of shape (..., n) (one system at 1 kHz, or a batch of
+thousands offline) and `reset()`. Stateful laws (the super-twisting integral v) keep their state in the
+object; the integration step is dt = t - t_prev (0 on the first call). For t >= t_f the reference
+H(t) e_i and the feed-forward K_t(t) e_i are zero (19), so every law regulates the origin there.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hil.tbg import TBG
+
+FloatArray = NDArray[np.float64]
+
+
+class Controller(Protocol):
+    """u = step(t, e); e has shape (..., n), u shape (...)."""
+
+    def step(self, t: float, e: FloatArray) -> FloatArray: ...
+
+    def reset(self) -> None: ...
+
+
+def chain_matrices(n: int) -> tuple[FloatArray, FloatArray]:
+    """A and B of the integrator chain in the state-space form (2)."""
+    A = np.eye(n, k=1)
+    B = np.zeros((n, 1))
+    B[-1, 0] = 1.0
+    return A, B
+
+
+def closed_loop_poles(K: ArrayLike) -> FloatArray:
+    """Eigenvalues of A - B K for the chain of order len(K)."""
+    K = np.atleast_1d(np.asarray(K, dtype=float))
+    A, B = chain_matrices(K.size)
+    return np.linalg.eigvals(A - B @ K[None, :])
+
+
+def check_hurwitz(K: ArrayLike, name: str = "K_f") -> FloatArray:
+    """Return K as an array if A - B K is Hurwitz (all eigenvalues with negative real part), else raise
+    ValueError naming the gains, the offending eigenvalues and the fix."""
+    K = np.atleast_1d(np.asarray(K, dtype=float))
+    if K.size == 0:
+        return K
+    if not np.all(np.isfinite(K)):
+        raise ValueError(f"{name} = {K.tolist()}: gains must be finite numbers")
+    poles = closed_loop_poles(K)
+    if np.max(poles.real) >= 0:
+        raise ValueError(
+            f"{name} = {K.tolist()} is not stabilizing: A - B {name} has eigenvalues "
+            f"{np.round(poles, 4).tolist()}; for the chain all gains must be > 0 and the characteristic "
+            f"polynomial s^n + {name}[n-1] s^(n-1) + ... + {name}[0] Hurwitz "
+            f"(use gains_from_poles, e.g. poles [-1, -2] give [2, 3])"
+        )
+    return K
+
+
+def gains_from_poles(poles: ArrayLike) -> FloatArray:
+    """K with eig(A - B K) = poles for the chain of order len(poles): the characteristic polynomial
+    s^n + a_{n-1} s^(n-1) + ... + a_0 gives K = [a_0, ..., a_{n-1}]. Complex poles need their conjugates."""
+    p = np.atleast_1d(np.asarray(poles, dtype=complex))
+    coeffs = np.poly(p)  # [1, a_{n-1}, ..., a_0]
+    if np.abs(coeffs.imag).max() > 1e-9 * max(1.0, np.abs(coeffs).max()):
+        raise ValueError(f"poles {p.tolist()}: complex poles must come with their conjugates")
+    return check_hurwitz(coeffs.real[1:][::-1].copy(), "K from poles")
+
+
+class _Reference:
+    """Precomputed H(t) e_i and K_t(t) e_i for a fixed e_i (shape (n,) or (B, n)).
+
+    One evaluation is a (n+1, S+1) table times the powers of s: no per-step polynomial algebra, which
+    keeps a 1 kHz step of Theorem 3.2 at a few microseconds."""
+
+    def __init__(self, tbg: TBG, e_i: ArrayLike) -> None:
+        self.tbg = tbg
+        self.e_i = np.asarray(e_i, dtype=float)
+        if self.e_i.shape[-1] != tbg.n:
+            raise ValueError(
+                f"e_i has {self.e_i.shape[-1]} entries per system, the TBG has order n = {tbg.n}"
+            )
+        self._P0, self._P1 = tbg.profile(self.e_i)  # (..., n+1, S+1) each
+        self._m = np.arange(tbg.degree + 1, dtype=float)
+        self._zero = np.zeros(self.e_i.shape[:-1] + (tbg.n + 1,))
+
+    def __call__(self, t: float) -> FloatArray:
+        """[e_ref (n entries), u_ff] stacked on the last axis: shape (..., n+1)."""
+        tbg = self.tbg
+        if t >= tbg.t_f:
+            return self._zero
+        s = (t - tbg.t_i) / tbg.tau_s
+        if s <= 0.5:
+            return self._P0 @ (max(s, 0.0) ** self._m)
+        return self._P1 @ ((s - 1.0) ** self._m)
+
+
+class TBGLinear:
+    """Theorem 3.2, (10): u = K_t(t) e_i - K_f (e - H(t) e_i).
+
+    The tracking error eps = e - H e_i obeys eps' = (A - B K_f) eps (11), so K_f must make A - B K_f
+    Hurwitz (checked here). For t >= t_f the law is u = -K_f e. e_i may be a batch (B, n)."""
+
+    def __init__(self, tbg: TBG, K_f: ArrayLike, e_i: ArrayLike) -> None:
+        self.K_f = check_hurwitz(K_f, "K_f")
+        if self.K_f.size != tbg.n:
+            raise ValueError(f"K_f has {self.K_f.size} gains, the TBG has order n = {tbg.n}")
+        self.tbg = tbg
+        self._ref = _Reference(tbg, e_i)
+
+    @property
+    def t_f(self) -> float:
+        return self.tbg.t_f
+
+    def reference(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """(H(t) e_i, K_t(t) e_i)."""
+        r = self._ref(t)
+        return r[..., :-1], r[..., -1]
+
+    def step(self, t: float, e: FloatArray) -> FloatArray:
+        r = self._ref(t)
+        return r[..., -1] - (e - r[..., :-1]) @ self.K_f
+
+    def reset(self) -> None:
+        """Theorem 3.2's law has no state."""
+
+
+class TBGSuperTwisting:
+    """Theorem 3.3, (12): the super-twisting law on the sliding variable s = [K_fr, 1] eps:
+
+        u = K_t(t) e_i - K_fr eps_{2:n} - k1 |s|^(1/2) sign(s) + v,   v' = -k2 sign(s),
+
+    with eps = e - H(t) e_i. The reduced chain (16), eps_{n-1}' = -K_fr eps_{1:n-1}, must be Hurwitz
+    (checked). For n = 1, K_fr is empty and s = eps. v is integrated by explicit Euler with
+    dt = t - t_prev, from v = 0 (`reset`). Robust to a matched disturbance rho with bounded derivative
+    for suitable k1, k2 (see the paper's (15) and its reference [19])."""
+
+    def __init__(self, tbg: TBG, k1: float, k2: float, K_fr: ArrayLike, e_i: ArrayLike) -> None:
+        if not (k1 > 0 and k2 > 0):
+            raise ValueError(f"k1 = {k1!r}, k2 = {k2!r}: the super-twisting gains must both be > 0")
+        K_fr = np.atleast_1d(np.asarray(K_fr, dtype=float))
+        if K_fr.size != tbg.n - 1:
+            raise ValueError(
+                f"K_fr has {K_fr.size} gains; for order n = {tbg.n} it needs n - 1 = {tbg.n - 1}"
+            )
+        self.K_fr = check_hurwitz(K_fr, "K_fr")
+        self.k1, self.k2 = float(k1), float(k2)
+        self.tbg = tbg
+        self._ref = _Reference(tbg, e_i)
+        self._S = np.append(self.K_fr, 1.0)  # s = [K_fr, 1] eps
+        self.reset()
+
+    @property
+    def t_f(self) -> float:
+        return self.tbg.t_f
+
+    def reference(self, t: float) -> tuple[FloatArray, FloatArray]:
+        r = self._ref(t)
+        return r[..., :-1], r[..., -1]
+
+    def reset(self) -> None:
+        self.v: FloatArray | float = 0.0
+        self._s_prev: FloatArray | float = 0.0
+        self._t_prev: float | None = None
+
+    def step(self, t: float, e: FloatArray) -> FloatArray:
+        if self._t_prev is not None:
+            self.v = self.v - self.k2 * np.sign(self._s_prev) * (t - self._t_prev)
+        self._t_prev = t
+        r = self._ref(t)
+        eps = e - r[..., :-1]
+        s = eps @ self._S
+        self._s_prev = s
+        return r[..., -1] - eps[..., 1:] @ self.K_fr - self.k1 * np.sqrt(np.abs(s)) * np.sign(s) + self.v
+
+
+class TBGLemma:
+    """Lemma 3.1, (7): u = K(t) e with K(t) = K_t(t) H(t)^-1 (pure TBG feedback, no tracking gain).
+
+    Fragile: H(t) -> 0 as t -> t_f (H(t_f) = 0 by (5)), so K(t) grows without bound and any error is
+    amplified. This implementation switches to the regulation u = -K_f e once cond(H) exceeds `max_cond`
+    or t >= t_f, and also wherever H is singular inside the interval (possible for Prop. 3.5 TBGs)."""
+
+    def __init__(self, tbg: TBG, K_f: ArrayLike, max_cond: float = 1e6) -> None:
+        self.tbg = tbg
+        self.K_f = check_hurwitz(K_f, "K_f")
+        if self.K_f.size != tbg.n:
+            raise ValueError(f"K_f has {self.K_f.size} gains, the TBG has order n = {tbg.n}")
+        self.max_cond = float(max_cond)
+
+    @property
+    def t_f(self) -> float:
+        return self.tbg.t_f
+
+    def gain(self, t: float) -> FloatArray | None:
+        """K(t) of (7), or None where the law has switched to regulation."""
+        if t >= self.tbg.t_f:
+            return None
+        d = self.tbg.derivatives(t)
+        H = d[: self.tbg.n]
+        if np.linalg.cond(H) > self.max_cond:
+            return None
+        return np.linalg.solve(H.T, d[self.tbg.n])  # K = K_t H^-1  <=>  H^T K^T = K_t^T
+
+    def step(self, t: float, e: FloatArray) -> FloatArray:
+        K = self.gain(t)
+        return e @ K if K is not None else -(e @ self.K_f)
+
+    def reset(self) -> None:
+        """Lemma 3.1's law has no state."""
