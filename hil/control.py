@@ -85,7 +85,7 @@ class _Reference:
             )
         self._P0, self._P1 = tbg.profile(self.e_i)  # (..., n+1, S+1) each
         self._m = np.arange(tbg.degree + 1, dtype=float)
-        self._zero = np.zeros(self.e_i.shape[:-1] + (tbg.n + 1,))
+        self._zero = np.zeros((*self.e_i.shape[:-1], tbg.n + 1))
 
     def __call__(self, t: float) -> FloatArray:
         """[e_ref (n entries), u_ff] stacked on the last axis: shape (..., n+1)."""

@@ -142,7 +142,8 @@ Disturbance = Constant | Sine | Sum | Expression
 
 def from_spec(spec: object, where: str = "disturbance") -> Disturbance | None:
     """Build a disturbance from config data: a number (constant), a string (expression), a table
-    {kind = "sine", amplitude, omega, offset, phase} / {kind = "constant", value}, or a list of those (sum)."""
+    {kind = "sine", amplitude, omega, offset, phase} / {kind = "constant", value}, or a list of those
+    (their sum)."""
     if spec is None:
         return None
     if isinstance(spec, bool):

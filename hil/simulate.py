@@ -66,12 +66,12 @@ def simulate_chain(
         raise ValueError(f"t_end = {t_end!r} must be after t0 = {t0!r}")
     e = np.array(e0, dtype=float, ndmin=2)
     batch = e.shape[0]
-    steps = int(round((t_end - t0) / dt))
+    steps = round((t_end - t0) / dt)
     law.reset()
     last_bad = np.full(batch, -1, dtype=np.int64)  # last sample index with ||e|| >= eps
     max_u = np.zeros(batch)
     t_f = getattr(law, "t_f", None)
-    k_f = None if t_f is None else int(round((t_f - t0) / dt))
+    k_f = None if t_f is None else round((t_f - t0) / dt)
     err_tf = None
     ts, es, us = [], [], []
     for k in range(steps + 1):
@@ -89,10 +89,7 @@ def simulate_chain(
             es.append(e.copy())
             us.append(np.array(u))
         w = u if disturbance is None else u + disturbance(t)
-        if method == "euler":
-            e = e + dt * _chain_rhs(e, w)
-        else:
-            e = _rk4_step(e, u, disturbance, t, dt)
+        e = e + dt * _chain_rhs(e, w) if method == "euler" else _rk4_step(e, u, disturbance, t, dt)
     times = t0 + np.arange(steps + 1) * dt
     settle = np.where(last_bad + 1 <= steps, times[np.minimum(last_bad + 1, steps)] - t0, np.nan)
     return SimResult(

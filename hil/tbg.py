@@ -67,7 +67,7 @@ def prop34_normalized(n: int) -> list[list[Fraction]]:
 
 
 def _solve_exact(a: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
-    m = [row[:] + [bi] for row, bi in zip(a, b, strict=True)]
+    m = [[*row[:], bi] for row, bi in zip(a, b, strict=True)]
     size = len(m)
     for col in range(size):
         pivot = next(r for r in range(col, size) if m[r][col] != 0)
