@@ -401,18 +401,31 @@ class ServoPhysics:
             return self._last
         h = self._h
         n_target = math.floor((t - self._t_anchor) / h + _GRID_SNAP)
-        c = self._c
-        while self._k < n_target:
+        run = self._run
+        if self._k < n_target:
+            th, om, temp = self._th, self._om, self._temp
             d = self._step_duty(duty)
-            self._th, self._om, self._temp = self._rk4(c, self._th, self._om, self._temp, h, self._decay, d)
-            self._k += 1
-            self._duty_known = False
-            self._duty_prev = d
+            if callable(duty):
+                # The source sees the state at every grid point: one step at a time.
+                k = self._k
+                while True:
+                    th, om, temp = run(th, om, temp, 1, h, self._decay, d)
+                    k += 1
+                    self._duty_prev = d
+                    if k >= n_target:
+                        break
+                    self._k, self._th, self._om, self._temp, self._duty_known = k, th, om, temp, False
+                    d = self._step_duty(duty)
+            else:
+                # A held duty: all whole steps in one tight loop.
+                th, om, temp = run(th, om, temp, n_target - self._k, h, self._decay, d)
+                self._duty_prev = d
+            self._k, self._th, self._om, self._temp, self._duty_known = n_target, th, om, temp, False
         dt = t - (self._t_anchor + self._k * h)
         if dt > _GRID_SNAP * h:
             d = self._step_duty(duty)
             decay = math.exp(-dt / self._p.thermal_time_constant)
-            th, om, temp = self._rk4(c, self._th, self._om, self._temp, dt, decay, d)
+            th, om, temp = run(self._th, self._om, self._temp, 1, dt, decay, d)
         else:
             th, om, temp = self._th, self._om, self._temp
             d = self._duty_step if self._duty_known else self._duty_prev
@@ -467,69 +480,75 @@ class ServoPhysics:
         i = 0.0 if d is None else (d * self._voltage - c.ke * om) * c.inv_r
         return PhysicsState(t, th, om, i, c.kt * i, self._voltage, temp)
 
-    def _rk4(
-        self, c: _Coefficients, th: float, om: float, temp: float, h: float, decay: float, d: float | None
+    def _run(
+        self, th: float, om: float, temp: float, n: int, h: float, decay: float, d: float | None
     ) -> tuple[float, float, float]:
-        """One classical RK4 step of (theta, omega) with the duty held, and the exact thermal update."""
+        """n classical RK4 steps of (theta, omega) with the duty held, each with the exact thermal update."""
+        c = self._c
+        v = self._voltage
         if d is None:
-            u, kb = 0.0, 0.0
-            power = 0.0
+            u, kb, dv = 0.0, 0.0, None
         else:
-            u = c.kt * d * self._voltage * c.inv_r
-            kb = c.kb
-            i = (d * self._voltage - c.ke * om) * c.inv_r
-            power = i * i * c.r
+            u, kb, dv = c.kt * d * v * c.inv_r, c.kb, d * v
         b = kb + c.b
+        ke, inv_r, r = c.ke, c.inv_r, c.r
         fc, fs, inv_eps, inv_vs = c.fc, c.fs_extra, c.inv_eps, c.inv_vs
         mgl, mount, inv_j = c.mgl, c.mount, c.inv_j
+        t_amb, r_th = self._p.ambient_temperature, self._p.thermal_resistance
         tanh, sin, exp = math.tanh, math.sin, math.exp
         hh = 0.5 * h
-        # Four inlined evaluations of domega/dt = (u - b om - tau_c(om) - mgl sin(th - mount)) / J: a local
-        # function call per stage would cost a third of the step.
-        if fs:
-            a1 = (
-                u
-                - b * om
-                - (fc + fs * exp(-((om * inv_vs) ** 2))) * tanh(om * inv_eps)
-                - mgl * sin(th - mount)
-            ) * inv_j
-            om2 = om + hh * a1
-            th2 = th + hh * om
-            a2 = (
-                u
-                - b * om2
-                - (fc + fs * exp(-((om2 * inv_vs) ** 2))) * tanh(om2 * inv_eps)
-                - mgl * sin(th2 - mount)
-            ) * inv_j
-            om3 = om + hh * a2
-            th3 = th + hh * om2
-            a3 = (
-                u
-                - b * om3
-                - (fc + fs * exp(-((om3 * inv_vs) ** 2))) * tanh(om3 * inv_eps)
-                - mgl * sin(th3 - mount)
-            ) * inv_j
-            om4 = om + h * a3
-            th4 = th + h * om3
-            a4 = (
-                u
-                - b * om4
-                - (fc + fs * exp(-((om4 * inv_vs) ** 2))) * tanh(om4 * inv_eps)
-                - mgl * sin(th4 - mount)
-            ) * inv_j
-        else:
-            a1 = (u - b * om - fc * tanh(om * inv_eps) - mgl * sin(th - mount)) * inv_j
-            om2 = om + hh * a1
-            th2 = th + hh * om
-            a2 = (u - b * om2 - fc * tanh(om2 * inv_eps) - mgl * sin(th2 - mount)) * inv_j
-            om3 = om + hh * a2
-            th3 = th + hh * om2
-            a3 = (u - b * om3 - fc * tanh(om3 * inv_eps) - mgl * sin(th3 - mount)) * inv_j
-            om4 = om + h * a3
-            th4 = th + h * om3
-            a4 = (u - b * om4 - fc * tanh(om4 * inv_eps) - mgl * sin(th4 - mount)) * inv_j
         h6 = h / 6.0
-        th_new = th + h6 * (om + 2.0 * om2 + 2.0 * om3 + om4)
-        om_new = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        t_ss = self._p.ambient_temperature + self._p.thermal_resistance * power
-        return th_new, om_new, t_ss + (temp - t_ss) * decay
+        for _ in range(n):
+            if dv is None:
+                t_ss = t_amb
+            else:
+                i = (dv - ke * om) * inv_r
+                t_ss = t_amb + r_th * i * i * r
+            # Four inlined evaluations of domega/dt = (u - b om - tau_c(om) - mgl sin(th - mount)) / J: a
+            # local function call per stage would cost a third of the step.
+            if fs:
+                a1 = (
+                    u
+                    - b * om
+                    - (fc + fs * exp(-((om * inv_vs) ** 2))) * tanh(om * inv_eps)
+                    - mgl * sin(th - mount)
+                ) * inv_j
+                om2 = om + hh * a1
+                th2 = th + hh * om
+                a2 = (
+                    u
+                    - b * om2
+                    - (fc + fs * exp(-((om2 * inv_vs) ** 2))) * tanh(om2 * inv_eps)
+                    - mgl * sin(th2 - mount)
+                ) * inv_j
+                om3 = om + hh * a2
+                th3 = th + hh * om2
+                a3 = (
+                    u
+                    - b * om3
+                    - (fc + fs * exp(-((om3 * inv_vs) ** 2))) * tanh(om3 * inv_eps)
+                    - mgl * sin(th3 - mount)
+                ) * inv_j
+                om4 = om + h * a3
+                th4 = th + h * om3
+                a4 = (
+                    u
+                    - b * om4
+                    - (fc + fs * exp(-((om4 * inv_vs) ** 2))) * tanh(om4 * inv_eps)
+                    - mgl * sin(th4 - mount)
+                ) * inv_j
+            else:
+                a1 = (u - b * om - fc * tanh(om * inv_eps) - mgl * sin(th - mount)) * inv_j
+                om2 = om + hh * a1
+                th2 = th + hh * om
+                a2 = (u - b * om2 - fc * tanh(om2 * inv_eps) - mgl * sin(th2 - mount)) * inv_j
+                om3 = om + hh * a2
+                th3 = th + hh * om2
+                a3 = (u - b * om3 - fc * tanh(om3 * inv_eps) - mgl * sin(th3 - mount)) * inv_j
+                om4 = om + h * a3
+                th4 = th + h * om3
+                a4 = (u - b * om4 - fc * tanh(om4 * inv_eps) - mgl * sin(th4 - mount)) * inv_j
+            th = th + h6 * (om + 2.0 * om2 + 2.0 * om3 + om4)
+            om = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            temp = t_ss + (temp - t_ss) * decay
+        return th, om, temp
