@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -118,6 +119,26 @@ def test_pendulum_rests_at_its_mount_angle():
     plant = ServoPhysics(PAPER_RIG, theta0=0.3)
     s = plant.advance_to(2.0, None)
     assert s.theta == pytest.approx(0.3, abs=1e-12) and s.omega == pytest.approx(0.0, abs=1e-12)
+
+
+def test_friction_holds_a_pendulum_below_breakaway_without_chatter():
+    """Gravity torque below the Coulomb level: the smoothed friction holds it (a slow creep under v_eps,
+    documented), and omega does not flip sign from one 0.1 ms step to the next."""
+    p = PhysicsParams(
+        load=PendulumLoad(mount_angle=0.0), friction=FrictionParams(coulomb=0.03, viscous=0.005)
+    )
+    assert p.load.gravity_torque_max * math.sin(0.1) < 0.03
+    omegas: list[float] = []
+
+    def record(s: PhysicsState) -> None:
+        omegas.append(s.omega)
+
+    plant = ServoPhysics(p, theta0=0.1)
+    s = plant.advance_to(1.0, record)
+    flips = sum(1 for a, b in itertools.pairwise(omegas) if a * b < 0)
+    assert flips <= 1
+    assert max(abs(w) for w in omegas[100:]) < 5e-3  # after the first 10 ms: below the smoothing velocity
+    assert abs(s.theta - 0.1) < 5e-3
 
 
 @pytest.mark.parametrize("duty", [1.0, 0.5, -0.7, 0.2])
