@@ -13,7 +13,8 @@ class ServoState:
     t: host clock time of the read [s]; theta [rad] (multi-turn, sign-converted);
     dtheta [rad/s]; duty: Present PWM as a fraction of full scale [-1, 1];
     load: Present Load as a fraction [-1, 1]; voltage [V]; temperature [deg C];
-    hardware_error: the Hardware Error Status bits (0 = none); alert: the status packet's alert bit.
+    hardware_error: the Hardware Error Status bits (0 = none); alert: the status packet's alert bit;
+    stale: this read failed (within the driver's failure tolerance) and these are the last good values.
     """
 
     t: float
@@ -25,6 +26,7 @@ class ServoState:
     temperature: float
     hardware_error: int = 0
     alert: bool = False
+    stale: bool = False
 
 
 @dataclass(frozen=True, slots=True)

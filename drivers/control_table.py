@@ -1,0 +1,310 @@
+"""MX-28 control tables (Protocol 2.0 firmware, model 30; Protocol 1.0 firmware, model 29) as typed data.
+
+Each `Register` knows its address, size, encoding, SI scale, access and area, and converts both ways:
+device integers <-> SI floats, and unsigned wire integers (what dynamixel_sdk returns) <-> signed values.
+Sources: ROBOTIS e-manual "MX-28(2.0)" and "MX-28" (Protocol 1.0) control-table pages; see also
+/work/shared/facts/dynamixel-mx28.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from enum import Enum
+from types import MappingProxyType
+
+from drivers.errors import UnsupportedServo
+
+
+class Area(Enum):
+    EEPROM = "EEPROM"  # non-volatile; writable only with Torque Enable = 0
+    RAM = "RAM"  # volatile; reset at power-up and reboot
+
+
+class Encoding(Enum):
+    UNSIGNED = "unsigned"
+    TWOS = "twos"  # two's complement (Protocol 2.0 signed registers)
+    BIT10 = "bit10"  # Protocol 1.0 speed/load: magnitude in bits 0-9, bit 10 set = CW (negative)
+
+
+TWO_PI = 2.0 * math.pi
+PWM_FULL_SCALE = 885  # Goal/Present PWM 885 = 100 % duty, MX-28(2.0) "PWM Limit(36)"
+RAD_PER_TICK = TWO_PI / 4096.0  # 12-bit magnetic encoder, 0.088 deg/tick
+RAD_S_PER_P2_VEL = 0.229 * TWO_PI / 60.0  # 0.229 rpm/LSB
+RAD_S_PER_P1_SPEED = 0.114 * TWO_PI / 60.0  # 0.114 rpm/LSB (MX-28 1.0 Present Speed)
+
+
+@dataclass(frozen=True, slots=True)
+class Register:
+    """One control-table item. `scale` converts a (sign-converted) device integer to SI: si = raw * scale."""
+
+    name: str
+    address: int
+    size: int
+    area: Area
+    access: str = "R"  # "R" or "RW"
+    encoding: Encoding = Encoding.UNSIGNED
+    scale: float = 1.0
+    unit: str = ""
+
+    @property
+    def writable(self) -> bool:
+        return "W" in self.access
+
+    def decode(self, wire: int) -> int:
+        """Unsigned wire integer (as dynamixel_sdk returns it) -> signed device integer."""
+        if self.encoding is Encoding.TWOS:
+            bits = 8 * self.size
+            wire &= (1 << bits) - 1
+            return wire - (1 << bits) if wire >= 1 << (bits - 1) else wire
+        if self.encoding is Encoding.BIT10:
+            magnitude = wire & 0x3FF
+            return -magnitude if wire & 0x400 else magnitude
+        return wire
+
+    def encode(self, value: int) -> int:
+        """Signed device integer -> unsigned wire integer; refuses values the register cannot hold."""
+        value = int(value)
+        bits = 8 * self.size
+        if self.encoding is Encoding.TWOS:
+            lo, hi = -(1 << (bits - 1)), (1 << (bits - 1)) - 1
+            if not lo <= value <= hi:
+                raise ValueError(f"{self.name}: {value} does not fit in {self.size} signed bytes")
+            return value & ((1 << bits) - 1)
+        if self.encoding is Encoding.BIT10:
+            if abs(value) > 0x3FF:
+                raise ValueError(f"{self.name}: |{value}| > 1023")
+            return (abs(value) | 0x400) if value < 0 else value
+        if not 0 <= value < 1 << bits:
+            raise ValueError(f"{self.name}: {value} does not fit in {self.size} unsigned bytes")
+        return value
+
+    def to_si(self, wire: int) -> float:
+        return self.decode(wire) * self.scale
+
+    def from_si(self, x: float) -> int:
+        """SI value -> device integer (rounded to the nearest LSB), not yet wire-encoded."""
+        return round(x / self.scale)
+
+    def from_bytes(self, data: Sequence[int], offset: int = 0) -> int:
+        """Little-endian unsigned integer from `data` at this register's place in a block starting at
+        address `offset`."""
+        i = self.address - offset
+        value = 0
+        for k in range(self.size):
+            value |= data[i + k] << (8 * k)
+        return value
+
+    def to_bytes(self, value: int) -> list[int]:
+        """Signed device integer -> little-endian bytes for a WRITE."""
+        wire = self.encode(value)
+        return [(wire >> (8 * k)) & 0xFF for k in range(self.size)]
+
+
+@dataclass(frozen=True)
+class ControlTable:
+    model_number: int
+    name: str
+    protocol: int
+    registers: Mapping[str, Register]
+    baud_codes: Mapping[int, int]  # Baud Rate register value -> bps
+
+    def __getitem__(self, name: str) -> Register:
+        try:
+            return self.registers[name]
+        except KeyError:
+            raise KeyError(f"{self.name} has no register {name!r}") from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.registers
+
+    def span(self, first: str, last: str) -> tuple[int, int]:
+        """(start address, length) of one READ covering registers `first` .. `last` inclusive."""
+        a, b = self[first], self[last]
+        return a.address, b.address + b.size - a.address
+
+    def baud_code(self, bps: int) -> int:
+        for code, rate in self.baud_codes.items():
+            if rate == bps:
+                return code
+        rates = ", ".join(str(r) for r in self.baud_codes.values())
+        raise ValueError(f"{self.name} has no baud rate {bps}; choose one of {rates}")
+
+
+def _table(regs: Sequence[Register]) -> Mapping[str, Register]:
+    return MappingProxyType({r.name: r for r in regs})
+
+
+_E, _R = Area.EEPROM, Area.RAM
+_T = Encoding.TWOS
+
+# MX-28(2.0), Protocol 2.0 firmware (v39+). Unit scales convert to SI (s, rad, rad/s, duty, V, degC).
+MX28_P2 = ControlTable(
+    model_number=30,
+    name="MX-28(2.0)",
+    protocol=2,
+    registers=_table(
+        [
+            Register("model_number", 0, 2, _E),
+            Register("model_information", 2, 4, _E),
+            Register("firmware_version", 6, 1, _E),
+            Register("id", 7, 1, _E, "RW"),
+            Register("baud_rate", 8, 1, _E, "RW"),
+            Register("return_delay_time", 9, 1, _E, "RW", scale=2e-6, unit="s"),
+            Register("drive_mode", 10, 1, _E, "RW"),
+            Register("operating_mode", 11, 1, _E, "RW"),
+            Register("secondary_id", 12, 1, _E, "RW"),
+            Register("protocol_type", 13, 1, _E, "RW"),
+            Register("homing_offset", 20, 4, _E, "RW", _T, RAD_PER_TICK, "rad"),
+            Register("moving_threshold", 24, 4, _E, "RW", scale=RAD_S_PER_P2_VEL, unit="rad/s"),
+            Register("temperature_limit", 31, 1, _E, "RW", unit="degC"),
+            Register("max_voltage_limit", 32, 2, _E, "RW", scale=0.1, unit="V"),
+            Register("min_voltage_limit", 34, 2, _E, "RW", scale=0.1, unit="V"),
+            Register("pwm_limit", 36, 2, _E, "RW", scale=1 / PWM_FULL_SCALE, unit="duty"),
+            Register("acceleration_limit", 40, 4, _E, "RW"),
+            Register("velocity_limit", 44, 4, _E, "RW", scale=RAD_S_PER_P2_VEL, unit="rad/s"),
+            Register("max_position_limit", 48, 4, _E, "RW", scale=RAD_PER_TICK, unit="rad"),
+            Register("min_position_limit", 52, 4, _E, "RW", scale=RAD_PER_TICK, unit="rad"),
+            Register("shutdown", 63, 1, _E, "RW"),
+            Register("torque_enable", 64, 1, _R, "RW"),
+            Register("led", 65, 1, _R, "RW"),
+            Register("status_return_level", 68, 1, _R, "RW"),
+            Register("registered_instruction", 69, 1, _R),
+            Register("hardware_error_status", 70, 1, _R),
+            Register("velocity_i_gain", 76, 2, _R, "RW"),
+            Register("velocity_p_gain", 78, 2, _R, "RW"),
+            Register("position_d_gain", 80, 2, _R, "RW"),
+            Register("position_i_gain", 82, 2, _R, "RW"),
+            Register("position_p_gain", 84, 2, _R, "RW"),
+            Register("feedforward_2nd_gain", 88, 2, _R, "RW"),
+            Register("feedforward_1st_gain", 90, 2, _R, "RW"),
+            Register("bus_watchdog", 98, 1, _R, "RW", _T, 0.02, "s"),
+            Register("goal_pwm", 100, 2, _R, "RW", _T, 1 / PWM_FULL_SCALE, "duty"),
+            Register("goal_velocity", 104, 4, _R, "RW", _T, RAD_S_PER_P2_VEL, "rad/s"),
+            Register("profile_acceleration", 108, 4, _R, "RW"),
+            Register("profile_velocity", 112, 4, _R, "RW"),
+            Register("goal_position", 116, 4, _R, "RW", _T, RAD_PER_TICK, "rad"),
+            Register("realtime_tick", 120, 2, _R, scale=1e-3, unit="s"),
+            Register("moving", 122, 1, _R),
+            Register("moving_status", 123, 1, _R),
+            Register("present_pwm", 124, 2, _R, "R", _T, 1 / PWM_FULL_SCALE, "duty"),
+            Register("present_load", 126, 2, _R, "R", _T, 1e-3, "fraction"),
+            Register("present_velocity", 128, 4, _R, "R", _T, RAD_S_PER_P2_VEL, "rad/s"),
+            Register("present_position", 132, 4, _R, "R", _T, RAD_PER_TICK, "rad"),
+            Register("velocity_trajectory", 136, 4, _R, "R", _T, RAD_S_PER_P2_VEL, "rad/s"),
+            Register("position_trajectory", 140, 4, _R, "R", _T, RAD_PER_TICK, "rad"),
+            Register("present_input_voltage", 144, 2, _R, scale=0.1, unit="V"),
+            Register("present_temperature", 146, 1, _R, unit="degC"),
+        ]
+    ),
+    baud_codes=MappingProxyType(
+        {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
+    ),
+)
+
+_B10 = Encoding.BIT10
+
+
+def _p1_baud_codes() -> Mapping[int, int]:
+    # bps = 2 Mbps / (value + 1) for 0..249; 250..252 are MX-series extended rates
+    # (MX-28 e-manual "Baud Rate").
+    codes = {1: 1_000_000, 3: 500_000, 4: 400_000, 7: 250_000, 9: 200_000, 16: 115200, 34: 57600, 103: 19200}
+    codes[207] = 9600
+    codes.update({250: 2_250_000, 251: 2_500_000, 252: 3_000_000})
+    return MappingProxyType(codes)
+
+
+# MX-28, Protocol 1.0 firmware. Only what a state read and a scan need; no PWM mode exists here.
+MX28_P1 = ControlTable(
+    model_number=29,
+    name="MX-28",
+    protocol=1,
+    registers=_table(
+        [
+            Register("model_number", 0, 2, _E),
+            Register("firmware_version", 2, 1, _E),
+            Register("id", 3, 1, _E, "RW"),
+            Register("baud_rate", 4, 1, _E, "RW"),
+            Register("return_delay_time", 5, 1, _E, "RW", scale=2e-6, unit="s"),
+            Register("cw_angle_limit", 6, 2, _E, "RW", scale=RAD_PER_TICK, unit="rad"),
+            Register("ccw_angle_limit", 8, 2, _E, "RW", scale=RAD_PER_TICK, unit="rad"),
+            Register("temperature_limit", 11, 1, _E, "RW", unit="degC"),
+            Register("min_voltage_limit", 12, 1, _E, "RW", scale=0.1, unit="V"),
+            Register("max_voltage_limit", 13, 1, _E, "RW", scale=0.1, unit="V"),
+            Register("max_torque", 14, 2, _E, "RW", scale=1 / 1023, unit="fraction"),
+            Register("status_return_level", 16, 1, _E, "RW"),
+            Register("alarm_led", 17, 1, _E, "RW"),
+            Register("shutdown", 18, 1, _E, "RW"),
+            Register("torque_enable", 24, 1, _R, "RW"),
+            Register("led", 25, 1, _R, "RW"),
+            Register("goal_position", 30, 2, _R, "RW", scale=RAD_PER_TICK, unit="rad"),
+            Register("moving_speed", 32, 2, _R, "RW", _B10, RAD_S_PER_P1_SPEED, "rad/s"),
+            Register("torque_limit", 34, 2, _R, "RW", scale=1 / 1023, unit="fraction"),
+            Register("present_position", 36, 2, _R, scale=RAD_PER_TICK, unit="rad"),
+            Register("present_speed", 38, 2, _R, "R", _B10, RAD_S_PER_P1_SPEED, "rad/s"),
+            Register("present_load", 40, 2, _R, "R", _B10, 1e-3, "fraction"),
+            Register("present_voltage", 42, 1, _R, scale=0.1, unit="V"),
+            Register("present_temperature", 43, 1, _R, unit="degC"),
+            Register("moving", 46, 1, _R),
+        ]
+    ),
+    baud_codes=_p1_baud_codes(),
+)
+
+TABLES: Mapping[int, ControlTable] = MappingProxyType({t.model_number: t for t in (MX28_P2, MX28_P1)})
+
+# Model numbers of other DYNAMIXELs, to name what was found when it is not an MX-28
+# (e-manual product pages, "Model Number").
+KNOWN_MODELS: Mapping[int, str] = MappingProxyType(
+    {
+        12: "AX-12A",
+        18: "AX-18A",
+        300: "AX-12W",
+        28: "RX-28",
+        64: "RX-64",
+        107: "EX-106+",
+        29: "MX-28",
+        30: "MX-28(2.0)",
+        310: "MX-64",
+        311: "MX-64(2.0)",
+        320: "MX-106",
+        321: "MX-106(2.0)",
+        360: "MX-12W",
+        350: "XL-320",
+        1060: "XL430-W250",
+        1090: "2XL430-W250",
+        1070: "XC430-W150",
+        1080: "XC430-W240",
+        1000: "XH430-W210",
+        1010: "XH430-W350",
+        1030: "XM430-W210",
+        1020: "XM430-W350",
+        1120: "XM540-W270",
+        1130: "XM540-W150",
+        1190: "XL330-M077",
+        1200: "XL330-M288",
+    }
+)
+
+
+def model_name(model_number: int) -> str | None:
+    return KNOWN_MODELS.get(model_number)
+
+
+def table_for_model(model_number: int, servo_id: int = -1) -> ControlTable:
+    """The MX-28 table for `model_number` (29 or 30); any other model raises `UnsupportedServo`."""
+    table = TABLES.get(model_number)
+    if table is None:
+        raise UnsupportedServo(servo_id, model_number, model_name(model_number))
+    return table
+
+
+def baud_rate_for_code(protocol: int, code: int) -> int | None:
+    """bps for a Baud Rate register value, or None when the code is not defined."""
+    table = MX28_P2 if protocol == 2 else MX28_P1
+    if code in table.baud_codes:
+        return table.baud_codes[code]
+    if protocol == 1 and 0 <= code < 250:
+        return round(2_000_000 / (code + 1))
+    return None

@@ -1,0 +1,476 @@
+"""The DYNAMIXEL bus on dynamixel-sdk 4.1.0: open, ping, scan, read, write, reboot, typed errors.
+
+What this adds to the SDK (facts file, "dynamixel-sdk 4.1.0"):
+- any baud rate, 4.5 Mbps included (the SDK's whitelist lacks it; pyserial sets custom rates on Linux);
+- a reply timeout from the baud rate and the adapter's latency timer instead of the SDK's fixed
+  2 * 16 ms + 2 ms, so a lost reply costs ~2-3 ms instead of ~34 ms;
+- the SDK's `is_using` busy flag is cleared after every failed transaction (else every later call
+  returns COMM_PORT_BUSY);
+- replies of the wrong length are rejected (a stale write acknowledgement otherwise passes as a READ
+  reply with COMM_SUCCESS);
+- results become typed exceptions (drivers.errors) whose messages say what to do.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import dynamixel_sdk as sdk
+import serial
+
+from drivers import latency as latency_mod
+from drivers.control_table import MX28_P1, MX28_P2, ControlTable, Register, model_name
+from drivers.errors import (
+    CommError,
+    CommTimeout,
+    CorruptReply,
+    HardwareError,
+    PacketError,
+    PortError,
+    ServoNotFound,
+)
+
+COMM_SUCCESS = sdk.COMM_SUCCESS
+BROADCAST_ID = sdk.BROADCAST_ID
+P2_ALERT = 0x80
+# Protocol 1.0 error-byte bits that are hardware alarms (voltage, overheating, overload); the others
+# (angle limit, range, checksum, instruction) say the instruction was refused.
+P1_ALARM_BITS = 0x01 | 0x04 | 0x20
+
+# Baud rates tried by a scan, fastest first (the loop wants the fast ones, and a miss costs least there).
+SCAN_BAUDRATES: tuple[int, ...] = (
+    4_500_000,
+    4_000_000,
+    3_000_000,
+    2_000_000,
+    1_000_000,
+    115200,
+    57600,
+    9600,
+)
+
+
+class _SerialPortHandler(sdk.PortHandler):  # type: ignore[misc]
+    """PortHandler that opens any baud rate and takes the port exclusively (a second opener fails)."""
+
+    def setBaudRate(self, baudrate: int) -> bool:
+        if baudrate <= 0:
+            return False
+        self.baudrate = baudrate
+        return bool(self.setupPort(baudrate))
+
+    def setupPort(self, cflag_baud: int) -> bool:
+        if self.is_open:
+            self.ser.baudrate = self.baudrate  # reconfigure in place; keeps the exclusive lock
+        else:
+            self.ser = serial.Serial(
+                port=self.port_name,
+                baudrate=self.baudrate,
+                bytesize=serial.EIGHTBITS,
+                timeout=0,
+                exclusive=True,
+            )
+            self.is_open = True
+            # ASYNC_LOW_LATENCY sets the FTDI latency to 1 ms on most kernels; a pty refuses it, harmlessly.
+            with contextlib.suppress(OSError, ValueError, AttributeError, NotImplementedError):
+                self.ser.set_low_latency_mode(True)
+        self.ser.reset_input_buffer()
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        return True
+
+
+def _port_error(port: str, exc: BaseException) -> PortError:
+    err = getattr(exc, "errno", None)
+    text = str(exc)
+    if err == errno.ENOENT or "No such file" in text or ("could not open port" in text and "2]" in text):
+        return PortError(
+            port,
+            "does not exist",
+            "check that the U2D2 is plugged in and use its path (`ls /dev/ttyUSB* /dev/serial/by-id/`)",
+        )
+    if err == errno.EACCES or "Permission denied" in text:
+        return PortError(
+            port,
+            "permission denied",
+            "add yourself to the dialout group (`sudo usermod -aG dialout $USER`, then log in again)",
+        )
+    if err in (errno.EBUSY, errno.EAGAIN, errno.EWOULDBLOCK) or "exclusively lock" in text or "busy" in text:
+        return PortError(
+            port,
+            "is busy",
+            "another program (DYNAMIXEL Wizard, another tbg-hil, a serial monitor) has it open: close it",
+        )
+    return PortError(port, f"cannot be opened ({text})", "check the device path and the adapter")
+
+
+@dataclass(frozen=True, slots=True)
+class PingResult:
+    servo_id: int
+    model_number: int
+    firmware: int | None
+    protocol: int
+    baudrate: int
+
+    @property
+    def model_name(self) -> str:
+        return model_name(self.model_number) or f"unknown model {self.model_number}"
+
+
+@dataclass(frozen=True, slots=True)
+class Reply:
+    """A decoded status packet: its parameter bytes and the error byte."""
+
+    data: bytes
+    error: int
+
+    @property
+    def alert(self) -> bool:
+        return bool(self.error & P2_ALERT)
+
+
+class Bus:
+    """One serial line with DYNAMIXELs on it, one protocol, one baud rate.
+
+    Use `Bus.open(...)`. All methods raise typed errors (drivers.errors) and leave the port usable.
+    """
+
+    def __init__(
+        self,
+        port: Any,
+        protocol: int,
+        baudrate: int,
+        latency_ms: float,
+        margin_ms: float,
+        owns_port: bool,
+    ) -> None:
+        self.port = port
+        self.protocol = protocol
+        self.packet = sdk.PacketHandler(float(protocol))
+        self.baudrate = baudrate
+        self.latency_ms = latency_ms
+        self.margin_ms = margin_ms
+        self._owns_port = owns_port
+        self.name = str(port.getPortName() if hasattr(port, "getPortName") else port)
+        self.table: ControlTable = MX28_P2 if protocol == 2 else MX28_P1
+        # The SDK calls port.setPacketTimeout(n_bytes) before each wait; route it through our formula.
+        port.setPacketTimeout = self._set_packet_timeout
+
+    # ---------------------------------------------------------------- opening and timing
+
+    @classmethod
+    def open(
+        cls,
+        port: str | sdk.PortHandler,
+        baudrate: int,
+        protocol: int = 2,
+        latency_ms: float | None = None,
+        margin_ms: float = 1.5,
+    ) -> Bus:
+        """Open `port` (a device path, or a PortHandler object used as given) at `baudrate`.
+
+        latency_ms: the adapter's latency timer; None reads it from sysfs for a device path (0 when the
+        port has none, e.g. a pty or an in-process port). margin_ms: slack added to every reply timeout
+        for the servo's return delay and host scheduling."""
+        if protocol not in (1, 2):
+            raise PortError(str(port), f"protocol {protocol} is not a DYNAMIXEL protocol", "use 1 or 2")
+        if baudrate <= 0:
+            raise PortError(str(port), f"baud rate {baudrate} is not positive", "use e.g. 57600 or 1000000")
+        if isinstance(port, str):
+            handler = _SerialPortHandler(port)
+            try:
+                handler.setBaudRate(baudrate)
+            except (OSError, serial.SerialException, ValueError) as exc:
+                raise _port_error(port, exc) from None
+            if latency_ms is None:
+                latency_ms = float(latency_mod.read_latency_timer(port) or 0)
+            return cls(handler, protocol, baudrate, latency_ms, margin_ms, owns_port=True)
+        if not port.is_open:
+            try:
+                ok = port.setBaudRate(baudrate)
+            except (OSError, serial.SerialException, ValueError) as exc:
+                raise _port_error(str(port.getPortName()), exc) from None
+            if not ok:
+                raise PortError(str(port.getPortName()), f"baud rate {baudrate} refused", "use another rate")
+        elif port.getBaudRate() != baudrate:
+            port.setBaudRate(baudrate)
+        return cls(port, protocol, baudrate, float(latency_ms or 0.0), margin_ms, owns_port=False)
+
+    def reply_timeout_ms(self, n_bytes: int) -> float:
+        """Wire time of `n_bytes` at 10 bits/byte, plus twice the adapter latency (the instruction waits in
+        the adapter on the way out, the reply on the way in), plus the margin."""
+        return n_bytes * 10_000.0 / self.baudrate + 2.0 * self.latency_ms + self.margin_ms
+
+    def _set_packet_timeout(self, packet_length: int) -> None:
+        p = self.port
+        p.packet_start_time = p.getCurrentTime()
+        p.packet_timeout = self.reply_timeout_ms(packet_length)
+
+    def set_baudrate(self, baudrate: int) -> None:
+        """Change the host side's baud rate (the servo's is changed with a WRITE of Baud Rate)."""
+        try:
+            ok = self.port.setBaudRate(baudrate)
+        except (OSError, serial.SerialException, ValueError) as exc:
+            raise _port_error(self.name, exc) from None
+        if ok is False:
+            raise PortError(self.name, f"baud rate {baudrate} refused by the port", "use another rate")
+        self.baudrate = baudrate
+
+    def close(self) -> None:
+        if self._owns_port and getattr(self.port, "is_open", False):
+            with contextlib.suppress(OSError, serial.SerialException, AttributeError):
+                self.port.closePort()
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------- raw transactions
+
+    def _fail(self, result: int, servo_id: int | None, what: str) -> CommError:
+        self.port.is_using = False  # the SDK leaves it set on some failure paths
+        if result == sdk.COMM_RX_TIMEOUT:
+            return CommTimeout(servo_id, what, f"{self.baudrate} bps, protocol {self.protocol}")
+        if result == sdk.COMM_RX_CORRUPT:
+            return CorruptReply(servo_id, what)
+        if result == sdk.COMM_TX_FAIL:
+            return PortError(
+                self.name, "writing to the port failed", "check that the adapter is still plugged in"
+            )
+        if result == sdk.COMM_PORT_BUSY:
+            return PortError(self.name, "the SDK reports the port busy", "do not share a Bus between threads")
+        return CommError(f"{what}: {self.packet.getTxRxResult(result)} (code {result})")
+
+    def _tx(self, txpacket: list[int], servo_id: int | None, what: str) -> None:
+        try:
+            result = self.packet.txPacket(self.port, txpacket)
+        except (OSError, serial.SerialException) as exc:
+            self.port.is_using = False
+            raise PortError(self.name, f"writing failed ({exc})", "check the adapter and cable") from None
+        if result != COMM_SUCCESS:
+            raise self._fail(result, servo_id, what)
+
+    def _rx(self, servo_id: int, n_params: int, what: str) -> Reply:
+        """Receive `servo_id`'s status packet carrying `n_params` parameter bytes (timeout already set)."""
+        pk, port = self.packet, self.port
+        try:
+            while True:
+                if self.protocol == 2:
+                    rx, result = pk.rxPacket(port, False)
+                else:
+                    rx, result = pk.rxPacket(port)
+                if result != COMM_SUCCESS:
+                    raise self._fail(result, servo_id, what)
+                if rx[4 if self.protocol == 2 else 2] == servo_id:
+                    break
+        except (OSError, serial.SerialException) as exc:
+            port.is_using = False
+            raise PortError(self.name, f"reading failed ({exc})", "check the adapter and cable") from None
+        finally:
+            port.is_using = False
+        if self.protocol == 2:
+            length = rx[5] | (rx[6] << 8)
+            if length != n_params + 4:
+                raise CorruptReply(servo_id, what, f"{length - 4} parameter bytes, expected {n_params}")
+            return Reply(bytes(rx[9 : 9 + n_params]), rx[8])
+        length = rx[3]
+        if length != n_params + 2:
+            raise CorruptReply(servo_id, what, f"{length - 2} parameter bytes, expected {n_params}")
+        return Reply(bytes(rx[5 : 5 + n_params]), rx[4])
+
+    def _check_error(self, servo_id: int, reply: Reply, what: str) -> None:
+        """Raise for an instruction error; leave the P2 alert bit to the caller (it needs one more read)."""
+        if self.protocol == 2:
+            if reply.error & 0x7F:
+                raise PacketError(servo_id, what, reply.error & 0x7F)
+            if reply.alert:
+                raise HardwareError(servo_id, self.hardware_error_status(servo_id))
+        else:
+            if reply.error & P1_ALARM_BITS:
+                raise HardwareError(servo_id, reply.error, protocol=1)
+            if reply.error:
+                raise PacketError(servo_id, what, reply.error)
+
+    def read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
+        """A READ instruction packet ready for `send_read` (build once, reuse every cycle)."""
+        if self.protocol == 2:
+            return [0, 0, 0, 0, servo_id, 7, 0, sdk.INST_READ, address & 0xFF, address >> 8, length & 0xFF,
+                    length >> 8, 0, 0]  # fmt: skip
+        return [0, 0, servo_id, 4, sdk.INST_READ, address, length, 0]
+
+    def transact_read(self, template: list[int], servo_id: int, length: int, what: str = "READ") -> Reply:
+        """One READ round trip from a prepared packet; the reply is length-checked, errors are not."""
+        self._tx(list(template), servo_id, what)
+        self._set_packet_timeout(len(template) + length + (11 if self.protocol == 2 else 6))
+        return self._rx(servo_id, length, what)
+
+    def read(self, servo_id: int, address: int, length: int, what: str | None = None) -> Reply:
+        """READ `length` bytes at `address`; raises on comm errors and instruction errors."""
+        what = what or f"READ {address}+{length}"
+        reply = self.transact_read(self.read_packet(servo_id, address, length), servo_id, length, what)
+        if self.protocol == 2 and reply.error & 0x7F:
+            raise PacketError(servo_id, what, reply.error & 0x7F)
+        if self.protocol == 1 and reply.error & ~P1_ALARM_BITS:
+            raise PacketError(servo_id, what, reply.error)
+        return reply
+
+    def read_register(self, servo_id: int, reg: Register | str) -> int:
+        """A register's signed device value."""
+        r = self.table[reg] if isinstance(reg, str) else reg
+        reply = self.read(servo_id, r.address, r.size, f"READ {r.name}")
+        return r.decode(r.from_bytes(reply.data, r.address))
+
+    def write(
+        self, servo_id: int, address: int, data: Sequence[int], ack: bool = True, what: str = ""
+    ) -> None:
+        """WRITE `data` at `address`. ack=False sends it without waiting (the servo must not answer:
+        Status Return Level 1, or the broadcast ID), one packet on the wire and no round trip."""
+        what = what or f"WRITE {address}"
+        n = len(data)
+        if self.protocol == 2:
+            tx = [0, 0, 0, 0, servo_id, (n + 5) & 0xFF, (n + 5) >> 8, sdk.INST_WRITE, address & 0xFF,
+                  address >> 8, *data, 0, 0]  # fmt: skip
+        else:
+            tx = [0, 0, servo_id, n + 3, sdk.INST_WRITE, address, *data, 0]
+        self._tx(tx, servo_id, what)
+        if not ack or servo_id == BROADCAST_ID:
+            self.port.is_using = False
+            return
+        self._set_packet_timeout(len(tx) + (11 if self.protocol == 2 else 6))
+        reply = self._rx(servo_id, 0, what)
+        if self.protocol == 2 and reply.error & 0x7F:
+            raise PacketError(servo_id, what, reply.error & 0x7F)
+        if self.protocol == 1 and reply.error & ~P1_ALARM_BITS:
+            raise PacketError(servo_id, what, reply.error)
+
+    def write_register(self, servo_id: int, reg: Register | str, value: int, ack: bool = True) -> None:
+        r = self.table[reg] if isinstance(reg, str) else reg
+        try:
+            data = r.to_bytes(value)
+        except ValueError as exc:
+            raise CommError(f"servo ID {servo_id}: {exc}") from None
+        self.write(servo_id, r.address, data, ack, f"WRITE {r.name} = {value}")
+
+    def sync_write(self, address: int, length: int, per_id: Sequence[tuple[int, Sequence[int]]]) -> None:
+        """SYNC WRITE (Protocol 2.0, broadcast, never acknowledged): one packet for all servos."""
+        param: list[int] = []
+        for sid, data in per_id:
+            param.append(sid)
+            param.extend(data)
+        n = len(param) + 7
+        tx = [0, 0, 0, 0, BROADCAST_ID, n & 0xFF, n >> 8, sdk.INST_SYNC_WRITE, address & 0xFF, address >> 8,
+              length & 0xFF, length >> 8, *param, 0, 0]  # fmt: skip
+        self._tx(tx, None, "SYNC WRITE")
+        self.port.is_using = False
+
+    def sync_read_send(self, address: int, length: int, ids: Sequence[int]) -> None:
+        """Send a SYNC READ (Protocol 2.0); collect each reply with `sync_read_receive`."""
+        n = len(ids) + 7
+        tx = [0, 0, 0, 0, BROADCAST_ID, n & 0xFF, n >> 8, sdk.INST_SYNC_READ, address & 0xFF, address >> 8,
+              length & 0xFF, length >> 8, *ids, 0, 0]  # fmt: skip
+        self._tx(tx, None, "SYNC READ")
+        self._set_packet_timeout(len(tx) + (11 + length) * len(ids))
+
+    def sync_read_receive(self, servo_id: int, length: int) -> Reply:
+        return self._rx(servo_id, length, "SYNC READ")
+
+    # ---------------------------------------------------------------- servo-level operations
+
+    def ping(self, servo_id: int) -> int | None:
+        """Model number of `servo_id`, or None when nothing answers. A corrupt reply raises."""
+        try:
+            model, result, _error = self.packet.ping(self.port, servo_id)
+        except (OSError, serial.SerialException) as exc:
+            self.port.is_using = False
+            raise PortError(self.name, f"ping failed ({exc})", "check the adapter and cable") from None
+        self.port.is_using = False
+        if result == sdk.COMM_RX_TIMEOUT:
+            return None
+        if result != COMM_SUCCESS:
+            raise self._fail(result, servo_id, "PING")
+        return int(model)
+
+    def ping_info(self, servo_id: int) -> PingResult | None:
+        model = self.ping(servo_id)
+        if model is None:
+            return None
+        firmware: int | None
+        address = 6 if self.protocol == 2 else 2
+        try:
+            firmware = self.read(servo_id, address, 1, "READ firmware version").data[0]
+        except CommError:
+            firmware = None
+        return PingResult(servo_id, model, firmware, self.protocol, self.baudrate)
+
+    def require(self, servo_id: int) -> int:
+        """Model number of `servo_id`; raises `ServoNotFound` when it does not answer."""
+        model = self.ping(servo_id)
+        if model is None:
+            raise ServoNotFound(self.name, servo_id, self.baudrate, self.protocol)
+        return model
+
+    def hardware_error_status(self, servo_id: int) -> int:
+        """Hardware Error Status (addr 70, Protocol 2.0); reading it does not clear it (only REBOOT does)."""
+        return self.read(servo_id, 70, 1, "READ hardware_error_status").data[0]
+
+    def reboot(self, servo_id: int, wait_s: float = 2.0) -> None:
+        """REBOOT (Protocol 2.0 instruction 0x08): clears a hardware error; RAM returns to defaults
+        (Status Return Level 2, Torque Enable 0). Waits until the servo answers a ping again."""
+        if self.protocol != 2:
+            raise CommError("REBOOT exists in Protocol 2.0 only: power-cycle a Protocol 1.0 servo instead")
+        try:
+            result, _error = self.packet.reboot(self.port, servo_id)
+        finally:
+            self.port.is_using = False
+        if result not in (COMM_SUCCESS, sdk.COMM_RX_TIMEOUT):
+            raise self._fail(result, servo_id, "REBOOT")
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            if self.ping(servo_id) is not None:
+                return
+            time.sleep(0.01)
+        raise CommTimeout(servo_id, "PING after REBOOT", f"{wait_s:.1f} s")
+
+    def scan_ids(self, ids: Iterable[int]) -> list[PingResult]:
+        found = []
+        for sid in ids:
+            try:
+                info = self.ping_info(sid)
+            except (CorruptReply, CommTimeout):
+                continue  # two servos answering at once, or noise: not a clean find
+            if info is not None:
+                found.append(info)
+        return found
+
+
+def scan(
+    port: str | sdk.PortHandler,
+    baudrates: Sequence[int] = SCAN_BAUDRATES,
+    protocols: Sequence[int] = (2, 1),
+    ids: Iterable[int] = range(0, 253),
+    latency_ms: float | None = None,
+    margin_ms: float = 1.5,
+) -> list[PingResult]:
+    """Ping `ids` at every baud rate and protocol; return what answered. The port is opened once per
+    protocol and its rate changed in place."""
+    id_list = list(ids)
+    found: list[PingResult] = []
+    for protocol in protocols:
+        bus = None
+        try:
+            for baud in baudrates:
+                if bus is None:
+                    bus = Bus.open(port, baud, protocol, latency_ms, margin_ms)
+                else:
+                    bus.set_baudrate(baud)
+                found.extend(bus.scan_ids(id_list))
+        finally:
+            if bus is not None and isinstance(port, str):
+                bus.close()
+    return found

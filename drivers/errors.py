@@ -1,0 +1,197 @@
+"""Typed driver errors. Each message says what happened and what to do about it.
+
+Errors a user can fix at the bench (port missing or busy, no servo, wrong baud rate, 1.0 firmware,
+a setting that does not stick) derive from `hil.errors.UserError`, so the CLI prints one line and
+exits 2. Errors that arise mid-run (lost replies, hardware alarms) derive from `DriverError` as well,
+so the loop can catch every driver failure with one `except DriverError`.
+"""
+
+from __future__ import annotations
+
+from hil.errors import UserError
+
+# Hardware Error Status (addr 70) bits, MX-28(2.0) e-manual "Hardware Error Status".
+HARDWARE_ERROR_BITS: dict[int, tuple[str, str]] = {
+    0: ("input voltage error", "check the supply: it must stay inside the Min/Max Voltage Limit (9.5-16 V)"),
+    2: ("overheating", "let the servo cool down and reduce the duty (or the load)"),
+    3: ("motor encoder error", "the magnetic encoder failed: contact ROBOTIS service"),
+    4: ("electrical shock", "check the wiring and the supply for shorts; the motor driver tripped"),
+    5: (
+        "overload",
+        "the load exceeded the servo's torque for too long: reduce the load or the commanded torque",
+    ),
+}
+
+# Protocol 1.0 status-packet error byte, MX-28 (1.0) e-manual "Status Packet".
+P1_ERROR_BITS: dict[int, str] = {
+    0: "input voltage error",
+    1: "angle limit error",
+    2: "overheating",
+    3: "range error",
+    4: "checksum error",
+    5: "overload",
+    6: "instruction error",
+}
+
+# Protocol 2.0 status-packet error field (low 7 bits), Protocol 2.0 e-manual "Status Packet".
+P2_PACKET_ERRORS: dict[int, str] = {
+    1: "result fail",
+    2: "instruction error",
+    3: "CRC error",
+    4: "data range error",
+    5: "data length error",
+    6: "data limit error",
+    7: "access error",
+}
+
+
+def decode_hardware_error(bits: int) -> list[str]:
+    """Names of the set bits of Hardware Error Status (addr 70), lowest bit first."""
+    names = [name for bit, (name, _fix) in HARDWARE_ERROR_BITS.items() if bits & (1 << bit)]
+    unknown = bits & ~sum(1 << b for b in HARDWARE_ERROR_BITS) & 0xFF
+    if unknown:
+        names.append(f"unknown bits 0x{unknown:02X}")
+    return names
+
+
+def decode_p1_error(bits: int) -> list[str]:
+    """Names of the set bits of a Protocol 1.0 status packet's error byte."""
+    return [name for bit, name in P1_ERROR_BITS.items() if bits & (1 << bit)]
+
+
+class DriverError(Exception):
+    """Any failure of the servo driver."""
+
+
+class CommError(DriverError, UserError):
+    """Communication failed (beyond the configured tolerance, if any)."""
+
+
+class PortError(CommError):
+    """The serial port cannot be opened or configured."""
+
+    def __init__(self, port: str, reason: str, fix: str) -> None:
+        self.port = port
+        super().__init__(f"port {port}: {reason}: {fix}")
+
+
+class CommTimeout(CommError):
+    """No status packet arrived within the reply timeout."""
+
+    def __init__(self, servo_id: int | None, what: str, detail: str = "") -> None:
+        self.servo_id = servo_id
+        who = f"servo ID {servo_id}" if servo_id is not None else "the bus"
+        extra = f" ({detail})" if detail else ""
+        super().__init__(
+            f"no reply from {who} to {what}{extra}: check power and cabling, and that baud rate and "
+            f"protocol match the servo (`tbg-hil scan --port P` finds them)"
+        )
+
+
+class CorruptReply(CommError):
+    """A status packet arrived but failed its CRC/checksum or had the wrong length."""
+
+    def __init__(self, servo_id: int | None, what: str, detail: str = "") -> None:
+        self.servo_id = servo_id
+        who = f"servo ID {servo_id}" if servo_id is not None else "the bus"
+        extra = f" ({detail})" if detail else ""
+        super().__init__(
+            f"corrupt reply from {who} to {what}{extra}: check the cable and termination, lower the baud "
+            f"rate, and make sure no other program uses the port"
+        )
+
+
+class PacketError(CommError):
+    """The servo answered with an error in its status packet (instruction refused)."""
+
+    def __init__(self, servo_id: int, what: str, code: int) -> None:
+        self.servo_id = servo_id
+        self.code = code
+        name = P2_PACKET_ERRORS.get(code & 0x7F, f"error 0x{code:02X}")
+        super().__init__(
+            f"servo ID {servo_id} refused {what}: {name}; check the value against the MX-28(2.0) "
+            f"control table (EEPROM registers need torque off)"
+        )
+
+
+class HardwareError(DriverError, UserError):
+    """The servo reports a hardware alarm (its torque is off until a reboot)."""
+
+    def __init__(self, servo_id: int, bits: int, protocol: int = 2) -> None:
+        self.servo_id = servo_id
+        self.bits = bits
+        if protocol == 1:
+            names = decode_p1_error(bits) or [f"bits 0x{bits:02X}"]
+            fix = "remove the cause, then power-cycle the servo"
+        else:
+            names = decode_hardware_error(bits) or [f"bits 0x{bits:02X}"]
+            fixes = [fix for bit, (_n, fix) in HARDWARE_ERROR_BITS.items() if bits & (1 << bit)]
+            fix = "; ".join(fixes) + "; then reboot it (`tbg-hil doctor` or power-cycle)"
+        self.reasons = tuple(names)
+        super().__init__(f"servo ID {servo_id} hardware error: {', '.join(names)}: {fix}")
+
+
+class WatchdogTripped(DriverError, UserError):
+    """The servo's Bus Watchdog expired: the host went silent for longer than the watchdog period."""
+
+    def __init__(self, servo_id: int, gap_s: float | None = None) -> None:
+        self.servo_id = servo_id
+        self.gap_s = gap_s
+        gap = f" (host silent for {gap_s * 1e3:.0f} ms)" if gap_s is not None else ""
+        super().__init__(
+            f"servo ID {servo_id} bus watchdog tripped{gap}: the servo stopped; the control loop missed its "
+            f"deadlines (a stalled process or a lost cable). Reconfigure to clear it (Bus Watchdog := 0)"
+        )
+
+
+class ServoNotFound(DriverError, UserError):
+    """No servo answers at the given ID/baud rate/protocol."""
+
+    def __init__(self, port: str, servo_id: int | None, baudrate: int, protocol: int) -> None:
+        self.servo_id = servo_id
+        who = f"servo ID {servo_id}" if servo_id is not None else "any servo"
+        super().__init__(
+            f"{who} not found on {port} at {baudrate} bps, protocol {protocol}: check power (the LED "
+            f"blinks at power-up), the cable, and run `tbg-hil scan --port {port}` to find ID, baud rate "
+            f"and protocol"
+        )
+
+
+class UnsupportedServo(DriverError, UserError):
+    """The model number is not an MX-28."""
+
+    def __init__(self, servo_id: int, model_number: int, name: str | None) -> None:
+        self.servo_id = servo_id
+        self.model_number = model_number
+        known = f" ({name})" if name else " (not a known DYNAMIXEL model)"
+        super().__init__(
+            f"servo ID {servo_id} is model number {model_number}{known}: this driver supports the MX-28 "
+            f"only (model 30 with the 2.0 firmware, model 29 read-only); connect an MX-28T"
+        )
+
+
+class FirmwareUnsupported(DriverError, UserError):
+    """An MX-28 with the Protocol 1.0 firmware: it has no PWM mode, so no torque control."""
+
+    def __init__(self, servo_id: int, model_number: int = 29) -> None:
+        self.servo_id = servo_id
+        self.model_number = model_number
+        super().__init__(
+            f"servo ID {servo_id} runs the MX-28 Protocol 1.0 firmware (model {model_number}), which has no "
+            f"PWM mode: torque control needs the 2.0 firmware. Install it with DYNAMIXEL Wizard 2.0 "
+            f"(Tools > Firmware Recovery, select MX-28(2.0)); state reads work meanwhile"
+        )
+
+
+class ConfigMismatch(DriverError, UserError):
+    """A register read back a different value than the one written."""
+
+    def __init__(self, servo_id: int, register: str, wanted: int, read_back: int) -> None:
+        self.servo_id = servo_id
+        self.register = register
+        self.wanted = wanted
+        self.read_back = read_back
+        super().__init__(
+            f"servo ID {servo_id}: {register} read back {read_back} after writing {wanted}: the write did "
+            f"not stick; EEPROM registers need torque off; check the value range, then retry"
+        )

@@ -1,0 +1,457 @@
+"""TorqueServo: the `Servo` protocol (drivers/state.py) for one or N MX-28T on one bus.
+
+Torque is commanded through PWM mode (Operating Mode 16) and the motor model (drivers/motor_model.py).
+
+Per cycle, exactly one round trip plus one un-acknowledged write:
+- read: one READ (one servo) or one SYNC READ (N servos). Most cycles read Present PWM .. Present
+  Position (124..135, 12 bytes: status packet 23 B per servo). Every `slow_period_s` (100 ms), and
+  whenever the host has been silent long enough to risk a watchdog trip, the same single read is widened
+  to 98..146 (49 bytes: status 60 B) which adds Bus Watchdog (98), Goal PWM (100), Present Input Voltage
+  (144) and Present Temperature (146). Why not always read 124..146 (23 bytes)? At 1 Mbps that costs
+  11 B = 110 us per servo on every cycle; the widened read costs 37 B once per 100 cycles (0.37 B per cycle
+  on average) and sees the watchdog register too. Voltage and temperature change over seconds.
+- write: Goal PWM (100) with Status Return Level 1 (WRITE, no reply) for one servo, SYNC WRITE for N.
+
+Configuration (torque control, 2.0 firmware), each step read back: torque off -> Bus Watchdog 0 (clears a
+previous trip, which would make Goal PWM read-only) -> Return Delay Time 0 -> Operating Mode 16 -> PWM Limit
+-> Status Return Level 1 -> Goal PWM 0 (switching mode sets Goal PWM to PWM Limit) -> Bus Watchdog.
+Torque goes on only in `enable()`, after Goal PWM 0. EEPROM values already right are not rewritten.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import struct
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from drivers.control_table import (
+    MX28_P1,
+    MX28_P2,
+    PWM_FULL_SCALE,
+    RAD_PER_TICK,
+    RAD_S_PER_P1_SPEED,
+    RAD_S_PER_P2_VEL,
+    ControlTable,
+    Register,
+    table_for_model,
+)
+from drivers.dynamixel import Bus
+from drivers.errors import (
+    CommError,
+    CommTimeout,
+    ConfigMismatch,
+    CorruptReply,
+    DriverError,
+    FirmwareUnsupported,
+    HardwareError,
+    WatchdogTripped,
+)
+from drivers.motor_model import MotorModel
+from drivers.state import ServoState, TorqueCommand
+from hil.clock import Clock, RealClock
+from hil.schema import rng
+
+NARROW_START, NARROW_LEN = 124, 12  # Present PWM .. Present Position
+WIDE_START, WIDE_LEN = 98, 49  # Bus Watchdog .. Present Temperature
+P1_START, P1_LEN = 36, 8  # Present Position .. Present Temperature (Protocol 1.0)
+GOAL_PWM = 100
+
+_NARROW = struct.Struct("<hhii")
+_P1 = struct.Struct("<HHHBB")
+
+
+@dataclass(frozen=True, slots=True)
+class ServoSettings:
+    """One servo: its ID, the PWM limit (duty fraction, written to PWM Limit(36)) and its motor model."""
+
+    id: int = field(default=1, metadata=rng(lo=0, hi=252))
+    pwm_limit: float = field(default=1.0, metadata=rng(lo=0, lo_open=True, hi=1.0, unit="duty"))
+    motor: MotorModel = field(default_factory=MotorModel)
+
+
+@dataclass(frozen=True, slots=True)
+class DriverSettings:
+    """watchdog_s: Bus Watchdog period (20 ms steps, 0 = off); failure_tolerance: consecutive failed
+    cycles survived before `CommError`; slow_period_s: how often the read is widened (see module doc)."""
+
+    watchdog_s: float = field(default=0.1, metadata=rng(lo=0, hi=2.54, unit="s"))
+    failure_tolerance: int = field(default=3, metadata=rng(lo=0, hi=1000))
+    slow_period_s: float = field(default=0.1, metadata=rng(lo=0, lo_open=True, unit="s"))
+
+
+class _Slot:
+    """Per-servo mutable driver state (not crossing module boundaries)."""
+
+    __slots__ = (
+        "duty_limit",
+        "goal_pwm",
+        "id",
+        "model",
+        "motor",
+        "narrow_pkt",
+        "p1_pkt",
+        "pwm_limit_raw",
+        "settings",
+        "state",
+        "temperature",
+        "voltage",
+        "wide_pkt",
+    )
+
+    def __init__(self, settings: ServoSettings, bus: Bus) -> None:
+        self.settings = settings
+        self.id = settings.id
+        self.motor = settings.motor
+        self.pwm_limit_raw = round(settings.pwm_limit * PWM_FULL_SCALE)
+        self.duty_limit = self.pwm_limit_raw / PWM_FULL_SCALE
+        self.model = 0
+        self.voltage = 0.0
+        self.temperature = 0.0
+        self.goal_pwm = 0
+        self.state: ServoState | None = None
+        if bus.protocol == 2:
+            self.narrow_pkt = bus.read_packet(self.id, NARROW_START, NARROW_LEN)
+            self.wide_pkt = bus.read_packet(self.id, WIDE_START, WIDE_LEN)
+            self.p1_pkt: list[int] = []
+        else:
+            self.narrow_pkt = self.wide_pkt = []
+            self.p1_pkt = bus.read_packet(self.id, P1_START, P1_LEN)
+
+
+class TorqueServo:
+    """MX-28T servos on one `Bus`, torque-controlled through PWM. See the module docstring.
+
+    `read()` / `command_torque(tau)` serve a single servo (the `Servo` protocol); `read_all()` /
+    `command_torques(taus)` serve N servos with one SYNC READ and one SYNC WRITE per cycle.
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        servos: Sequence[ServoSettings | int],
+        clock: Clock | None = None,
+        settings: DriverSettings | None = None,
+    ) -> None:
+        if not servos:
+            raise ValueError("TorqueServo needs at least one servo")
+        items = [s if isinstance(s, ServoSettings) else ServoSettings(id=int(s)) for s in servos]
+        ids = [s.id for s in items]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"servo IDs must be distinct, got {ids}")
+        self.bus = bus
+        self.clock: Clock = clock if clock is not None else RealClock()
+        self.settings = settings or DriverSettings()
+        self._slots = [_Slot(s, bus) for s in items]
+        self.ids: tuple[int, ...] = tuple(ids)
+        self._sync = len(items) > 1
+        self._table: ControlTable = MX28_P2 if bus.protocol == 2 else MX28_P1
+        self._configured = False
+        self._enabled = False
+        self._failures = 0
+        self._next_wide = float("-inf")
+        self._last_tx_t = float("-inf")
+        wd = self.settings.watchdog_s
+        # Widen the read once the host has been quiet for half the watchdog period: a trip is then
+        # possible and the next read must look at the Bus Watchdog register.
+        self._gap_check = 0.5 * wd if wd > 0 else float("inf")
+        self.stop_log: list[str] = []
+
+    # ---------------------------------------------------------------- lifecycle
+
+    @property
+    def enabled(self) -> bool:
+        return self._enabled
+
+    @property
+    def consecutive_failures(self) -> int:
+        return self._failures
+
+    def _drain(self) -> None:
+        """After an un-acknowledged write to a servo that may still answer (Status Return Level 2), wait
+        for its reply to arrive and discard it, so that the next read cannot take it for its own."""
+        time.sleep(self.bus.reply_timeout_ms(12) / 1000.0)
+        with contextlib.suppress(Exception):
+            self.bus.port.clearPort()
+
+    def _read_back(self, sid: int, reg: Register) -> int:
+        last: Exception | None = None
+        for _ in range(3):
+            try:
+                return self.bus.read_register(sid, reg)
+            except (CorruptReply, CommTimeout) as exc:  # e.g. a late acknowledgement in the way
+                last = exc
+                self._drain()
+        assert last is not None
+        raise last
+
+    def _set(self, sid: int, name: str, value: int, *, skip_if_equal: bool = False) -> bool:
+        """Write `name` := value without waiting for an acknowledgement, then verify by reading back.
+        Returns whether a write was sent."""
+        reg = self._table[name]
+        if skip_if_equal and self._read_back(sid, reg) == value:
+            return False
+        self.bus.write_register(sid, reg, value, ack=False)
+        self._drain()
+        got = self._read_back(sid, reg)
+        if got != value:
+            raise ConfigMismatch(sid, name, value, got)
+        return True
+
+    def identify(self) -> None:
+        """Ping every servo and check its model (29 is recognized, other models refused)."""
+        for s in self._slots:
+            s.model = self.bus.require(s.id)
+            table_for_model(s.model, s.id)
+
+    def configure(self) -> None:
+        """Prepare every servo for torque control (module docstring), each write verified by reading back."""
+        self.identify()
+        for s in self._slots:
+            if s.model == MX28_P1.model_number or self.bus.protocol == 1:
+                raise FirmwareUnsupported(s.id, s.model)
+        for s in self._slots:
+            sid = s.id
+            try:
+                self.bus.read_register(sid, "status_return_level")
+            except CommTimeout:  # Status Return Level 0: reads are not answered; restore the default
+                self.bus.write_register(sid, "status_return_level", 2, ack=False)
+                self._drain()
+            self._set(sid, "torque_enable", 0)
+            hw = self._read_back(sid, self._table["hardware_error_status"])
+            if hw:
+                raise HardwareError(sid, hw)
+            self._set(sid, "bus_watchdog", 0)
+            self._set(sid, "return_delay_time", 0, skip_if_equal=True)
+            self._set(sid, "operating_mode", 16, skip_if_equal=True)
+            self._set(sid, "pwm_limit", s.pwm_limit_raw, skip_if_equal=True)
+            self._set(sid, "status_return_level", 1)
+            self._set(sid, "goal_pwm", 0)
+            s.goal_pwm = 0
+            self._set(sid, "bus_watchdog", round(self.settings.watchdog_s / 0.02))
+            s.voltage = self.bus.read_register(sid, "present_input_voltage") * 0.1
+            s.temperature = float(self.bus.read_register(sid, "present_temperature"))
+        self._configured = True
+
+    def enable(self) -> None:
+        """Goal PWM 0, then torque on (the loop arms); verified by reading back."""
+        if not self._configured:
+            raise DriverError("TorqueServo.enable() before configure(): call configure() first")
+        for s in self._slots:
+            self._set(s.id, "goal_pwm", 0)
+            s.goal_pwm = 0
+            self.bus.write_register(s.id, "torque_enable", 1, ack=False)
+            self._drain()
+            if self._read_back(s.id, self._table["torque_enable"]) != 1:
+                hw = self._read_back(s.id, self._table["hardware_error_status"])
+                if hw:
+                    raise HardwareError(s.id, hw)
+                raise ConfigMismatch(s.id, "torque_enable", 1, 0)
+        self._enabled = True
+        self._last_tx_t = self.clock.now()
+        self._next_wide = float("-inf")
+
+    def disable(self) -> None:
+        """Goal PWM 0, torque off; verified by reading back Torque Enable."""
+        for s in self._slots:
+            if self._table is MX28_P2:
+                self.bus.write_register(s.id, "goal_pwm", 0, ack=False)
+                s.goal_pwm = 0
+            self.bus.write_register(s.id, "torque_enable", 0, ack=False)
+            self._drain()
+            got = self._read_back(s.id, self._table["torque_enable"])
+            if got != 0:
+                raise ConfigMismatch(s.id, "torque_enable", 0, got)
+        self._enabled = False
+
+    def safe_stop(self) -> None:
+        """Best effort, never raises: Goal PWM 0 and torque off on every servo, each step tried even if
+        the previous one failed; the SDK's busy flag is cleared before each. Failures go to `stop_log`."""
+        self._enabled = False
+        for s in self._slots:
+            steps: list[tuple[str, int]] = [("torque_enable", 0)]
+            if self._table is MX28_P2:
+                steps.insert(0, ("goal_pwm", 0))
+            for name, value in steps:
+                try:
+                    self.bus.port.is_using = False
+                    self.bus.write_register(s.id, name, value, ack=False)
+                except Exception as exc:  # a stop must go on whatever failed
+                    self.stop_log.append(f"servo ID {s.id}: {name} := {value} failed: {exc}")
+            s.goal_pwm = 0
+        with contextlib.suppress(Exception):
+            self.bus.port.is_using = False
+
+    def close(self) -> None:
+        """Safe stop if armed, then release the port."""
+        if self._enabled:
+            self.safe_stop()
+        self.bus.close()
+
+    # ---------------------------------------------------------------- the cycle
+
+    def _failed(self, exc: CommError) -> tuple[ServoState, ...]:
+        self._failures += 1
+        last = [s.state for s in self._slots]
+        if self._failures > self.settings.failure_tolerance or any(st is None for st in last):
+            self.safe_stop()
+            n = self._failures
+            raise type(exc)(
+                getattr(exc, "servo_id", None),
+                "READ state",
+                f"{n} consecutive failed cycle{'s' if n != 1 else ''}, tolerance "
+                f"{self.settings.failure_tolerance}; torque stopped",
+            ) from exc
+        return tuple(dataclasses.replace(st, stale=True) for st in last if st is not None)
+
+    def _fatal(self, exc: DriverError) -> None:
+        self.safe_stop()
+        raise exc
+
+    def _alert(self, sid: int) -> None:
+        try:
+            bits = self.bus.hardware_error_status(sid)
+        except CommError:
+            bits = 0
+        self._fatal(HardwareError(sid, bits))
+
+    def read(self) -> ServoState:
+        """The single servo's state, from one READ round trip."""
+        if self._sync:
+            raise DriverError(
+                f"read() serves one servo; this TorqueServo has {len(self._slots)}: use read_all()"
+            )
+        return self.read_all()[0]
+
+    def read_all(self) -> tuple[ServoState, ...]:
+        """Every servo's state from one round trip (READ for one servo, SYNC READ for several)."""
+        t = self.clock.now()
+        bus = self.bus
+        if bus.protocol == 1:
+            return self._read_p1(t)
+        wide = t >= self._next_wide or (t - self._last_tx_t) > self._gap_check
+        gap = t - self._last_tx_t
+        self._last_tx_t = t
+        start, length = (WIDE_START, WIDE_LEN) if wide else (NARROW_START, NARROW_LEN)
+        replies = []
+        try:
+            if self._sync:
+                bus.sync_read_send(start, length, self.ids)
+                for s in self._slots:
+                    replies.append(bus.sync_read_receive(s.id, length))
+            else:
+                s = self._slots[0]
+                replies.append(
+                    bus.transact_read(s.wide_pkt if wide else s.narrow_pkt, s.id, length, "READ state")
+                )
+        except (CommTimeout, CorruptReply) as exc:
+            return self._failed(exc)
+        out = []
+        for s, reply in zip(self._slots, replies, strict=True):
+            err = reply.error
+            if err:
+                if err & 0x80:
+                    self._alert(s.id)
+                return self._failed(CorruptReply(s.id, "READ state", f"instruction error {err & 0x7F}"))
+            data = reply.data
+            if wide:
+                watchdog = struct.unpack_from("<b", data, 0)[0]
+                if watchdog == -1 and self._enabled:
+                    self._fatal(WatchdogTripped(s.id, gap))
+                s.voltage = (data[46] | (data[47] << 8)) * 0.1
+                s.temperature = float(data[48])
+                pwm, load, vel, pos = _NARROW.unpack_from(data, NARROW_START - WIDE_START)
+            else:
+                pwm, load, vel, pos = _NARROW.unpack(data)
+            st = ServoState(
+                t,
+                pos * RAD_PER_TICK,
+                vel * RAD_S_PER_P2_VEL,
+                pwm / PWM_FULL_SCALE,
+                load * 1e-3,
+                s.voltage,
+                s.temperature,
+            )
+            s.state = st
+            out.append(st)
+        if wide:
+            self._next_wide = t + self.settings.slow_period_s
+        self._failures = 0
+        return tuple(out)
+
+    def _read_p1(self, t: float) -> tuple[ServoState, ...]:
+        """Protocol 1.0 (1.0 firmware): one READ per servo (no SYNC READ in 1.0); reads only, no torque."""
+        out = []
+        speed_reg, load_reg = MX28_P1["present_speed"], MX28_P1["present_load"]
+        for s in self._slots:
+            try:
+                reply = self.bus.transact_read(s.p1_pkt, s.id, P1_LEN, "READ state")
+            except (CommTimeout, CorruptReply) as exc:
+                return self._failed(exc)
+            if reply.error & 0x25:
+                self._fatal(HardwareError(s.id, reply.error, protocol=1))
+            pos, speed, load, volt, temp = _P1.unpack(reply.data)
+            s.voltage, s.temperature = volt * 0.1, float(temp)
+            st = ServoState(
+                t,
+                pos * RAD_PER_TICK,
+                speed_reg.decode(speed) * RAD_S_PER_P1_SPEED,
+                0.0,
+                load_reg.decode(load) * 1e-3,
+                s.voltage,
+                s.temperature,
+                hardware_error=reply.error,
+            )
+            s.state = st
+            out.append(st)
+        self._failures = 0
+        return tuple(out)
+
+    def _command(self, s: _Slot, tau: float) -> TorqueCommand:
+        st = s.state
+        omega = st.dtheta if st is not None else 0.0
+        duty = s.motor.duty_for_torque(tau, omega, s.voltage)
+        lim = s.duty_limit
+        saturated = duty > lim or duty < -lim
+        if duty > lim:
+            duty = lim
+        elif duty < -lim:
+            duty = -lim
+        goal = round(duty * PWM_FULL_SCALE)
+        s.goal_pwm = goal
+        return TorqueCommand(tau, goal / PWM_FULL_SCALE, goal, saturated)
+
+    def command_torque(self, tau: float) -> TorqueCommand:
+        """Joint torque [N m] -> Goal PWM via the motor model, clamped to the PWM limit; one WRITE, no
+        reply."""
+        if self._sync:
+            raise DriverError(
+                f"command_torque() serves one servo; this TorqueServo has {len(self._slots)}: "
+                f"use command_torques()"
+            )
+        return self.command_torques((tau,))[0]
+
+    def command_torques(self, taus: Sequence[float]) -> tuple[TorqueCommand, ...]:
+        """One torque per servo (in `ids` order) -> one un-acknowledged write (WRITE or SYNC WRITE)."""
+        if not self._configured:
+            for s in self._slots:
+                if s.model == MX28_P1.model_number or self.bus.protocol == 1:
+                    raise FirmwareUnsupported(s.id, s.model or 29)
+            raise DriverError("command_torque() before configure(): call configure() and enable() first")
+        if len(taus) != len(self._slots):
+            raise ValueError(f"expected {len(self._slots)} torques (servos {self.ids}), got {len(taus)}")
+        cmds = tuple(self._command(s, float(tau)) for s, tau in zip(self._slots, taus, strict=True))
+        self._last_tx_t = self.clock.now()
+        if self._sync:
+            self.bus.sync_write(
+                GOAL_PWM, 2, [(s.id, [s.goal_pwm & 0xFF, (s.goal_pwm >> 8) & 0xFF]) for s in self._slots]
+            )
+        else:
+            s = self._slots[0]
+            self.bus.write(s.id, GOAL_PWM, [s.goal_pwm & 0xFF, (s.goal_pwm >> 8) & 0xFF], ack=False)
+        return cmds
+
+
+__all__ = ["DriverSettings", "ServoSettings", "TorqueServo"]
