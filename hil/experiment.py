@@ -1,0 +1,252 @@
+"""Wiring: config -> (in-process emulator | serial port) -> driver -> TBG law -> loop -> recording.
+
+`run_experiment(cfg, options)` builds everything a `hil.lifecycle.Run` needs and executes it:
+- the servo: `drivers.servo.TorqueServo` on a `drivers.dynamixel.Bus`, opened on the in-process
+  emulator's port (`sim_backend`) or on a device path (hardware, or a pty served by `tbg-hil emulate`);
+- the clock: real time, or virtual time shared with the emulator (lock step, as fast as possible);
+- the law: Theorem 3.2 (`TBGLinear`) or 3.3 (`TBGSuperTwisting`) on the Prop. 3.4 or 3.5 TBG, shifted
+  to the arm time and started from the measured e_i;
+- the feasibility check (hil.safety) and the torque clamp from the motor model at the measured voltage;
+- the sinks: the Parquet recorder (crash-safe) and optionally Rerun.
+
+A single run is one segment (MOVE, HOLD). The Fig. 4 sequence (`[sequence] starts`) is, per start, a
+REACH segment to the start angle and then the experiment's MOVE/HOLD segment to theta_d.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drivers.motor_model import MotorModel
+from drivers.state import Servo
+from hil.clock import Clock, RealClock, VirtualClock
+from hil.config import AppConfig, ControllerConfig
+from hil.control import TBGLinear, TBGSuperTwisting
+from hil.errors import UserError
+from hil.lifecycle import Law, Run, RunResult, RunSpec, Segment
+from hil.safety import Feasibility, check_feasibility, stall_torque
+from hil.tbg import TBG, tbg_optimal, tbg_poly
+from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
+
+
+@dataclass(frozen=True, slots=True)
+class RunOptions:
+    """Command-line choices that override the config for one invocation."""
+
+    port: str | None = None  # a device path: hardware or a pty emulator
+    emulator: bool = False  # force the in-process emulator
+    virtual_time: bool = False
+    duration: float | None = None
+    record: str | None = None
+    rerun: str | None = None
+    rerun_target: str | None = None
+    force: bool = False
+
+
+class TBGCache:
+    """TBGs by tau_s, built once (Prop. 3.5's QP before the loop, never inside a 1 ms cycle)."""
+
+    def __init__(self, ctrl: ControllerConfig, n: int = 2) -> None:
+        self.ctrl = ctrl
+        self.n = n
+        self._cache: dict[float, TBG] = {}
+
+    def __call__(self, tau_s: float) -> TBG:
+        tbg = self._cache.get(tau_s)
+        if tbg is None:
+            if self.ctrl.tbg == "optimal":
+                tbg = tbg_optimal(self.n, tau_s, self.ctrl.degree, Q=np.diag(self.ctrl.Q), R=self.ctrl.R)
+            else:
+                tbg = tbg_poly(self.n, tau_s)
+            self._cache[tau_s] = tbg
+        return tbg
+
+
+def law_factory(ctrl: ControllerConfig, tbgs: TBGCache) -> Callable[[Segment, float, np.ndarray], Law]:
+    """The law armed at time t from the measured e_i: Theorem 3.2 or 3.3 on the TBG shifted to t."""
+
+    def make(seg: Segment, t: float, e_i: np.ndarray) -> Law:
+        tbg = tbgs(seg.tau_s).shifted(t)
+        if ctrl.law == "linear":
+            return TBGLinear(tbg, ctrl.K_f, e_i)
+        return TBGSuperTwisting(tbg, ctrl.k1, ctrl.k2, ctrl.K_fr, e_i)
+
+    return make
+
+
+def segments_for(cfg: AppConfig) -> tuple[Segment, ...]:
+    """One MOVE/HOLD segment, or per Fig. 4 start a REACH segment then the MOVE/HOLD segment."""
+    exp = cfg.experiment
+    main = Segment(exp.theta_d, exp.tau_s, exp.hold_s)
+    seq = cfg.sequence
+    if seq is None or not seq.starts:
+        return (main,)
+    out: list[Segment] = []
+    for q0, _dq0 in seq.starts:
+        out.append(Segment(q0, seq.reach_tau_s, seq.reach_hold_s, Phase.REACH, Phase.REACH))
+        out.append(main)
+    return tuple(out)
+
+
+def motor_model(cfg: AppConfig) -> MotorModel:
+    return MotorModel.from_mapping(cfg.motor, f"{cfg.source} [motor]") if cfg.motor else MotorModel()
+
+
+def _emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[Callable[[], Servo], Any]:
+    """The in-process emulator: its bus shares `clock`, so virtual time advances its physics."""
+    from sim_backend.transport import EmulatedPortHandler
+
+    from sim_backend import EmulatorConfig, build_bus
+
+    ecfg = EmulatorConfig.from_mapping(cfg.emulator, f"{cfg.source} [emulator]")
+    bus_emu = build_bus(ecfg, clock)
+
+    def connect() -> Servo:
+        port = EmulatedPortHandler(bus_emu)
+        return _torque_servo(port, cfg, motor, clock)
+
+    return connect, bus_emu
+
+
+def _torque_servo(port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock) -> Servo:
+    from drivers.dynamixel import Bus
+    from drivers.servo import TorqueServo
+
+    exp = cfg.experiment
+    bus = Bus.open(port, exp.baudrate, exp.protocol)
+    try:
+        return TorqueServo(bus, exp.servo_id, motor=motor, clock=clock)
+    except BaseException:
+        bus.close()
+        raise
+
+
+def make_sink(cfg: AppConfig, options: RunOptions) -> tuple[Any, RunRecorder | None]:
+    record = options.record if options.record is not None else cfg.recording.path
+    recorder = RunRecorder(Path(record)) if record else None
+    sinks: list[Any] = [recorder] if recorder is not None else []
+    mode = options.rerun or cfg.recording.rerun
+    if mode != "off":
+        from hil.telemetry.rerun_sink import make_rerun_sink
+
+        sinks.append(make_rerun_sink(mode, options.rerun_target or cfg.recording.rerun_target or None))
+    if not sinks:
+        return NullSink(), None
+    return (sinks[0] if len(sinks) == 1 else MultiSink(sinks)), recorder
+
+
+@dataclass
+class Experiment:
+    """A configured run, ready to `execute()`; exposes the emulator (if any) for tests and reports."""
+
+    cfg: AppConfig
+    options: RunOptions
+    clock: Clock
+    run: Run
+    emulator: Any = None
+    recorder: RunRecorder | None = None
+
+    def execute(self) -> RunResult:
+        return self.run.execute()
+
+
+def build_experiment(
+    cfg: AppConfig,
+    options: RunOptions | None = None,
+    clock: Clock | None = None,
+    log: Callable[[str], None] | None = None,
+) -> Experiment:
+    """Everything wired but nothing started: no port is opened until `execute()`."""
+    options = options or RunOptions()
+    exp = cfg.experiment
+    use_hw = options.port is not None or (exp.backend == "hardware" and not options.emulator)
+    if options.port is not None and options.emulator:
+        raise UserError("--port and --emulator exclude each other: pick the serial device or the emulator")
+    if use_hw and options.virtual_time:
+        raise UserError("--virtual-time needs the in-process emulator: drop --port (or pass --emulator)")
+    if clock is None:
+        clock = VirtualClock() if options.virtual_time else RealClock()
+    motor = motor_model(cfg)
+    emulator = None
+    if use_hw:
+        port = options.port or exp.port
+
+        def connect() -> Servo:
+            return _torque_servo(port, cfg, motor, clock)
+    else:
+        connect, emulator = _emulator_connect(cfg, clock, motor)
+    tbgs = TBGCache(cfg.controller)
+    segments = segments_for(cfg)
+    for seg in segments:
+        tbgs(seg.tau_s)  # build before the loop starts
+
+    def feasibility(seg: Segment, e_i: np.ndarray, voltage: float) -> Feasibility:
+        return check_feasibility(
+            tbgs, seg.tau_s, e_i, seg.target, cfg.model, motor, voltage, cfg.limits.feasibility_margin
+        )
+
+    def torque_limit(voltage: float) -> float:
+        return stall_torque(motor, voltage)
+
+    spec = RunSpec(
+        segments=segments,
+        model=cfg.model,
+        limits=cfg.limits,
+        rate_hz=exp.rate_hz,
+        duration=options.duration,
+        settle_angle_tol=exp.settle_angle_tol,
+        settle_speed_tol=exp.settle_speed_tol,
+        realtime=exp.realtime and not options.virtual_time,
+        cpu=exp.cpu,
+        force=options.force,
+    )
+    sink, recorder = make_sink(cfg, options)
+    run = Run(
+        spec,
+        connect,
+        clock,
+        sink,
+        law_factory(cfg.controller, tbgs),
+        torque_limit,
+        feasibility=feasibility,
+        write_summary=recorder.write_summary if recorder is not None else None,
+        log=log,
+    )
+    return Experiment(cfg, options, clock, run, emulator, recorder)
+
+
+def run_experiment(
+    cfg: AppConfig, options: RunOptions | None = None, log: Callable[[str], None] | None = None
+) -> RunResult:
+    return build_experiment(cfg, options, log=log).execute()
+
+
+def with_overrides(cfg: AppConfig, **sections: Mapping[str, Any]) -> AppConfig:
+    """A copy of cfg with some dataclass sections' fields replaced (tests, sweeps)."""
+    changes: dict[str, Any] = {}
+    for name, fields in sections.items():
+        current = getattr(cfg, name)
+        if isinstance(current, Mapping):
+            merged = dict(current)
+            merged.update(fields)
+            changes[name] = merged
+        else:
+            changes[name] = replace(current, **fields)
+    return replace(cfg, **changes)
+
+
+__all__ = [
+    "Experiment",
+    "RunOptions",
+    "TBGCache",
+    "build_experiment",
+    "law_factory",
+    "run_experiment",
+    "segments_for",
+    "with_overrides",
+]

@@ -1,0 +1,179 @@
+"""Safety limits checked every cycle, the torque clamp, and the feasibility check before arming.
+
+Limits (from `[limits]`): an angle window and a speed limit on the pendulum, a torque clamp at the
+servo's capability, a bound on how long the clamp may stay active, and a maximum run time. The
+per-cycle checks are scalar and allocation-free (they run at 1 kHz).
+
+Feasibility: before torque goes on, the planned TBG reference e(t) = H(t) e_i with feed-forward
+v(t) = K_t(t) e_i (Lemma 3.1, eq. (8)-(9)) is pushed through the computed torque (paper (27)) and the
+motor model; the peak duty it needs must stay within `feasibility_margin` of the PWM limit at the
+measured supply voltage. Otherwise the smallest feasible tau_s is found by bisection.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from hil.config import LimitsConfig
+from hil.pendulum import PendulumParams, computed_torque
+
+
+class TorqueModel(Protocol):
+    """What the feasibility check needs from drivers.motor_model.MotorModel."""
+
+    def duty_for_torque(self, tau: float, omega: float, voltage: float) -> float: ...
+
+    def torque_for_duty(self, duty: float, omega: float, voltage: float) -> float: ...
+
+
+@dataclass(frozen=True, slots=True)
+class LimitViolation:
+    """Which limit was crossed, by what value, against which bound (units in `unit`)."""
+
+    limit: str
+    value: float
+    bound: float
+    unit: str
+
+    def describe(self) -> str:
+        return f"{self.limit} limit: {self.value:.4g} {self.unit} beyond {self.bound:.4g} {self.unit}"
+
+
+def stall_torque(motor: TorqueModel, voltage: float, duty_limit: float = 1.0) -> float:
+    """The servo's torque capability at rest [N m] at `voltage` and the PWM limit (as a duty)."""
+    return abs(motor.torque_for_duty(duty_limit, 0.0, voltage))
+
+
+def clamp_torque(tau: float, tau_max: float) -> tuple[float, bool]:
+    """Clamp the demand to +-tau_max; returns (torque, clamped)."""
+    if tau > tau_max:
+        return tau_max, True
+    if tau < -tau_max:
+        return -tau_max, True
+    return tau, False
+
+
+class LimitMonitor:
+    """Per-cycle limit checks. `check` returns None, or the first violated limit."""
+
+    def __init__(self, limits: LimitsConfig, period: float) -> None:
+        self.q_lo, self.q_hi = limits.angle_window
+        self.speed_max = limits.speed_max
+        self.max_run_s = limits.max_run_s
+        self.clamp_trip_s = limits.torque_clamp_trip_s
+        self.period = period
+        self._clamped_s = 0.0
+
+    def check(self, q: float, dq: float, run_time: float, clamped: bool) -> LimitViolation | None:
+        if not self.q_lo <= q <= self.q_hi:
+            bound = self.q_lo if q < self.q_lo else self.q_hi
+            return LimitViolation("angle", q, bound, "rad")
+        if abs(dq) > self.speed_max:
+            return LimitViolation("speed", abs(dq), self.speed_max, "rad/s")
+        if run_time > self.max_run_s:
+            return LimitViolation("max run time", run_time, self.max_run_s, "s")
+        self._clamped_s = self._clamped_s + self.period if clamped else 0.0
+        if self._clamped_s > self.clamp_trip_s:
+            return LimitViolation("torque clamp duration", self._clamped_s, self.clamp_trip_s, "s")
+        return None
+
+
+@dataclass(frozen=True, slots=True)
+class Feasibility:
+    """The planned reference's demand against the servo's capability.
+
+    peak_torque [N m] and peak_duty [1] along the reference; capability [N m] at rest at `voltage`;
+    feasible: peak_duty <= margin; min_tau_s: the smallest feasible tau_s (None if even a very slow
+    move is infeasible, e.g. the model's gravity torque alone exceeds the servo's capability).
+    """
+
+    tau_s: float
+    peak_torque: float
+    peak_duty: float
+    capability: float
+    voltage: float
+    margin: float
+    feasible: bool
+    min_tau_s: float | None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self.__slots__}
+
+
+def reference_demand(
+    tbg: Any,
+    e_i: np.ndarray,
+    theta_d: float,
+    model: PendulumParams,
+    motor: TorqueModel,
+    voltage: float,
+    samples: int = 801,
+) -> tuple[float, float]:
+    """(peak |tau| [N m], peak |duty|) of the reference H(t) e_i, K_t(t) e_i over [t_i, t_f]."""
+    t = np.linspace(tbg.t_i, tbg.t_f, samples)
+    e_ref, u_ff = tbg.reference(t, e_i)
+    e_ref = np.asarray(e_ref, dtype=float).reshape(samples, -1)
+    u_ff = np.asarray(u_ff, dtype=float).reshape(samples)
+    q, dq = theta_d + e_ref[:, 0], e_ref[:, 1]
+    tau = computed_torque(model, q, dq, u_ff)
+    duty = np.array(
+        [motor.duty_for_torque(float(a), float(w), voltage) for a, w in zip(tau, dq, strict=True)]
+    )
+    return float(np.max(np.abs(tau))), float(np.max(np.abs(duty)))
+
+
+def check_feasibility(
+    make_tbg: Callable[[float], Any],
+    tau_s: float,
+    e_i: np.ndarray,
+    theta_d: float,
+    model: PendulumParams,
+    motor: TorqueModel,
+    voltage: float,
+    margin: float,
+    duty_limit: float = 1.0,
+) -> Feasibility:
+    """Feasibility of the move from e_i in tau_s (make_tbg(tau_s) -> a TBG starting at 0)."""
+    allowed = margin * duty_limit
+
+    def demand(ts: float) -> tuple[float, float]:
+        return reference_demand(make_tbg(ts), e_i, theta_d, model, motor, voltage)
+
+    peak_tau, peak_duty = demand(tau_s)
+    feasible = peak_duty <= allowed
+    min_tau: float | None = None
+    if feasible:
+        min_tau = tau_s
+    else:
+        lo, hi = tau_s, tau_s
+        while hi < 600.0:
+            hi *= 2.0
+            if demand(hi)[1] <= allowed:
+                break
+        else:
+            hi = math.inf
+        if math.isfinite(hi):
+            for _ in range(30):
+                if hi - lo < 0.01:
+                    break
+                mid = 0.5 * (lo + hi)
+                if demand(mid)[1] <= allowed:
+                    hi = mid
+                else:
+                    lo = mid
+            min_tau = math.ceil(hi * 100.0) / 100.0
+    return Feasibility(
+        tau_s=tau_s,
+        peak_torque=peak_tau,
+        peak_duty=peak_duty,
+        capability=stall_torque(motor, voltage, duty_limit),
+        voltage=voltage,
+        margin=margin,
+        feasible=feasible,
+        min_tau_s=min_tau,
+    )
