@@ -1,0 +1,131 @@
+"""`tbg-hil simulate`: an offline run of the integrator chain (1) under a TBG law (e.g. Fig. 3)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hil import disturbance as dist
+from hil.errors import UserError
+from hil.sim_config import build_law, load_simulation
+from hil.simulate import simulate_chain
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="simulate the chain (1) under a TBG law from a TOML config")
+    p.add_argument("config", nargs="?", type=Path, help="TOML config (e.g. configs/third_order.toml)")
+    p.add_argument("overrides", nargs="*", help="section.key=value, e.g. tbg.tau_s=4 simulation.method=rk4")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--save", type=Path, help="write the trajectories (t, e_1..e_n, reference, u) to a CSV file"
+    )
+    p.add_argument("--plot", type=Path, help="write a figure (states against references, the input) as PNG")
+    p.set_defaults(func=run)
+
+
+def _finite(x: float) -> float | None:
+    return None if not math.isfinite(x) else float(x)
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = load_simulation(args.config, args.overrides)
+    law = build_law(cfg)
+    sim = cfg.simulation
+    store = max(1, round(1e-2 / sim.dt)) if (args.save or args.plot) else 0
+    res = simulate_chain(
+        law,
+        np.array(sim.x0),
+        sim.t_end,
+        dt=sim.dt,
+        method=sim.method,
+        disturbance=dist.from_spec(sim.disturbance),
+        t0=cfg.tbg.t_i,
+        eps=sim.eps,
+        store_every=store,
+    )
+    summary = {
+        "order": cfg.system.order,
+        "law": cfg.controller.law,
+        "tau_s": cfg.tbg.tau_s,
+        "t_f": cfg.tbg.t_i + cfg.tbg.tau_s,
+        "settling_time": _finite(res.settling_time[0]),
+        "max_abs_u": float(res.max_abs_u[0]),
+        "final_error": float(res.final_error[0]),
+        "error_at_tf": None if res.error_at_tf is None else float(res.error_at_tf[0]),
+        "eps": sim.eps,
+        "method": sim.method,
+        "dt": sim.dt,
+    }
+    if args.save:
+        _save_csv(args.save, law, res)
+    if args.plot:
+        _plot(args.plot, law, res, summary)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        st = summary["settling_time"]
+        head = f"order-{summary['order']} chain, {summary['law']} law, tau_s = {summary['tau_s']} s"
+        print(f"{head} ({sim.method}, dt = {sim.dt} s)")
+        print(f"  settling time (||e|| < {sim.eps} to the end): {'never' if st is None else f'{st:.4f} s'}")
+        print(f"  ||e(t_f)|| = {summary['error_at_tf']:.3e}, final ||e|| = {summary['final_error']:.3e}")
+        print(f"  max |u| = {summary['max_abs_u']:.4g}")
+    return 0
+
+
+def _references(law: object, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ref = [law.reference(float(tt)) for tt in t]  # type: ignore[attr-defined]
+    return np.array([r[0] for r in ref]).reshape(len(t), -1), np.array([r[1] for r in ref]).reshape(len(t))
+
+
+def _save_csv(path: Path, law: object, res: object) -> None:
+    t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[attr-defined]
+    n = e.shape[1]
+    e_ref, u_ff = _references(law, t)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", *[f"e{j + 1}" for j in range(n)], *[f"e{j + 1}_ref" for j in range(n)], "u", "u_ff"])
+        for row in zip(t, e, e_ref, u, u_ff, strict=True):
+            w.writerow(
+                [
+                    f"{row[0]:.6g}",
+                    *[f"{v:.10g}" for v in row[1]],
+                    *[f"{v:.10g}" for v in row[2]],
+                    f"{row[3]:.10g}",
+                    f"{row[4]:.10g}",
+                ]
+            )
+
+
+def _plot(path: Path, law: object, res: object, summary: dict) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise UserError("--plot needs matplotlib: pip install 'tbg-hil[plots]'") from None
+    t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[attr-defined]
+    e_ref, _ = _references(law, t)
+    n = e.shape[1]
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for j in range(n):
+        line = axes[0].plot(t, e[:, j], label=f"$e_{j + 1}$")[0]
+        axes[0].plot(t, e_ref[:, j], "--", color=line.get_color(), label=f"$(H e_i)_{j + 1}$")
+    axes[0].axvline(summary["t_f"], color="k", lw=0.8, ls=":")
+    axes[0].set_ylabel("state")
+    axes[0].legend(ncol=2, fontsize=8)
+    axes[0].set_title(f"TBG {summary['law']} law, $\\tau_s$ = {summary['tau_s']} s")
+    axes[1].plot(t, u, color="C3")
+    axes[1].axvline(summary["t_f"], color="k", lw=0.8, ls=":")
+    axes[1].set_ylabel("u")
+    axes[1].set_xlabel("t [s]")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
