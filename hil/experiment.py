@@ -115,12 +115,17 @@ def _emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[
 
 def _torque_servo(port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock) -> Servo:
     from drivers.dynamixel import Bus
-    from drivers.servo import TorqueServo
+    from drivers.servo import DriverSettings, ServoSettings, TorqueServo
 
     exp = cfg.experiment
     bus = Bus.open(port, exp.baudrate, exp.protocol)
     try:
-        return TorqueServo(bus, exp.servo_id, motor=motor, clock=clock)
+        return TorqueServo(
+            bus,
+            [ServoSettings(id=exp.servo_id, motor=motor)],
+            clock=clock,
+            settings=DriverSettings(watchdog_s=exp.watchdog_s, failure_tolerance=cfg.limits.max_missed_reads),
+        )
     except BaseException:
         bus.close()
         raise

@@ -1,0 +1,124 @@
+"""The 1 kHz loop in real time against the in-process emulator, beside a naive time.sleep loop.
+
+Both loops do the same work per cycle (one READ through the real driver and dynamixel_sdk into the
+emulator, the TBG law, computed torque, one Goal PWM write). The paced loop is `tbg-hil run`'s own
+(hil.lifecycle on absolute deadlines, sleep-then-spin, hardening where permitted); the naive loop
+sleeps `period` after its work. Figures: period p50/p99/max, p99 period error, overruns, and drift
+(the time 10,000 cycles took minus 10 s).
+
+    /work/venv/bin/python benchmarks/bench_loop.py [seconds]
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+
+from hil.clock import RealClock
+from hil.config import load_config
+from hil.experiment import (
+    RunOptions,
+    TBGCache,
+    _emulator_connect,
+    build_experiment,
+    law_factory,
+    motor_model,
+    segments_for,
+    with_overrides,
+)
+from hil.pendulum import computed_torque_scalar
+
+
+def paced(seconds: float) -> dict[str, float]:
+    cfg = load_config(None)
+    cfg = with_overrides(cfg, experiment={"hold_s": seconds + 1.0})
+    exp = build_experiment(cfg, RunOptions(duration=seconds, emulator=True))
+    res = exp.execute()
+    t = res.rows[:, 0]
+    st = res.stats
+    n = t.size
+    periods = np.diff(t)
+    cycles_10s = round(seconds * cfg.experiment.rate_hz)
+    k = min(cycles_10s, n - 1)
+    drift = float(t[k] - t[0] - k / cfg.experiment.rate_hz) if n > 1 else math.nan
+    return {
+        "cycles": float(n),
+        "p50_us": float(np.percentile(periods, 50) * 1e6),
+        "p99_us": float(np.percentile(periods, 99) * 1e6),
+        "max_us": float(periods.max() * 1e6),
+        "err_p99_us": float(np.percentile(np.abs(periods - 1e-3), 99) * 1e6),
+        "overruns": float(st.overruns),
+        "drift_ms": drift * 1e3,
+        "reason": res.reason.value,  # type: ignore[dict-item]
+        "notes": "; ".join(res.summary.get("notes", [])),  # type: ignore[dict-item]
+    }
+
+
+def naive(seconds: float) -> dict[str, float]:
+    cfg = load_config(None)
+    clock = RealClock()
+    motor = motor_model(cfg)
+    connect, _emu = _emulator_connect(cfg, clock, motor)
+    servo = connect()
+    servo.configure()
+    st = servo.read()
+    servo.enable()
+    seg = segments_for(cfg)[0]
+    model = cfg.model
+    t_arm = clock.now()
+    q = st.theta - model.mount_angle
+    law = law_factory(cfg.controller, TBGCache(cfg.controller))(
+        seg, t_arm, np.array([q - seg.target, st.dtheta])
+    )
+    period = 1.0 / cfg.experiment.rate_hz
+    n = round(seconds / period) + 1
+    starts = np.empty(n)
+    try:
+        for i in range(n):
+            starts[i] = clock.now()
+            st = servo.read()
+            q = st.theta - model.mount_angle
+            v = float(law.step(starts[i], np.array([q - seg.target, st.dtheta])))
+            servo.command_torque(computed_torque_scalar(model, q, st.dtheta, v))
+            time.sleep(period)
+    finally:
+        servo.safe_stop()
+        servo.close()
+    periods = np.diff(starts)
+    return {
+        "cycles": float(n),
+        "p50_us": float(np.percentile(periods, 50) * 1e6),
+        "p99_us": float(np.percentile(periods, 99) * 1e6),
+        "max_us": float(periods.max() * 1e6),
+        "err_p99_us": float(np.percentile(np.abs(periods - period), 99) * 1e6),
+        "overruns": float(np.sum(periods > 2 * period)),
+        "drift_ms": float(starts[-1] - starts[0] - (n - 1) * period) * 1e3,
+    }
+
+
+def main() -> None:
+    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+    print(f"bench_loop: {seconds:g} s at 1 kHz, real time, in-process emulator, real driver")
+    a = paced(seconds)
+    b = naive(seconds)
+    print(f"{'':24s}{'tbg-hil loop':>16s}{'naive sleep':>16s}")
+    for key, label in [
+        ("cycles", "cycles"),
+        ("p50_us", "period p50 [us]"),
+        ("p99_us", "period p99 [us]"),
+        ("max_us", "period max [us]"),
+        ("err_p99_us", "|period-T| p99 [us]"),
+        ("overruns", "overruns"),
+        ("drift_ms", "drift [ms]"),
+    ]:
+        print(f"{label:24s}{a[key]:16.1f}{b[key]:16.1f}")
+    print(f"paced run ended: {a['reason']}")
+    if a["notes"]:
+        print(f"notes: {a['notes']}")
+
+
+if __name__ == "__main__":
+    main()
