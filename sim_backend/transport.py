@@ -1,0 +1,353 @@
+"""The emulated bus and the in-process port that `dynamixel_sdk` drives unchanged.
+
+`EmulatedBus` holds several `EmulatedServo`s (own ID, own physics) on one clock. Bytes the host writes are
+parsed at once (`sim_backend.protocol`), every servo that hears them (same protocol, same baud rate)
+executes the instruction at the packet's arrival time, and the status packets are queued with the time at
+which they become readable:
+
+- lock step (`wire_timing=False`, the default with `VirtualClock`): arrival = write time, replies readable
+  at once. A reply that is not there now never will be, so `EmulatedPortHandler.isPacketTimeout()` is True
+  as soon as nothing is pending: no real-time waiting (the SDK's own timeout would burn ~34 ms).
+- real time (`wire_timing=True`, used with `RealClock` and on the pty): 10 bits per byte at the baud rate
+  for the instruction and for each status packet, each servo's Return Delay Time before its packet, replies
+  of one SYNC/BULK READ or broadcast PING back to back in their order, plus `latency` (the USB adapter's
+  latency timer) before the host can read them.
+
+A host at a baud rate no servo listens at gets no valid reply, as on a real bus (the servos' UARTs see
+framing errors). `bus.counters` counts received instruction packets and sent status packets per
+instruction name, so a test can prove what one control cycle costs on the wire.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import serial
+from dynamixel_sdk import PortHandler
+
+from hil.clock import Clock
+from hil.errors import ConfigError
+from hil.schema import from_mapping, rng
+from sim_backend.control_table import code_from_baud
+from sim_backend.faults import FaultConfig, FaultInjector
+from sim_backend.physics import PhysicsParams, ServoPhysics
+from sim_backend.protocol import Parser1, Parser2
+from sim_backend.servo import INSTRUCTION_NAMES, EmulatedServo, FirmwareParams, Reply
+
+BITS_PER_BYTE = 10  # 8N1
+INTER_BYTE_TIMEOUT = 0.01  # [s] a gap this long drops a partial packet (real time only)
+
+
+@dataclass
+class BusCounters:
+    """received: valid instruction packets on the bus by instruction name; sent: status packets queued by
+    the instruction they answer; bad_frames: CRC/checksum failures and truncated frames; garbage: skipped
+    bytes; unheard: packets written at a baud rate no servo listens at."""
+
+    received: Counter[str] = field(default_factory=Counter)
+    sent: Counter[str] = field(default_factory=Counter)
+    bad_frames: int = 0
+    garbage: int = 0
+    unheard: int = 0
+
+    def reset(self) -> None:
+        self.received.clear()
+        self.sent.clear()
+        self.bad_frames = self.garbage = self.unheard = 0
+
+
+class EmulatedBus:
+    """Several emulated servos on one half-duplex bus and one clock."""
+
+    def __init__(
+        self,
+        servos: Sequence[EmulatedServo],
+        clock: Clock,
+        *,
+        wire_timing: bool = False,
+        latency: float = 0.0,
+        faults: FaultInjector | None = None,
+    ) -> None:
+        ids = [s.id for s in servos]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"servo IDs must be unique on a bus, got {ids}")
+        self.servos = list(servos)
+        self.clock = clock
+        self.wire_timing = wire_timing
+        self.latency = latency
+        self.faults = faults or FaultInjector()
+        self.faults.bus = self
+        self.counters = BusCounters()
+        self._parsers: dict[int, Parser1 | Parser2] = {1: Parser1(), 2: Parser2()}
+        self._out: deque[list[Any]] = deque()  # [ready_time, bytearray]
+        self._last_rx = -math.inf
+        self._rx_baud: int | None = None
+
+    def servo(self, servo_id: int) -> EmulatedServo:
+        for s in self.servos:
+            if s.id == servo_id:
+                return s
+        raise KeyError(f"no emulated servo with ID {servo_id} (IDs: {[s.id for s in self.servos]})")
+
+    # ---- host -> servos ----------------------------------------------------------------------------------
+    def receive(self, data: bytes, baud: int, t: float | None = None) -> None:
+        """Bytes from the host, written at `baud`, finishing their write at `t` (default: now)."""
+        now = self.clock.now() if t is None else t
+        if baud != self._rx_baud or (self.wire_timing and now - self._last_rx > INTER_BYTE_TIMEOUT):
+            for p in self._parsers.values():
+                p.expire()
+            self._rx_baud = baud
+        self._last_rx = now
+        byte_time = BITS_PER_BYTE / baud if self.wire_timing else 0.0
+        listeners = [s for s in self.servos if s.baud == baud]
+        protocols = {s.listens_protocol for s in listeners}
+        if not listeners:
+            self.counters.unheard += 1
+            return
+        for proto in sorted(protocols):
+            parser = self._parsers[proto]
+            bad0, skip0 = parser.bad_frames, parser.skipped_bytes
+            frames = parser.feed(data)
+            self.counters.bad_frames += parser.bad_frames - bad0
+            self.counters.garbage += parser.skipped_bytes - skip0
+            hearing = [s for s in listeners if s.listens_protocol == proto]
+            arrival = now + byte_time * len(data) if self.wire_timing else now
+            for frame in frames:
+                name = INSTRUCTION_NAMES.get(frame.instruction, f"0x{frame.instruction:02X}")
+                self.counters.received[name] += 1
+                replies: list[Reply] = []
+                for s in hearing:
+                    s.packet_seen(arrival)
+                    r = s.process(frame)
+                    if r is not None:
+                        replies.append(r)
+                if replies:
+                    replies.sort(key=lambda r: r.order)
+                    self._queue(replies, arrival, byte_time, name)
+
+    def _queue(self, replies: list[Reply], start: float, byte_time: float, name: str) -> None:
+        ready_prev = -math.inf
+        for r in replies:
+            data, extra = self.faults.on_reply(r.servo_id, r.data)
+            if self.wire_timing:
+                start += r.return_delay
+                end = start + byte_time * len(r.data)
+                ready = end + self.latency
+                start = end  # the next servo waits for this packet on the wire, sent or corrupted
+            else:
+                ready = start
+            if data is None:
+                continue
+            ready = max(ready + extra, ready_prev)
+            ready_prev = ready
+            self.counters.sent[name] += 1
+            self._out.append([ready, bytearray(data)])
+
+    # ---- servos -> host ----------------------------------------------------------------------------------
+    def in_waiting(self, now: float | None = None) -> int:
+        now = self.clock.now() if now is None else now
+        n = 0
+        for ready, buf in self._out:
+            if ready > now:
+                break
+            n += len(buf)
+        return n
+
+    def take(self, n: int, now: float | None = None) -> bytes:
+        """Up to `n` readable bytes (n < 0: all readable)."""
+        now = self.clock.now() if now is None else now
+        out = bytearray()
+        q = self._out
+        while q and q[0][0] <= now and (n < 0 or len(out) < n):
+            buf = q[0][1]
+            want = len(buf) if n < 0 else n - len(out)
+            if want >= len(buf):
+                out += buf
+                q.popleft()
+            else:
+                out += buf[:want]
+                del buf[:want]
+        return bytes(out)
+
+    def next_ready_time(self) -> float | None:
+        return self._out[0][0] if self._out else None
+
+    def discard_readable(self, now: float | None = None) -> None:
+        """The host flushed its input buffer: bytes already received are gone, bytes in flight are not."""
+        now = self.clock.now() if now is None else now
+        while self._out and self._out[0][0] <= now:
+            self._out.popleft()
+        if not self.wire_timing:
+            self._out.clear()
+
+
+class EmulatedSerial:
+    """The serial-port object under `EmulatedPortHandler.ser` (the subset of pyserial the SDK uses)."""
+
+    def __init__(self, bus: EmulatedBus, port: str, baudrate: int) -> None:
+        self.bus = bus
+        self.port = port
+        self.baudrate = baudrate
+        self.is_open = True
+        self.timeout = 0
+
+    def _check(self) -> None:
+        if not self.is_open or self.bus.faults.port_closed:
+            raise serial.SerialException("Attempting to use a port that is not open")
+
+    def write(self, data: bytes | bytearray | list[int]) -> int:
+        self._check()
+        raw = bytes(data)
+        self.bus.receive(raw, self.baudrate)
+        return len(raw)
+
+    def read(self, size: int = 1) -> bytes:
+        self._check()
+        return self.bus.take(size)
+
+    @property
+    def in_waiting(self) -> int:
+        self._check()
+        return self.bus.in_waiting()
+
+    def reset_input_buffer(self) -> None:
+        self._check()
+        self.bus.discard_readable()
+
+    def reset_output_buffer(self) -> None:
+        self._check()
+
+    def flush(self) -> None:
+        self._check()
+
+    def close(self) -> None:
+        self.is_open = False
+
+
+class EmulatedPortHandler(PortHandler):
+    """A `dynamixel_sdk.PortHandler` over an `EmulatedBus`; PacketHandler and the Group classes use it
+    unchanged. Any baud rate is accepted (4.5 Mbps too, which the stock whitelist lacks)."""
+
+    def __init__(self, bus: EmulatedBus, port_name: str = "emu://bus0") -> None:
+        super().__init__(port_name)
+        self.bus = bus
+        self.baudrate = 57600
+
+    def getCFlagBaud(self, baudrate: int) -> int:
+        return int(baudrate) if int(baudrate) > 0 else -1
+
+    def setupPort(self, cflag_baud: int) -> bool:
+        if self.is_open:
+            self.closePort()
+        self.ser = EmulatedSerial(self.bus, self.port_name, int(self.baudrate))
+        self.is_open = True
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        return True
+
+    def isPacketTimeout(self) -> bool:
+        if self.bus.wire_timing:
+            return bool(super().isPacketTimeout())
+        if self.ser is None or self.ser.in_waiting == 0:
+            self.packet_timeout = 0
+            return True
+        return False
+
+
+# ---- configuration ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """The `[emulator]` table: which servos, on what bus, with what plant and faults."""
+
+    ids: tuple[int, ...] = (1,)
+    protocol: int = field(default=2, metadata=rng(choices=(1, 2)))
+    baud: int = field(default=57600, metadata=rng(lo=1))
+    latency_ms: float = field(default=1.0, metadata=rng(lo=0.0, unit="ms"))
+    wire_timing: bool = True
+    return_delay_us: int | None = None  # None: the servo's default (500 us); else written to EEPROM
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    firmware: FirmwareParams = field(default_factory=FirmwareParams)
+    plant: PhysicsParams = field(default_factory=PhysicsParams)
+    theta0: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.ids:
+            raise ValueError("ids: give at least one servo ID, e.g. ids = [1]")
+        hi = 252 if self.protocol == 2 else 253
+        for i in self.ids:
+            if not 0 <= i <= hi:
+                raise ValueError(f"ids: servo ID {i} is outside 0..{hi}")
+        if len(set(self.ids)) != len(self.ids):
+            raise ValueError(f"ids: duplicate servo IDs {list(self.ids)}")
+        if code_from_baud(self.protocol, self.baud) is None:
+            raise ValueError(
+                f"baud: {self.baud} is not a Baud Rate of the MX-28 on protocol {self.protocol}; use e.g. "
+                "57600, 115200, 1000000, 2000000, 3000000, 4000000 (2.0 also 9600 and 4500000)"
+            )
+        if self.return_delay_us is not None and not 0 <= self.return_delay_us <= 508:
+            raise ValueError("return_delay_us: use 0..508 (2 us steps)")
+
+    @classmethod
+    def from_mapping(cls, d: Mapping[str, Any], where: str, prefix: str = "emulator.") -> EmulatorConfig:
+        """Build from the `[emulator]` table; the plant via `PhysicsParams.from_mapping`."""
+        if not isinstance(d, Mapping):
+            raise ConfigError(where, prefix.rstrip("."), d, "expected a table [emulator]")
+        rest = dict(d)
+        plant_raw = rest.pop("plant", None)
+        if "faults" in rest and isinstance(rest["faults"], Mapping):
+            rest["faults"] = from_mapping(FaultConfig, rest["faults"], where, prefix=prefix + "faults.")
+        if "firmware" in rest and isinstance(rest["firmware"], Mapping):
+            rest["firmware"] = from_mapping(
+                FirmwareParams, rest["firmware"], where, prefix=prefix + "firmware."
+            )
+        base = from_mapping(_EmulatorScalars, rest, where, prefix=prefix)
+        plant = (
+            PhysicsParams()
+            if plant_raw is None
+            else PhysicsParams.from_mapping(plant_raw, where, prefix + "plant.")
+        )
+        try:
+            return cls(plant=plant, **vars(base))
+        except ValueError as exc:
+            key, _, fix = str(exc).partition(": ")
+            raise ConfigError(where, prefix + key, d.get(key), fix or str(exc)) from None
+
+
+@dataclass(frozen=True)
+class _EmulatorScalars:
+    ids: tuple[int, ...] = (1,)
+    protocol: int = field(default=2, metadata=rng(choices=(1, 2)))
+    baud: int = field(default=57600, metadata=rng(lo=1))
+    latency_ms: float = field(default=1.0, metadata=rng(lo=0.0, unit="ms"))
+    wire_timing: bool = True
+    return_delay_us: int | None = None
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    firmware: FirmwareParams = field(default_factory=FirmwareParams)
+    theta0: float = 0.0
+
+
+def build_bus(config: EmulatorConfig, clock: Clock, *, wire_timing: bool | None = None) -> EmulatedBus:
+    """The bus for `config` on `clock` (every servo gets its own `ServoPhysics` of `config.plant`).
+
+    `wire_timing` overrides the config (the embedded emulator of a virtual-time run wants lock step)."""
+    t0 = clock.now()
+    servos = []
+    for i in config.ids:
+        physics = ServoPhysics(config.plant, t0=t0, theta0=config.theta0)
+        s = EmulatedServo(
+            i, physics, clock, protocol=config.protocol, baud=config.baud, firmware=config.firmware
+        )
+        if config.return_delay_us is not None:
+            s.poke("Return Delay Time", config.return_delay_us // 2)
+        servos.append(s)
+    timing = config.wire_timing if wire_timing is None else wire_timing
+    return EmulatedBus(
+        servos,
+        clock,
+        wire_timing=timing,
+        latency=config.latency_ms * 1e-3,
+        faults=FaultInjector(config.faults),
+    )
