@@ -1,0 +1,336 @@
+"""`tbg-hil scan | doctor | setup`: find servos, check a servo's settings for 1 kHz torque control, set ID
+and baud rate. Every user mistake (missing or busy port, no servo, wrong baud rate or protocol, the 1.0
+firmware) becomes a `UserError`: one line, exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict, dataclass
+
+from drivers.control_table import MX28_P1, MX28_P2
+from drivers.dynamixel import SCAN_BAUDRATES, Bus, PingResult, scan
+from drivers.errors import CommError, DriverError, FirmwareUnsupported, decode_hardware_error
+from drivers.latency import ensure_low_latency
+from hil.errors import UserError
+
+RECOMMENDED_MIN_BAUD = 1_000_000  # 1 kHz needs one READ + one WRITE per ms (facts file, "The wire")
+
+
+def _int_list(text: str, what: str, lo: int, hi: int) -> list[int]:
+    """'1,2,5-7' -> [1, 2, 5, 6, 7], each in [lo, hi]."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if not part:
+                continue
+            if "-" in part:
+                a, b = (int(x) for x in part.split("-", 1))
+                out.extend(range(a, b + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        raise UserError(f"--{what} {text!r}: not a list of numbers; write e.g. 1,2,5-7") from None
+    bad = [v for v in out if not lo <= v <= hi]
+    if bad:
+        raise UserError(f"--{what} {text!r}: {bad[0]} is outside {lo}..{hi}")
+    if not out:
+        raise UserError(f"--{what} {text!r}: empty; write e.g. 1,2,5-7")
+    return out
+
+
+def _bauds(args: argparse.Namespace) -> list[int]:
+    return _int_list(args.baud, "baud", 1, 10_000_000) if args.baud else list(SCAN_BAUDRATES)
+
+
+def _protocols(args: argparse.Namespace) -> list[int]:
+    return [args.protocol] if args.protocol else [2, 1]
+
+
+def _locate(args: argparse.Namespace, servo_id: int) -> PingResult:
+    """Find `servo_id` at the given (or any) baud rate and protocol."""
+    found = scan(args.port, _bauds(args), _protocols(args), [servo_id])
+    if not found:
+        bauds = args.baud or "any standard rate"
+        proto = args.protocol or "1 or 2"
+        raise UserError(
+            f"servo ID {servo_id} not found on {args.port} at {bauds}, protocol {proto}: check power and "
+            f"cable, and run `tbg-hil scan --port {args.port}` to see which IDs and baud rates answer"
+        )
+    return found[0]
+
+
+# ---------------------------------------------------------------- scan
+
+
+def cmd_scan(args: argparse.Namespace) -> int:
+    ids = _int_list(args.ids, "ids", 0, 252) if args.ids else list(range(253))
+    found = scan(args.port, _bauds(args), _protocols(args), ids)
+    if not found:
+        raise UserError(
+            f"no servo answered on {args.port} (baud {args.baud or 'all standard rates'}, protocol "
+            f"{args.protocol or '1 and 2'}, IDs {args.ids or '0-252'}): check the servo's power (12 V) and "
+            f"the cable; a U2D2 needs its power hub or a supply"
+        )
+    if args.json:
+        rows = [{**asdict(f), "model_name": f.model_name} for f in found]
+        print(json.dumps(rows))
+        return 0
+    print(f"{'ID':>3}  {'model':<12} {'number':>6}  {'firmware':>8}  {'protocol':>8}  {'baud':>8}")
+    for f in found:
+        fw = "?" if f.firmware is None else str(f.firmware)
+        row = f"{f.servo_id:>3}  {f.model_name:<12} {f.model_number:>6}  {fw:>8}"
+        print(f"{row}  {f.protocol:>8}  {f.baudrate:>8}")
+    if any(f.model_number == MX28_P1.model_number for f in found):
+        print("note: model 29 runs the Protocol 1.0 firmware; torque control needs the 2.0 firmware")
+    return 0
+
+
+# ---------------------------------------------------------------- doctor
+
+
+@dataclass(frozen=True, slots=True)
+class Check:
+    name: str
+    value: str
+    ok: bool
+    fix: str = ""
+
+
+def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
+    sid = info.servo_id
+    checks: list[Check] = []
+    if info.model_number == MX28_P1.model_number:
+        checks.append(
+            Check("firmware", "MX-28 Protocol 1.0 (model 29)", False, str(FirmwareUnsupported(sid)))
+        )
+        return checks
+    if info.model_number != MX28_P2.model_number:
+        checks.append(Check("model", info.model_name, False, "this tool drives the MX-28(2.0) only"))
+        return checks
+    checks.append(Check("firmware", f"MX-28(2.0) v{info.firmware}", True))
+
+    def reg(name: str) -> int:
+        return bus.read_register(sid, name)
+
+    baud_ok = info.baudrate >= RECOMMENDED_MIN_BAUD
+    checks.append(
+        Check(
+            "baud rate",
+            f"{info.baudrate} bps",
+            baud_ok,
+            ""
+            if baud_ok
+            else f"1 kHz needs >= 1 Mbps: `tbg-hil setup --port {bus.name} --id {sid} --baud 3000000`",
+        )
+    )
+    rd = reg("return_delay_time")
+    checks.append(
+        Check(
+            "return delay",
+            f"{rd * 2} us",
+            rd == 0,
+            ""
+            if rd == 0
+            else "set to 0 (`tbg-hil setup` or `configure()` does it); each reply waits this long",
+        )
+    )
+    srl = reg("status_return_level")
+    checks.append(
+        Check(
+            "status return level",
+            str(srl),
+            srl in (1, 2),
+            "" if srl in (1, 2) else "0 answers pings only: the driver restores it when configuring",
+        )
+    )
+    mode = reg("operating_mode")
+    names = {1: "velocity", 3: "position", 4: "extended position", 16: "PWM"}
+    checks.append(
+        Check(
+            "operating mode",
+            f"{mode} ({names.get(mode, '?')})",
+            True,
+            "" if mode == 16 else "the driver switches it to 16 (PWM) when the loop configures",
+        )
+    )
+    pwm = reg("pwm_limit")
+    checks.append(
+        Check(
+            "PWM limit", f"{pwm} ({100 * pwm / 885:.0f} %)", pwm > 0, "" if pwm > 0 else "0 blocks all torque"
+        )
+    )
+    wd = reg("bus_watchdog")
+    checks.append(
+        Check(
+            "bus watchdog",
+            "tripped (-1)" if wd == -1 else f"{wd * 20} ms" if wd else "off",
+            wd != -1,
+            "" if wd != -1 else "the host went silent with torque on; configuring clears it (writes 0)",
+        )
+    )
+    v = reg("present_input_voltage") * 0.1
+    vmin, vmax = reg("min_voltage_limit") * 0.1, reg("max_voltage_limit") * 0.1
+    v_ok = vmin <= v <= vmax and v >= 11.0
+    checks.append(
+        Check(
+            "voltage",
+            f"{v:.1f} V",
+            v_ok,
+            ""
+            if v_ok
+            else f"supply 11.1-14.8 V (limits {vmin:.1f}-{vmax:.1f} V); the motor model expects ~12 V",
+        )
+    )
+    temp = reg("present_temperature")
+    tlim = reg("temperature_limit")
+    t_ok = temp < tlim - 10
+    checks.append(
+        Check(
+            "temperature",
+            f"{temp} degC (limit {tlim})",
+            t_ok,
+            "" if t_ok else "let it cool; reduce duty",
+        )
+    )
+    hw = reg("hardware_error_status")
+    checks.append(
+        Check(
+            "hardware errors",
+            ", ".join(decode_hardware_error(hw)) or "none",
+            hw == 0,
+            "" if hw == 0 else "remove the cause, then reboot the servo (power-cycle, or REBOOT instruction)",
+        )
+    )
+    return checks
+
+
+def cmd_doctor(args: argparse.Namespace) -> int:
+    lat = ensure_low_latency(args.port)
+    if args.id is None:
+        found = scan(args.port, _bauds(args), _protocols(args), range(253))
+        if not found:
+            raise UserError(f"no servo answered on {args.port}: check power and cable")
+        info = found[0]
+    else:
+        info = _locate(args, args.id)
+    with Bus.open(args.port, info.baudrate, info.protocol) as bus:
+        checks = [
+            Check(
+                "latency timer", "n/a" if lat.value_ms is None else f"{lat.value_ms} ms", lat.ok, lat.advice
+            )
+        ]
+        checks += _doctor_checks(bus, info)
+    print(f"servo ID {info.servo_id} on {args.port}, {info.baudrate} bps, protocol {info.protocol}")
+    for c in checks:
+        status = "OK " if c.ok else "FIX"
+        line = f"  {status} {c.name:<20} {c.value}"
+        if c.fix and not c.ok:
+            line += f"  -> {c.fix}"
+        elif c.fix:
+            line += f"  ({c.fix})"
+        print(line)
+    return 0 if all(c.ok for c in checks) else 1
+
+
+# ---------------------------------------------------------------- setup
+
+
+def _verify(bus: Bus, sid: int, name: str, wanted: int) -> None:
+    got = bus.read_register(sid, name)
+    if got != wanted:
+        raise UserError(f"servo ID {sid}: {name} reads {got} after writing {wanted}: retry; check the cable")
+
+
+def cmd_setup(args: argparse.Namespace) -> int:
+    info = _locate(args, args.id)
+    if info.model_number != MX28_P2.model_number:
+        if info.model_number == MX28_P1.model_number:
+            raise FirmwareUnsupported(args.id)
+        raise UserError(f"servo ID {args.id} is a {info.model_name}: `setup` handles the MX-28(2.0) only")
+    new_id = args.new_id if args.new_id is not None else info.servo_id
+    if not 0 <= new_id <= 252:
+        raise UserError(f"--new-id {new_id}: a servo ID is 0..252")
+    new_baud = args.new_baud if args.new_baud is not None else info.baudrate
+    try:
+        baud_code = MX28_P2.baud_code(new_baud)
+    except ValueError as exc:
+        raise UserError(f"--baud {new_baud}: {exc}") from None
+    sid = info.servo_id
+    with Bus.open(args.port, info.baudrate, 2) as bus:
+        if new_id != sid and bus.ping(new_id) is not None:
+            raise UserError(f"ID {new_id} is already taken on {args.port}: choose another --new-id")
+        # Acknowledged writes need Status Return Level 2 (RAM, so this does not persist).
+        bus.write_register(sid, "status_return_level", 2, ack=False)
+        bus.port.clearPort()
+        bus.write_register(sid, "torque_enable", 0)  # EEPROM is locked while torque is on
+        _verify(bus, sid, "torque_enable", 0)
+        if bus.read_register(sid, "return_delay_time") != 0:
+            bus.write_register(sid, "return_delay_time", 0)
+        _verify(bus, sid, "return_delay_time", 0)
+        if new_id != sid:
+            bus.write_register(sid, "id", new_id)
+            _verify(bus, new_id, "id", new_id)
+        if new_baud != info.baudrate:
+            # The reply to this write comes back at the old rate or not at all: do not wait for it.
+            bus.write_register(new_id, "baud_rate", baud_code, ack=False)
+            bus.set_baudrate(new_baud)
+            bus.port.clearPort()
+            if bus.ping(new_id) is None:
+                raise UserError(
+                    f"servo ID {new_id} does not answer at {new_baud} bps after the change: run "
+                    f"`tbg-hil scan --port {args.port}` to find it"
+                )
+            _verify(bus, new_id, "baud_rate", baud_code)
+    print(
+        f"servo ID {new_id} on {args.port}: {new_baud} bps (code {baud_code}), return delay 0 us, "
+        f"protocol 2: verified"
+    )
+    return 0
+
+
+def _guard(func):  # type: ignore[no-untyped-def]
+    """Driver errors that are not user errors (none should escape, but a cable can fail mid-command)
+    still become one line."""
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return int(func(args))
+        except (DriverError, CommError) as exc:
+            if isinstance(exc, UserError):
+                raise
+            raise UserError(str(exc)) from None
+
+    return run
+
+
+def _common(p: argparse.ArgumentParser, with_id: bool) -> None:
+    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 (or a pty path)")
+    p.add_argument("--baud", default=None, help="baud rate(s) to try, e.g. 57600,1000000 (default: all)")
+    p.add_argument("--protocol", type=int, choices=(1, 2), default=None, help="1 or 2 (default: both)")
+    if with_id:
+        p.add_argument("--ids", default=None, help="IDs to ping, e.g. 1-10 (default 0-252)")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = subparsers.add_parser("scan", help="find servos: ID, model, firmware, protocol, baud rate")
+    _common(p, with_id=True)
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=_guard(cmd_scan))
+
+    p = subparsers.add_parser("doctor", help="check a servo's settings for 1 kHz torque control")
+    _common(p, with_id=False)
+    p.add_argument("--id", type=int, default=None, help="servo ID (default: the first found)")
+    p.set_defaults(func=_guard(cmd_doctor))
+
+    p = subparsers.add_parser("setup", help="set a servo's ID, baud rate and return delay, verified")
+    p.add_argument("--port", required=True, help="serial device")
+    p.add_argument("--id", type=int, required=True, help="the servo's current ID")
+    p.add_argument("--new-id", type=int, default=None, help="new ID (0-252)")
+    p.add_argument("--baud", dest="new_baud", type=int, default=None, help="new baud rate, e.g. 3000000")
+    p.add_argument(
+        "--current-baud", dest="baud", default=None, help="its current baud rate (default: search)"
+    )
+    p.add_argument("--protocol", type=int, choices=(2,), default=2, help=argparse.SUPPRESS)
+    p.set_defaults(func=_guard(cmd_setup))

@@ -1,0 +1,196 @@
+"""Conversions that need no bus: control table, motor model, latency timer, error messages."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from drivers import latency
+from drivers.control_table import MX28_P1, MX28_P2, TABLES, table_for_model
+from drivers.errors import FirmwareUnsupported, HardwareError, UnsupportedServo, decode_hardware_error
+from drivers.motor_model import MotorModel
+from hil.errors import ConfigError, UserError
+
+
+def test_p2_addresses_match_the_e_manual() -> None:
+    expected = {
+        "operating_mode": (11, 1),
+        "return_delay_time": (9, 1),
+        "pwm_limit": (36, 2),
+        "torque_enable": (64, 1),
+        "status_return_level": (68, 1),
+        "hardware_error_status": (70, 1),
+        "bus_watchdog": (98, 1),
+        "goal_pwm": (100, 2),
+        "present_pwm": (124, 2),
+        "present_load": (126, 2),
+        "present_velocity": (128, 4),
+        "present_position": (132, 4),
+        "present_input_voltage": (144, 2),
+        "present_temperature": (146, 1),
+    }
+    for name, (address, size) in expected.items():
+        reg = MX28_P2[name]
+        assert (reg.address, reg.size) == (address, size), name
+    assert MX28_P2.span("present_pwm", "present_position") == (124, 12)
+
+
+def test_registers_do_not_overlap() -> None:
+    for table in TABLES.values():
+        regs = sorted(table.registers.values(), key=lambda r: r.address)
+        for a, b in itertools.pairwise(regs):
+            assert a.address + a.size <= b.address, (table.name, a.name, b.name)
+
+
+@given(st.integers(-(2**31), 2**31 - 1))
+def test_signed_32_bit_round_trip(value: int) -> None:
+    reg = MX28_P2["present_position"]
+    wire = reg.encode(value)
+    assert 0 <= wire < 2**32  # what dynamixel_sdk returns: unsigned
+    assert reg.decode(wire) == value
+    assert reg.decode(reg.from_bytes(reg.to_bytes(value), reg.address)) == value
+
+
+def test_sign_conversion_of_unsigned_sdk_values() -> None:
+    assert MX28_P2["present_velocity"].decode(0xFFFFFFFF) == -1
+    assert MX28_P2["goal_pwm"].decode(0x10000 - 885) == -885
+    assert MX28_P2["bus_watchdog"].decode(0xFF) == -1  # a tripped watchdog reads -1
+    assert MX28_P2["present_input_voltage"].decode(120) == 120  # unsigned registers stay unsigned
+
+
+def test_si_scales() -> None:
+    assert MX28_P2["present_position"].to_si(1024) == pytest.approx(math.pi / 2)
+    assert MX28_P2["present_velocity"].to_si(100) == pytest.approx(100 * 0.229 * 2 * math.pi / 60)
+    assert MX28_P2["goal_pwm"].to_si(885) == pytest.approx(1.0)
+    assert MX28_P2["present_load"].to_si(MX28_P2["present_load"].encode(-500)) == pytest.approx(-0.5)
+    assert MX28_P2["return_delay_time"].to_si(250) == pytest.approx(500e-6)
+    assert MX28_P2["bus_watchdog"].from_si(0.1) == 5
+
+
+def test_p1_speed_is_sign_magnitude() -> None:
+    reg = MX28_P1["present_speed"]
+    assert reg.decode(1024 + 100) == -100  # bit 10 = clockwise
+    assert reg.decode(100) == 100
+    assert reg.encode(-100) == 1124
+
+
+def test_encode_refuses_values_that_do_not_fit() -> None:
+    with pytest.raises(ValueError):
+        MX28_P2["goal_pwm"].encode(40000)
+    with pytest.raises(ValueError):
+        MX28_P2["operating_mode"].encode(-1)
+
+
+def test_models_are_recognized_by_number() -> None:
+    assert table_for_model(30) is MX28_P2
+    assert table_for_model(29) is MX28_P1
+    with pytest.raises(UnsupportedServo, match=r"model number 1020 \(XM430-W350\)"):
+        table_for_model(1020, servo_id=3)
+    with pytest.raises(UnsupportedServo, match="not a known DYNAMIXEL"):
+        table_for_model(4242)
+
+
+def test_baud_codes() -> None:
+    assert MX28_P2.baud_codes[7] == 4_500_000
+    assert MX28_P2.baud_code(57600) == 1
+    assert MX28_P1.baud_code(1_000_000) == 1
+    with pytest.raises(ValueError, match="choose one of"):
+        MX28_P2.baud_code(12345)
+
+
+# ---------------------------------------------------------------- motor model
+
+
+@given(
+    st.floats(-3, 3),
+    st.floats(-7, 7),
+    st.floats(7, 16),
+)
+def test_duty_and_torque_are_inverse(tau: float, omega: float, voltage: float) -> None:
+    m = MotorModel(friction_coulomb=0.03, friction_viscous=0.005)
+    d = m.duty_for_torque(tau, omega, voltage)
+    assert m.torque_for_duty(d, omega, voltage) == pytest.approx(tau, abs=1e-9)
+
+
+def test_model_matches_the_datasheet_stall_and_no_load() -> None:
+    m = MotorModel()
+    assert m.torque_for_duty(1.0, 0.0, 12.0) == pytest.approx(2.5, rel=0.01)  # stall torque at 12 V
+    no_load = 55 * 2 * math.pi / 60
+    assert m.torque_for_duty(1.0, no_load, 12.0) == pytest.approx(0.0, abs=0.02)
+
+
+def test_friction_and_back_emf_are_compensated() -> None:
+    m = MotorModel(friction_coulomb=0.05, friction_viscous=0.01)
+    still = m.duty_for_torque(0.5, 0.0, 12.0)
+    moving = m.duty_for_torque(0.5, 2.0, 12.0)
+    # Moving forward, the same torque needs more duty: back-EMF (0.433*2) + Coulomb + viscous.
+    assert moving - still == pytest.approx((m.damping * 2 + 0.05 + 0.02) / (m.torque_per_volt * 12.0))
+
+
+def test_brown_out_does_not_blow_up_the_duty() -> None:
+    m = MotorModel()
+    assert math.isfinite(m.duty_for_torque(1.0, 0.0, 0.0))
+
+
+def test_motor_model_from_mapping_names_the_bad_key() -> None:
+    m = MotorModel.from_mapping({"k_t": 1.5, "R": 9.0}, "rig.toml")
+    assert (m.k_t, m.R) == (1.5, 9.0)
+    with pytest.raises(ConfigError, match=r"rig.toml: R = -1"):
+        MotorModel.from_mapping({"R": -1.0}, "rig.toml")
+    with pytest.raises(ConfigError, match="unknown key"):
+        MotorModel.from_mapping({"kt": 1.0}, "rig.toml")
+
+
+# ---------------------------------------------------------------- latency timer
+
+
+def _fake_sysfs(tmp_path: Path, value: int) -> Path:
+    dev = tmp_path / "ttyUSB7"
+    dev.mkdir()
+    (dev / "latency_timer").write_text(f"{value}\n")
+    return tmp_path
+
+
+def test_latency_timer_is_lowered_when_writable(tmp_path: Path) -> None:
+    root = _fake_sysfs(tmp_path, 16)
+    report = latency.ensure_low_latency("/dev/ttyUSB7", sysfs_root=root)
+    assert report.ok and report.changed and report.value_ms == 1
+    assert (root / "ttyUSB7" / "latency_timer").read_text().strip() == "1"
+
+
+def test_latency_timer_not_writable_says_how(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    root = _fake_sysfs(tmp_path, 16)
+
+    def refuse(self: Path, *args: object, **kwargs: object) -> int:
+        raise PermissionError(13, "Permission denied", str(self))  # sysfs as a normal user
+
+    monkeypatch.setattr(Path, "write_text", refuse)
+    report = latency.ensure_low_latency("/dev/ttyUSB7", sysfs_root=root)
+    assert not report.ok and report.value_ms == 16
+    assert str(root / "ttyUSB7" / "latency_timer") in report.advice
+    assert "udev" in report.advice and 'ATTR{latency_timer}="1"' in report.advice
+
+
+def test_pty_has_no_latency_timer(tmp_path: Path) -> None:
+    report = latency.ensure_low_latency("/dev/pts/99", sysfs_root=tmp_path)
+    assert report.ok and report.value_ms is None
+
+
+# ---------------------------------------------------------------- errors
+
+
+def test_hardware_error_decodes_bits_and_says_what_to_do() -> None:
+    assert decode_hardware_error(0x20 | 0x04) == ["overheating", "overload"]
+    exc = HardwareError(3, 0x20)
+    assert isinstance(exc, UserError)
+    assert "servo ID 3" in str(exc) and "overload" in str(exc) and "reboot" in str(exc)
+
+
+def test_firmware_message_names_the_tool() -> None:
+    text = str(FirmwareUnsupported(1))
+    assert "2.0 firmware" in text and "DYNAMIXEL Wizard 2.0" in text and "Firmware Recovery" in text
