@@ -1,14 +1,16 @@
 """Cost of the emulated plant per emulated millisecond, advanced in 1 ms calls as the emulator does at 1 kHz.
 
 Cases: a held duty (PWM mode: Goal PWM is constant between packets), a duty callback asked at every 0.1 ms
-step (a servo-side controller such as position mode's PID), the bridge open, and the stiction friction
-variant. Prints the median over repeats of one emulated second each, plus min and max.
+step (a servo-side controller such as position mode's PID), the bridge open, the stiction friction variant
+and the two-inertia backlash model. Prints the median over repeats of one emulated second each, with the
+min and max.
 
 Run: /work/venv/bin/python benchmarks/bench_physics.py
 """
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 from collections.abc import Callable
@@ -48,18 +50,20 @@ def main() -> None:
     pendulum = PhysicsParams(load=PendulumLoad())
     stiction = PhysicsParams(load=PendulumLoad(), friction=FrictionParams(coulomb=0.03, stiction=0.06))
     bare = PhysicsParams(load=InertiaLoad(inertia=1e-3))
+    backlash = PhysicsParams(load=PendulumLoad(), friction=FrictionParams(backlash=math.radians(0.33)))
     cases: list[tuple[str, PhysicsParams, DutySource | Callable[[PhysicsState], float]]] = [
         ("pendulum, held duty 0.2", pendulum, 0.2),
         ("pendulum, torque off", pendulum, None),
         ("pendulum, duty callback per step", pendulum, _pd),
         ("pendulum + stiction, held duty", stiction, 0.2),
         ("bare inertia, held duty 1.0", bare, 1.0),
+        ("pendulum + 0.33 deg backlash, held duty", backlash, 0.2),
     ]
     print(f"physics cost per emulated ms (step 0.1 ms, 1 ms calls, median of {REPEATS} x {EMULATED_S} s)")
     for name, params, duty in cases:
         costs = _cost_us_per_ms(params, duty)
         print(
-            f"  {name:36s} median {statistics.median(costs):6.1f} us/ms"
+            f"  {name:42s} median {statistics.median(costs):6.1f} us/ms"
             f"  (min {min(costs):5.1f}, max {max(costs):5.1f})"
         )
 

@@ -32,8 +32,12 @@ v_eps * atanh(tau_load / F_s), i.e. below v_eps (5e-3 rad/s by default, a fifth 
 LSB). `PhysicsParams` checks that step * (largest friction/back-EMF slope) / J stays well inside RK4's
 stability region.
 
-Backlash (0.33 deg on the datasheet) is not modelled yet: the field exists so configs can carry it, and a
-nonzero value is rejected with a message (see `FrictionParams`).
+Backlash (0.33 deg on the datasheet; off by default): the MX-28's absolute encoder (AS5045) reads the
+output shaft, so with backlash the model splits into two inertias. The gear side (reflected rotor J_m,
+driven by the motor, with the gear friction) and the load side (J_load, gravity and damping; its angle is
+theta, what Present Position reports) interact through a contact torque that is zero inside the play
+|gear - theta| < backlash / 2 and a stiff, damped spring beyond it (gear_stiffness, gear_damping), pushing
+only. The current then follows the gear-side speed.
 
 Loads:
 - `PendulumLoad`, the paper's rig (Sec. IV.B): point mass m at length l, J_load = m l**2, gravity torque
@@ -132,8 +136,10 @@ class FrictionParams:
 
     coulomb and viscous are rough guesses for an MX-28 gear train (not published); they lower the default
     no-load speed by about 2.5 % below the ideal V / k_e. stiction (> coulomb to take effect, 0 = off) peaks
-    the friction at low speed over stribeck_velocity. smoothing_velocity is the tanh width. backlash [rad]
-    is reserved: the datasheet's 0.33 deg, not modelled yet, so only 0 is accepted.
+    the friction at low speed over stribeck_velocity. smoothing_velocity is the tanh width.
+    backlash [rad] is the total play of the gear train (datasheet: 0.33 deg = 5.8e-3 rad); 0 (default) keeps
+    the rigid model. With backlash, gear_stiffness [N m/rad] and gear_damping [N m s/rad] describe the
+    contact once the play is taken up (guesses: 100 N m/rad deflects 1.4 deg at the 2.5 N m stall torque).
     """
 
     coulomb: float = field(default=0.03, metadata=rng(lo=0.0, unit="N m"))
@@ -142,6 +148,8 @@ class FrictionParams:
     backlash: float = field(default=0.0, metadata=rng(lo=0.0, unit="rad"))
     smoothing_velocity: float = field(default=5e-3, metadata=rng(lo=0.0, lo_open=True, unit="rad/s"))
     stribeck_velocity: float = field(default=0.05, metadata=rng(lo=0.0, lo_open=True, unit="rad/s"))
+    gear_stiffness: float = field(default=100.0, metadata=rng(lo=0.0, lo_open=True, unit="N m/rad"))
+    gear_damping: float = field(default=0.05, metadata=rng(lo=0.0, unit="N m s/rad"))
 
     def __post_init__(self) -> None:
         if self.stiction and self.stiction < self.coulomb:
@@ -149,8 +157,6 @@ class FrictionParams:
                 f"stiction = {self.stiction} is below coulomb = {self.coulomb}: use stiction >= coulomb, "
                 "or 0 to turn it off"
             )
-        if self.backlash:
-            raise ValueError("backlash is not modelled by this emulator yet: use backlash = 0")
 
     @property
     def peak(self) -> float:
@@ -222,10 +228,23 @@ class PhysicsParams:
         if self.total_inertia <= 0.0:
             raise ValueError("the joint has no inertia: give motor.rotor_inertia > 0 or a load with inertia")
         stiffness = self.step * self.max_slope / self.total_inertia
+        if self.friction.backlash > 0.0:
+            jm, jl = self.motor.reflected_inertia, self.load.inertia
+            if jm <= 0.0 or jl <= 0.0:
+                raise ValueError(
+                    "backlash splits the joint into a gear side (motor.rotor_inertia) and a load side (the "
+                    "load's inertia): both must be > 0"
+                )
+            mu = jm * jl / (jm + jl)
+            f = self.friction
+            gear_side = self.motor.back_emf_damping + f.viscous + f.peak / f.smoothing_velocity
+            contact = f.gear_damping / mu + math.sqrt(f.gear_stiffness / mu)
+            stiffness = self.step * max(gear_side / jm, contact, self.max_slope / jl)
         if stiffness > _MAX_STEP_STIFFNESS:
             raise ValueError(
                 f"step * (largest torque slope) / inertia = {stiffness:.2f} is too stiff for RK4 (max "
-                f"{_MAX_STEP_STIFFNESS}): raise friction.smoothing_velocity, lower step or add inertia"
+                f"{_MAX_STEP_STIFFNESS}): raise friction.smoothing_velocity, lower step or "
+                "friction.gear_stiffness, or add inertia"
             )
 
     @property
@@ -331,14 +350,18 @@ class _Coefficients:
         self.fs_extra = f.stiction - f.coulomb if f.stiction > f.coulomb else 0.0
         self.inv_eps = 1.0 / f.smoothing_velocity
         self.inv_vs = 1.0 / f.stribeck_velocity
-        if isinstance(load, PendulumLoad):
-            self.b = f.viscous + load.joint_damping
-            self.mgl = load.gravity_torque_max
-            self.mount = load.mount_angle
-        else:
-            self.b = f.viscous
-            self.mgl = 0.0
-            self.mount = 0.0
+        pendulum = isinstance(load, PendulumLoad)
+        self.visc = f.viscous
+        self.bl = load.joint_damping if pendulum else 0.0
+        self.b = self.visc + self.bl
+        self.mgl = load.gravity_torque_max if pendulum else 0.0
+        self.mount = load.mount_angle if pendulum else 0.0
+        # The two-inertia split, used only with backlash: gear side = reflected rotor, load side = load.
+        self.inv_jm = 1.0 / m.reflected_inertia if m.reflected_inertia > 0.0 else math.inf
+        self.inv_jl = 1.0 / load.inertia if load.inertia > 0.0 else math.inf
+        self.hb = 0.5 * f.backlash
+        self.kg = f.gear_stiffness
+        self.cg = f.gear_damping
 
 
 def _friction(c: _Coefficients, omega: float) -> float:
@@ -347,13 +370,52 @@ def _friction(c: _Coefficients, omega: float) -> float:
     return level * math.tanh(omega * c.inv_eps)
 
 
+def _contact_torque(c: _Coefficients, delta: float, rel_speed: float) -> float:
+    """Torque the gear train passes to the load across the backlash gap delta = gear - load angle: zero in
+    the gap, a stiff damped spring in contact that only pushes (contacts do not pull)."""
+    if delta > c.hb:
+        return max(c.kg * (delta - c.hb) + c.cg * rel_speed, 0.0)
+    if delta < -c.hb:
+        return min(c.kg * (delta + c.hb) + c.cg * rel_speed, 0.0)
+    return 0.0
+
+
+def _backlash_rhs(c: _Coefficients, u: float, bm: float) -> Callable[[float, float, float, float], tuple]:
+    """(theta, omega, gear angle, gear speed) -> (load acceleration, gear acceleration) at a held drive
+    torque u and gear-side damping bm (back-EMF + viscous)."""
+    fc, fs, inv_eps, inv_vs = c.fc, c.fs_extra, c.inv_eps, c.inv_vs
+    bl, mgl, mount, inv_jl, inv_jm = c.bl, c.mgl, c.mount, c.inv_jl, c.inv_jm
+    tanh, sin, exp = math.tanh, math.sin, math.exp
+
+    def f(th: float, om: float, tg: float, wg: float) -> tuple[float, float]:
+        tc = _contact_torque(c, tg - th, wg - om)
+        level = fc + fs * exp(-((wg * inv_vs) ** 2)) if fs else fc
+        a_load = (tc - bl * om - mgl * sin(th - mount)) * inv_jl
+        a_gear = (u - bm * wg - level * tanh(wg * inv_eps) - tc) * inv_jm
+        return a_load, a_gear
+
+    return f
+
+
 def equations_of_motion(params: PhysicsParams) -> Callable[[float, np.ndarray, float | None], np.ndarray]:
-    """f(t, x, volts) -> dx/dt for x = (theta, omega), for `scipy.integrate.solve_ivp` references.
+    """f(t, x, volts) -> dx/dt for x = (theta, omega), for `scipy.integrate.solve_ivp` references; with
+    backlash, x = (theta, omega, gear angle, gear speed) (the two-inertia model of the module docstring).
 
     volts is the applied winding voltage d * V, or None for an open bridge (no current). Written
-    independently of the RK4 loop in `ServoPhysics` (same model, separate code), so comparing the two tests
-    the integrator and its bookkeeping."""
+    independently of the RK4 loops in `ServoPhysics` (same model, separate code), so comparing the two
+    tests the integrator and its bookkeeping."""
     c = _Coefficients(params)
+    if params.friction.backlash > 0.0:
+
+        def f_backlash(t: float, x: np.ndarray, volts: float | None) -> np.ndarray:
+            th, om, tg, wg = (float(v) for v in x)
+            tau_m = 0.0 if volts is None else c.kt * (volts - c.ke * wg) * c.inv_r
+            tc = _contact_torque(c, tg - th, wg - om)
+            a_load = (tc - c.bl * om - c.mgl * math.sin(th - c.mount)) * c.inv_jl
+            a_gear = (tau_m - _friction(c, wg) - c.visc * wg - tc) * c.inv_jm
+            return np.array([om, a_load, wg, a_gear])
+
+        return f_backlash
 
     def f(t: float, x: np.ndarray, volts: float | None) -> np.ndarray:
         theta, omega = float(x[0]), float(x[1])
@@ -365,7 +427,10 @@ def equations_of_motion(params: PhysicsParams) -> Callable[[float, np.ndarray, f
 
 
 class ServoPhysics:
-    """The plant of one emulated servo, integrated lazily on a fixed grid (see the module docstring)."""
+    """The plant of one emulated servo, integrated lazily on a fixed grid (see the module docstring).
+
+    The integrated vector is x = (theta, omega, temperature) for the rigid gear train, and
+    (theta, omega, temperature, gear_angle, gear_speed) when the gear train has backlash."""
 
     def __init__(self, params: PhysicsParams, t0: float = 0.0, theta0: float = 0.0, omega0: float = 0.0):
         self._p = params
@@ -373,11 +438,12 @@ class ServoPhysics:
         self._h = params.step
         self._decay = math.exp(-params.step / params.thermal_time_constant)
         self._voltage = params.motor.supply_voltage
-        self._temp = params.ambient_temperature
+        self._backlash = params.friction.backlash > 0.0
+        self._run = self._run_backlash if self._backlash else self._run_rigid
         self._duty_step: float | None = None  # the held duty of the current grid step
         self._duty_known = False  # whether _duty_step was already asked for this step
         self._duty_prev: float | None = None  # the duty of the previous step, for the state given to duty()
-        self._anchor(float(t0), float(theta0), float(omega0))
+        self._anchor(float(t0), self._initial(float(theta0), float(omega0), params.ambient_temperature))
 
     # -- public API -------------------------------------------------------------------------------------
 
@@ -389,6 +455,12 @@ class ServoPhysics:
     def state(self) -> PhysicsState:
         """The state at the last time advanced to (or set)."""
         return self._last
+
+    @property
+    def gear_angle(self) -> float:
+        """The gear train's output-side angle [rad] at the last time: theta itself unless there is backlash,
+        then theta plus the play taken up (within +-backlash/2 when not loaded)."""
+        return self._x_last[3] if self._backlash else self._x_last[0]
 
     def advance_to(self, t: float, duty: DutySource) -> PhysicsState:
         """Integrate from the last time to t and return the state at t; t <= last time is a no-op.
@@ -403,66 +475,67 @@ class ServoPhysics:
         n_target = math.floor((t - self._t_anchor) / h + _GRID_SNAP)
         run = self._run
         if self._k < n_target:
-            th, om, temp = self._th, self._om, self._temp
+            x = self._x
             d = self._step_duty(duty)
             if callable(duty):
                 # The source sees the state at every grid point: one step at a time.
                 k = self._k
                 while True:
-                    th, om, temp = run(th, om, temp, 1, h, self._decay, d)
+                    x = run(x, 1, h, self._decay, d)
                     k += 1
                     self._duty_prev = d
                     if k >= n_target:
                         break
-                    self._k, self._th, self._om, self._temp, self._duty_known = k, th, om, temp, False
+                    self._k, self._x, self._duty_known = k, x, False
                     d = self._step_duty(duty)
             else:
                 # A held duty: all whole steps in one tight loop.
-                th, om, temp = run(th, om, temp, n_target - self._k, h, self._decay, d)
+                x = run(x, n_target - self._k, h, self._decay, d)
                 self._duty_prev = d
-            self._k, self._th, self._om, self._temp, self._duty_known = n_target, th, om, temp, False
+            self._k, self._x, self._duty_known = n_target, x, False
         dt = t - (self._t_anchor + self._k * h)
         if dt > _GRID_SNAP * h:
             d = self._step_duty(duty)
-            decay = math.exp(-dt / self._p.thermal_time_constant)
-            th, om, temp = run(self._th, self._om, self._temp, 1, dt, decay, d)
+            x = run(self._x, 1, dt, math.exp(-dt / self._p.thermal_time_constant), d)
         else:
-            th, om, temp = self._th, self._om, self._temp
+            x = self._x
             d = self._duty_step if self._duty_known else self._duty_prev
-        self._last = self._make_state(t, th, om, temp, d)
+        self._x_last = x
+        self._last = self._make_state(t, x, d)
         return self._last
 
     def set_state(self, theta: float, omega: float) -> None:
         """Put the joint at (theta, omega) at the current time (a test's initial condition, or a hand moving
-        the pendulum). Restarts the step grid there; temperature and supply are kept."""
-        self._anchor(self._last.t, float(theta), float(omega))
+        the pendulum), with any backlash play centred. Restarts the step grid there; temperature and supply
+        are kept."""
+        self._anchor(self._last.t, self._initial(float(theta), float(omega), self._last.temperature))
 
     def set_supply_voltage(self, v: float) -> None:
         """Change the supply from the current time on (a brown-out, a sagging battery)."""
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"supply voltage {v!r}: use a finite value >= 0")
-        last = self._last
         self._voltage = float(v)
-        self._temp = last.temperature
-        self._anchor(last.t, last.theta, last.omega)
+        self._anchor(self._last.t, self._x_last)
 
     # -- internals --------------------------------------------------------------------------------------
 
-    def _anchor(self, t: float, theta: float, omega: float) -> None:
+    def _initial(self, theta: float, omega: float, temp: float) -> tuple[float, ...]:
+        return (theta, omega, temp, theta, omega) if self._backlash else (theta, omega, temp)
+
+    def _anchor(self, t: float, x: tuple[float, ...]) -> None:
         self._t_anchor = t
         self._k = 0
-        self._th = theta
-        self._om = omega
+        self._x = x
+        self._x_last = x
         self._duty_known = False
-        self._last = self._make_state(t, theta, omega, self._temp, self._duty_prev)
+        self._last = self._make_state(t, x, self._duty_prev)
 
     def _step_duty(self, duty: DutySource) -> float | None:
         """The duty held over the current grid step: asked for once, then reused by partial steps."""
         if self._duty_known:
             return self._duty_step
         if callable(duty):
-            t = self._t_anchor + self._k * self._h
-            d = duty(self._make_state(t, self._th, self._om, self._temp, self._duty_prev))
+            d = duty(self._make_state(self._t_anchor + self._k * self._h, self._x, self._duty_prev))
         else:
             d = duty
         if d is not None:
@@ -475,15 +548,17 @@ class ServoPhysics:
         self._duty_known = True
         return d
 
-    def _make_state(self, t: float, th: float, om: float, temp: float, d: float | None) -> PhysicsState:
+    def _make_state(self, t: float, x: tuple[float, ...], d: float | None) -> PhysicsState:
         c = self._c
-        i = 0.0 if d is None else (d * self._voltage - c.ke * om) * c.inv_r
-        return PhysicsState(t, th, om, i, c.kt * i, self._voltage, temp)
+        motor_speed = x[4] if self._backlash else x[1]
+        i = 0.0 if d is None else (d * self._voltage - c.ke * motor_speed) * c.inv_r
+        return PhysicsState(t, x[0], x[1], i, c.kt * i, self._voltage, x[2])
 
-    def _run(
-        self, th: float, om: float, temp: float, n: int, h: float, decay: float, d: float | None
-    ) -> tuple[float, float, float]:
+    def _run_rigid(
+        self, x: tuple[float, ...], n: int, h: float, decay: float, d: float | None
+    ) -> tuple[float, ...]:
         """n classical RK4 steps of (theta, omega) with the duty held, each with the exact thermal update."""
+        th, om, temp = x
         c = self._c
         v = self._voltage
         if d is None:
@@ -552,3 +627,40 @@ class ServoPhysics:
             om = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             temp = t_ss + (temp - t_ss) * decay
         return th, om, temp
+
+    def _run_backlash(
+        self, x: tuple[float, ...], n: int, h: float, decay: float, d: float | None
+    ) -> tuple[float, ...]:
+        """n RK4 steps of the two-inertia model (load side theta, omega; gear side angle, speed)."""
+        c = self._c
+        v = self._voltage
+        if d is None:
+            u, kb, dv = 0.0, 0.0, None
+        else:
+            u, kb, dv = c.kt * d * v * c.inv_r, c.kb, d * v
+        bm = kb + c.visc
+        ke, inv_r, r = c.ke, c.inv_r, c.r
+        t_amb, r_th = self._p.ambient_temperature, self._p.thermal_resistance
+        f = _backlash_rhs(c, u, bm)
+        th, om, temp, tg, wg = x
+        hh = 0.5 * h
+        h6 = h / 6.0
+        for _ in range(n):
+            if dv is None:
+                t_ss = t_amb
+            else:
+                i = (dv - ke * wg) * inv_r
+                t_ss = t_amb + r_th * i * i * r
+            a1, g1 = f(th, om, tg, wg)
+            a2, g2 = f(th + hh * om, om + hh * a1, tg + hh * wg, wg + hh * g1)
+            om2, wg2 = om + hh * a1, wg + hh * g1
+            a3, g3 = f(th + hh * om2, om + hh * a2, tg + hh * wg2, wg + hh * g2)
+            om3, wg3 = om + hh * a2, wg + hh * g2
+            a4, g4 = f(th + h * om3, om + h * a3, tg + h * wg3, wg + h * g3)
+            om4, wg4 = om + h * a3, wg + h * g3
+            th = th + h6 * (om + 2.0 * om2 + 2.0 * om3 + om4)
+            tg = tg + h6 * (wg + 2.0 * wg2 + 2.0 * wg3 + wg4)
+            om = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            wg = wg + h6 * (g1 + 2.0 * g2 + 2.0 * g3 + g4)
+            temp = t_ss + (temp - t_ss) * decay
+        return th, om, temp, tg, wg

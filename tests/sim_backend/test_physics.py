@@ -28,6 +28,8 @@ from sim_backend.physics import (
 
 PAPER_RIG = PhysicsParams(load=PendulumLoad(mass=0.11, length=0.20, damping=0.11, mount_angle=0.3))
 BARE = PhysicsParams(load=InertiaLoad(inertia=0.0))
+BACKLASH = math.radians(0.33)  # the datasheet's
+BACKLASH_RIG = PhysicsParams(load=PAPER_RIG.load, friction=FrictionParams(backlash=BACKLASH))
 
 
 def _reference(params: PhysicsParams, x0: tuple[float, float], t_end: float, volts: float | None, ts):
@@ -113,6 +115,46 @@ def test_duty_zero_brakes_through_back_emf_torque_off_does_not():
     assert min(s.theta for s in b) > 0.3  # never passes the bottom
     assert min(s.theta for s in f) < 0.3 - 0.2
     assert all(s.current == 0.0 for s in f)
+
+
+def test_backlash_pendulum_matches_solve_ivp():
+    """Torque off, the swinging pendulum drags the gear train (its friction) on one flank, then the other."""
+    ts = np.arange(0.0, 3.0 + 1e-9, 1e-3)
+    x0 = (0.3 + 1.0, 0.0, 0.3 + 1.0, 0.0)
+    sol = solve_ivp(
+        equations_of_motion(BACKLASH_RIG),
+        (0.0, 3.0),
+        x0,
+        method="DOP853",
+        t_eval=ts,
+        rtol=1e-11,
+        atol=1e-12,
+        args=(None,),
+        max_step=1e-3,
+    )
+    assert sol.success
+    plant = ServoPhysics(BACKLASH_RIG, theta0=x0[0])
+    got = np.array([plant.advance_to(t, None).theta for t in ts[1:]])
+    assert np.abs(got - sol.y[0, 1:]).max() < 1e-4
+    gap = sol.y[2] - sol.y[0]
+    assert gap.max() > BACKLASH / 2 and gap.min() < -BACKLASH / 2  # both flanks were in contact
+    assert np.ptp(sol.y[0]) > 1.0
+
+
+def test_backlash_is_a_dead_band_the_output_does_not_move_until_the_play_is_taken_up():
+    params = PhysicsParams(load=InertiaLoad(inertia=1e-3), friction=FrictionParams(backlash=BACKLASH))
+    plant = ServoPhysics(params)
+    s = plant.advance_to(2e-3, 0.3)
+    assert 0.0 < plant.gear_angle < BACKLASH / 2
+    assert s.theta == 0.0 and s.omega == 0.0
+    rigid = ServoPhysics(PhysicsParams(load=InertiaLoad(inertia=1e-3))).advance_to(2e-3, 0.3)
+    assert rigid.theta > 1e-4
+    s = plant.advance_to(0.1, 0.3)
+    assert s.theta > 0.05  # the gear caught up with the load and drove it
+    # Reversing: the gear crosses the play (2 * half-play) before it pushes the other way.
+    plant.set_state(0.0, 0.0)
+    plant.advance_to(0.1 + 2e-3, -0.3)
+    assert plant.state.theta == 0.0
 
 
 def test_pendulum_rests_at_its_mount_angle():
@@ -203,11 +245,12 @@ class _Pd:
         return -2.0 * (s.theta - 1.0) - 0.1 * s.omega + 0.01 * (self.calls % 7)
 
 
-def test_one_call_and_many_uneven_calls_give_the_same_state():
+@pytest.mark.parametrize("params", [PAPER_RIG, BACKLASH_RIG], ids=["rigid", "backlash"])
+def test_one_call_and_many_uneven_calls_give_the_same_state(params):
     t_end = 0.8
     one_src, many_src = _Pd(), _Pd()
-    one = ServoPhysics(PAPER_RIG, t0=2.0).advance_to(2.0 + t_end, one_src)
-    many = ServoPhysics(PAPER_RIG, t0=2.0)
+    one = ServoPhysics(params, t0=2.0).advance_to(2.0 + t_end, one_src)
+    many = ServoPhysics(params, t0=2.0)
     rng = np.random.default_rng(7)
     cuts = np.sort(rng.uniform(2.0, 2.0 + t_end, 2000))
     for t in cuts:
@@ -335,6 +378,8 @@ def test_from_mapping_builds_every_part():
         ({"motor": {"resistance": "8.6"}}, "emulator.plant.motor.resistance"),
         ({"friction": {"coulomb": 0.05, "stiction": 0.01}}, "emulator.plant.friction"),
         ({"friction": {"smoothing_velocity": 1e-7}}, "emulator.plant"),
+        ({"friction": {"backlash": 0.005}, "inertia": 0.0}, "emulator.plant"),
+        ({"friction": {"backlash": -0.005}}, "emulator.plant.friction.backlash"),
     ],
 )
 def test_from_mapping_errors_name_the_key(section, key):
