@@ -1,0 +1,236 @@
+"""Polyakov's fixed-time controllers, the paper's [2] (Fig. 1, Fig. 4(c)).
+
+A. Polyakov, "Nonlinear feedback design for fixed-time stabilization of linear control systems",
+IEEE TAC 57(8), 2012: the implicit-Lyapunov-function (ILF) law, `PolyakovILF`; and the explicit
+second-order fixed-time law that public code calls "Polyakov's controller", `PolyakovExplicit` (check).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike
+
+from hil.baselines._ops import Array, as_list, check_state, gain, spow
+
+_A = np.array([[0.0, 1.0], [0.0, 0.0]])
+_B = np.array([[0.0], [1.0]])
+
+
+@dataclass(frozen=True)
+class ILFSolution:
+    """V and ln V per system, with the branch exponent mu used and the Newton iterations taken."""
+
+    V: Array
+    lnv: Array
+    mu: Array
+    iterations: int
+
+
+@dataclass
+class PolyakovILF:
+    """Fixed-time stabilization of x1' = x2, x2' = u through an implicit Lyapunov function (n = 2).
+
+    With the dilation D_mu(l) = diag(l^(1+mu), l) and z = D_mu(1/V) x, V > 0 solves
+        Q(V, x) = z' P z = p11 x1^2 V^(-2(1+mu)) + 2 p12 x1 x2 V^(-(2+mu)) + p22 x2^2 V^(-2) = 1,
+    with mu = mu0 in (0, 1] when x'Px <= 1 (then V <= 1) and mu = mu_inf in (-1, 0) when x'Px > 1. The law
+        u = V^(1-mu) k D_mu(1/V) x = k1 x1 V^(-2 mu) + k2 x2 V^(-mu),    u(0) = 0,
+    is continuous (at V = 1 both branches give u = k x). With k = -K, A_cl = A - B K, the design makes
+    P (A_cl + alpha/2 I) + (A_cl + alpha/2 I)' P = -I (so P A_cl + A_cl' P <= -alpha P, Polyakov's first
+    LMI in P = X^-1 form) and checks H_mu P + P H_mu > 0 with H_mu = diag(1+mu, 1) for both branches; then
+    V' <= -(alpha / gamma_mu) V^(1-mu) and T(x0) <= gamma0/(alpha mu0) + gamma_inf/(alpha |mu_inf|)
+    (`settling_bound`), gamma_mu the largest generalized eigenvalue of (H_mu P + P H_mu, P).
+
+    Solving V each step: in l = ln V, G(l) = ln Q is strictly decreasing with slope in [-gamma, -kappa]
+    (the generalized eigenvalues above), so the root is unique and lies in l0 + [G(l0)/gamma, G(l0)/kappa]
+    for any l0. Newton on G, warm-started from the previous step's ln V, keeps that bracket and falls
+    back to bisection whenever a step leaves it. Time scaling by w = `time_scale`: u_w = w^2 u(x1, x2/w).
+    """
+
+    K: tuple[float, float] = (2.0, 3.0)
+    mu0: float = 0.5
+    mu_inf: float = -0.5
+    alpha: float = 1.0
+    time_scale: ArrayLike = 1.0
+    tol: float = 1e-13
+    step_tol: float = 1e-6
+    max_iter: int = 60
+    P: Array = field(init=False, repr=False)
+    _kappa: dict[float, tuple[float, float]] = field(init=False, repr=False)
+    _hist: list[tuple[float, Array]] = field(default_factory=list, init=False, repr=False)
+    name = "polyakov"
+    label = "Polyakov (implicit Lyapunov)"
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.mu0 <= 1.0:
+            raise ValueError(f"Polyakov ILF needs 0 < mu0 <= 1 (got {self.mu0!r}); e.g. mu0 = 0.5")
+        if not -1.0 < self.mu_inf < 0.0:
+            raise ValueError(f"Polyakov ILF needs -1 < mu_inf < 0 (got {self.mu_inf!r}); e.g. mu_inf = -0.5")
+        k1, k2 = (float(v) for v in self.K)
+        a_cl = _A - _B @ np.array([[k1, k2]])
+        eig = np.linalg.eigvals(a_cl).real
+        if not np.all(eig < 0):
+            raise ValueError(f"K = {self.K!r} does not make A - BK Hurwitz; use K1 > 0, K2 > 0, e.g. (2, 3)")
+        if not 0.0 < self.alpha < -2.0 * eig.max():
+            raise ValueError(
+                f"alpha = {self.alpha!r} must lie in (0, {-2.0 * eig.max():g}) (twice the slowest closed-loop"
+                " decay rate of A - BK); lower alpha"
+            )
+        self.time_scale = gain(self.time_scale, "time_scale")
+        shifted = a_cl + 0.5 * self.alpha * np.eye(2)
+        self.P = scipy.linalg.solve_continuous_lyapunov(shifted.T, -np.eye(2))
+        self._kappa = {}
+        for mu in (self.mu0, self.mu_inf):
+            H = np.diag([1.0 + mu, 1.0])
+            lam = scipy.linalg.eigh(H @ self.P + self.P @ H, self.P, eigvals_only=True)
+            if lam.min() <= 0:
+                raise ValueError(
+                    f"H P + P H is not positive definite for mu = {mu}; choose mu closer to 0 or another K"
+                )
+            self._kappa[mu] = (float(lam.min()), float(lam.max()))
+        self.K = (k1, k2)
+
+    @property
+    def settling_bound(self) -> float:
+        """Polyakov's bound on the settling time to the origin at time scale 1 [s]."""
+        g0, ginf = self._kappa[self.mu0][1], self._kappa[self.mu_inf][1]
+        return g0 / (self.alpha * self.mu0) + ginf / (self.alpha * abs(self.mu_inf))
+
+    def solve_v(self, x1: ArrayLike, x2: ArrayLike, lnv0: Array | None = None) -> ILFSolution:
+        """V(x) for arrays x1, x2 by safeguarded Newton on ln V, started at `lnv0` (else 0); V = 0 at x = 0.
+
+        Stops when the last Newton correction is below `step_tol` (G is smooth with |G''| ~ mu^2, so the
+        next correction would be ~step_tol^2) or |G| < `tol`. A Newton step that leaves the bracket
+        (or is not finite) is replaced by bisection of the bracket tightened with the current point."""
+        x1, x2 = np.broadcast_arrays(np.asarray(x1, dtype=float), np.asarray(x2, dtype=float))
+        p = self.P
+        a, b, c = p[0, 0] * x1 * x1, 2.0 * p[0, 1] * x1 * x2, p[1, 1] * x2 * x2
+        q = a + b + c
+        zero = q <= 0.0
+        inner = q <= 1.0
+        mu = np.where(inner, self.mu0, self.mu_inf)
+        kmin = np.where(inner, self._kappa[self.mu0][0], self._kappa[self.mu_inf][0])
+        kmax = np.where(inner, self._kappa[self.mu0][1], self._kappa[self.mu_inf][1])
+        if zero.any():
+            a, b, c = np.where(zero, 1.0, a), np.where(zero, 0.0, b), np.where(zero, 0.0, c)
+        l = np.zeros_like(a) if lnv0 is None else np.where(np.isfinite(lnv0), lnv0, 0.0)
+        r1, r2 = 2.0 + 2.0 * mu, 2.0 + mu  # decay rates of the x1^2 and x1 x2 terms in l
+        lo = hi = l
+        it = 0
+        for it in range(1, self.max_iter + 1):
+            e3 = np.exp(-2.0 * l)
+            em = np.exp(-mu * l)
+            t2 = b * e3 * em
+            t1 = a * e3 * em * em
+            t3 = c * e3
+            f = t1 + t2 + t3
+            g = np.log(f)
+            dl = g * f / (r1 * t1 + r2 * t2 + 2.0 * t3)  # -G / G'
+            if it == 1:
+                # The slope bounds give a guaranteed bracket from the starting point, padded because
+                # a Newton step can land on an end up to rounding (a slope at the bound).
+                pad = 1e-6 * np.abs(g) / kmin + 1e-12
+                lo = l + np.minimum(g / kmin, g / kmax) - pad
+                hi = l + np.maximum(g / kmin, g / kmax) + pad
+            newton = l + dl
+            ok = (newton >= lo) & (newton <= hi)
+            if not ok.all():  # safeguard: tighten the bracket with this point, bisect where Newton left it
+                lo = np.where(g > 0.0, np.maximum(lo, l), lo)
+                hi = np.where(g < 0.0, np.minimum(hi, l), hi)
+                newton = np.where(ok, newton, 0.5 * (lo + hi))
+                dl = newton - l
+            l = newton
+            if np.max(np.abs(dl)) <= self.step_tol or np.max(np.abs(g)) < self.tol:
+                break
+        l = np.where(zero, -np.inf, l)
+        return ILFSolution(V=np.exp(l), lnv=l, mu=mu, iterations=it)
+
+    def step(self, t: float, e: Array) -> Array:
+        check_state(e)
+        w = self.time_scale
+        x1, x2 = e[..., 0], e[..., 1] / w
+        shape = np.broadcast(x1, x2).shape
+        guess = None
+        hist = self._hist
+        if hist and hist[-1][1].shape == shape:
+            (t1, l1) = hist[-1]
+            guess = l1
+            if len(hist) == 2 and t1 > hist[0][0]:  # linear predictor from the last two steps
+                t0, l0 = hist[0]
+                guess = l1 + (l1 - l0) * ((t - t1) / (t1 - t0))
+        sol = self.solve_v(x1, x2, guess)
+        self._hist = [*hist[-1:], (t, sol.lnv)]
+        finite = np.isfinite(sol.lnv)
+        l = np.where(finite, sol.lnv, 0.0)
+        vm = np.exp(-sol.mu * l)  # V^-mu
+        u = self.K[0] * x1 * vm * vm + self.K[1] * x2 * vm
+        return np.where(finite, -(w * w) * u, 0.0)
+
+    def reset(self) -> None:
+        self._hist = []
+
+    def time_scaled(self, w: ArrayLike) -> PolyakovILF:
+        return PolyakovILF(
+            self.K, self.mu0, self.mu_inf, self.alpha, np.asarray(w, dtype=float) * self.time_scale
+        )
+
+    def gains(self) -> dict[str, float | list[float]]:
+        return {
+            "K": list(self.K),
+            "mu0": self.mu0,
+            "mu_inf": self.mu_inf,
+            "alpha": self.alpha,
+            "P": self.P.tolist(),
+            "time_scale": as_list(self.time_scale),
+        }
+
+
+@dataclass(frozen=True)
+class PolyakovExplicit:
+    """Explicit second-order fixed-time law (check: the form used in public code under Polyakov's name):
+        s = x2 + ⌈ ⌈x2⌋^2 + a1 x1 + b1 ⌈x1⌋^3 ⌋^(1/2),
+        u = -((a1 + 3 b1 x1^2) / 2 + delta) sign(s) - ⌈ a2 s + b2 ⌈s⌋^3 ⌋^(1/2),
+    all gains > 0 (delta >= 0), with the bound T <= 2 sqrt(2) (a1^-1/2 + b1^-1/2) + 2 (a2^-1/2 + b2^-1/2).
+    Time scaling by w maps (a1, b1, a2, b2, delta) -> (w^2 a1, w^2 b1, w^3 a2, w b2, w^2 delta).
+    """
+
+    a1: ArrayLike = 1.0
+    b1: ArrayLike = 1.0
+    a2: ArrayLike = 1.0
+    b2: ArrayLike = 1.0
+    delta: ArrayLike = 0.1
+    name = "polyakov_explicit"
+    label = "Polyakov (explicit)"
+
+    def __post_init__(self) -> None:
+        for k in ("a1", "b1", "a2", "b2"):
+            object.__setattr__(self, k, gain(getattr(self, k), k))
+        object.__setattr__(self, "delta", gain(self.delta, "delta", positive=False, nonneg=True))
+
+    @property
+    def settling_bound(self) -> Array | float:
+        a1, b1, a2, b2 = (np.asarray(getattr(self, k)) for k in ("a1", "b1", "a2", "b2"))
+        return 2.0 * np.sqrt(2.0) * (a1**-0.5 + b1**-0.5) + 2.0 * (a2**-0.5 + b2**-0.5)
+
+    def step(self, t: float, e: Array) -> Array:
+        check_state(e)
+        x1, x2 = e[..., 0], e[..., 1]
+        x1sq = x1 * x1
+        s = x2 + spow(x2 * np.abs(x2) + x1 * (self.a1 + self.b1 * x1sq), 0.5)
+        return -(0.5 * (self.a1 + 3.0 * self.b1 * x1sq) + self.delta) * np.sign(s) - spow(
+            s * (self.a2 + self.b2 * s * s), 0.5
+        )
+
+    def reset(self) -> None:
+        """Static law: nothing to clear."""
+
+    def time_scaled(self, w: ArrayLike) -> PolyakovExplicit:
+        w = np.asarray(w, dtype=float)
+        return PolyakovExplicit(
+            w**2 * self.a1, w**2 * self.b1, w**3 * self.a2, w * self.b2, w**2 * self.delta
+        )
+
+    def gains(self) -> dict[str, float | list[float]]:
+        return {k: as_list(getattr(self, k)) for k in ("a1", "b1", "a2", "b2", "delta")}
