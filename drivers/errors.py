@@ -195,3 +195,14 @@ class ConfigMismatch(DriverError, UserError):
             f"servo ID {servo_id}: {register} read back {read_back} after writing {wanted}: the write did "
             f"not stick; EEPROM registers need torque off; check the value range, then retry"
         )
+
+
+class ServoReset(DriverError, UserError):
+    """The servo lost its RAM settings while armed (a brown-out or a reset): its torque is off."""
+
+    def __init__(self, servo_id: int) -> None:
+        self.servo_id = servo_id
+        super().__init__(
+            f"servo ID {servo_id} reset itself while armed (its Bus Watchdog reads 0 again; a brown-out "
+            f"or a reboot): torque is off; check the supply under load (>= 11 V) and its wiring, then rerun"
+        )

@@ -47,6 +47,7 @@ from drivers.errors import (
     DriverError,
     FirmwareUnsupported,
     HardwareError,
+    ServoReset,
     WatchdogTripped,
 )
 from drivers.motor_model import MotorModel
@@ -157,6 +158,7 @@ class TorqueServo:
         # Widen the read once the host has been quiet for half the watchdog period: a trip is then
         # possible and the next read must look at the Bus Watchdog register.
         self._gap_check = 0.5 * wd if wd > 0 else float("inf")
+        self._watchdog_raw = round(wd / 0.02)
         self.stop_log: list[str] = []
 
     # ---------------------------------------------------------------- lifecycle
@@ -230,7 +232,7 @@ class TorqueServo:
             self._set(sid, "status_return_level", 1)
             self._set(sid, "goal_pwm", 0)
             s.goal_pwm = 0
-            self._set(sid, "bus_watchdog", round(self.settings.watchdog_s / 0.02))
+            self._set(sid, "bus_watchdog", self._watchdog_raw)
             s.voltage = self.bus.read_register(sid, "present_input_voltage") * 0.1
             s.temperature = float(self.bus.read_register(sid, "present_temperature"))
         self._configured = True
@@ -358,8 +360,11 @@ class TorqueServo:
             data = reply.data
             if wide:
                 watchdog = struct.unpack_from("<b", data, 0)[0]
-                if watchdog == -1 and self._enabled:
-                    self._fatal(WatchdogTripped(s.id, gap))
+                if self._enabled:
+                    if watchdog == -1:
+                        self._fatal(WatchdogTripped(s.id, gap))
+                    if watchdog == 0 and self._watchdog_raw > 0:  # RAM back to defaults
+                        self._fatal(ServoReset(s.id))
                 s.voltage = (data[46] | (data[47] << 8)) * 0.1
                 s.temperature = float(data[48])
                 pwm, load, vel, pos = _NARROW.unpack_from(data, NARROW_START - WIDE_START)
