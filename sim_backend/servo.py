@@ -95,6 +95,7 @@ _HW_TO_P1 = {HW_VOLTAGE: 0x01, HW_OVERHEAT: 0x04, HW_OVERLOAD: 0x20}
 TICKS_PER_RAD = 4096.0 / (2.0 * math.pi)
 RPM_P1 = 0.114  # Protocol 1.0 speed unit [rpm]
 _GOALS_P2 = ("Goal PWM", "Goal Velocity", "Goal Position")
+_PER_STEP = object()  # sentinel: run the firmware loop on every physics step
 
 
 @dataclass(frozen=True)
@@ -401,10 +402,37 @@ class EmulatedServo:
         self._duty_applied = c.sign * duty_fw
         return self._duty_applied
 
+    def _held_duty(self, t: float) -> object:
+        """The duty to hold over (self._t, t] when the firmware's output is constant, else _PER_STEP."""
+        c = self._c
+        if self._stall_time > 0.0:
+            return _PER_STEP
+        if not c.torque:
+            return None
+        if self._wd_tripped:
+            return 0.0
+        if c.mode != 16 or (c.wd_timeout and t - self._last_packet_t > c.wd_timeout):
+            return _PER_STEP
+        limit = min(c.pwm_limit, abs(c.goal_pwm))
+        duty_fw = max(-limit, min(limit, c.goal_pwm)) / 885.0
+        if abs(duty_fw) >= self.fw.overload_duty:
+            return _PER_STEP
+        self._duty_applied = c.sign * duty_fw
+        self._bridge_open = False
+        return self._duty_applied
+
     def update(self, t: float) -> None:
         """Integrate physics (and the firmware loop) up to `t` and refresh the present-value registers."""
         if t > self._t:
-            s = self.physics.advance_to(t, self._duty)
+            held = self._held_duty(t)
+            if held is _PER_STEP:
+                s = self.physics.advance_to(t, self._duty)
+            else:
+                # The firmware output cannot change before t: the physics' cheap held-duty path, then the
+                # supervision on the end state (voltage and temperature move slowly against a packet gap).
+                s = self.physics.advance_to(t, held)
+                self._prev_step_t = s.t
+                self._duty(s)
             self._t = t
         else:
             s = self.physics.state

@@ -93,6 +93,13 @@ class EmulatedBus:
                 return s
         raise KeyError(f"no emulated servo with ID {servo_id} (IDs: {[s.id for s in self.servos]})")
 
+    def tick(self, now: float | None = None) -> None:
+        """Bring every servo's physics up to `now` (the pty server calls this while idle, so that a packet
+        never waits for a long catch-up integration)."""
+        now = self.clock.now() if now is None else now
+        for s in self.servos:
+            s.update(now)
+
     # ---- host -> servos ----------------------------------------------------------------------------------
     def receive(self, data: bytes, baud: int, t: float | None = None) -> None:
         """Bytes from the host, written at `baud`, finishing their write at `t` (default: now)."""

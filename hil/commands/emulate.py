@@ -1,0 +1,113 @@
+"""`tbg-hil emulate`: serve emulated MX-28 servos on a pseudo-terminal until Ctrl-C or SIGTERM.
+
+Prints the device path alone on the first stdout line; point any Dynamixel client at it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from hil.clock import RealClock
+from hil.errors import ConfigError, UserError
+
+
+def _ids(text: str) -> tuple[int, ...]:
+    try:
+        ids = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--ids {text!r}: give servo IDs separated by commas, e.g. 1,2"
+        ) from None
+    if not ids:
+        raise argparse.ArgumentTypeError("--ids: give at least one servo ID, e.g. --ids 1")
+    return ids
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "emulate",
+        help="serve emulated MX-28 servos on a pseudo-terminal",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("--ids", type=_ids, default=None, help="servo IDs, e.g. 1,2 (default 1)")
+    p.add_argument(
+        "--protocol", type=int, choices=(1, 2), default=None, help="Dynamixel protocol (default 2)"
+    )
+    p.add_argument("--baud", type=int, default=None, help="servos' baud rate in bit/s (default 57600)")
+    p.add_argument("--config", type=Path, default=None, help="TOML file with an [emulator] table")
+    p.add_argument("--link", default=None, help="also create this symlink to the device, e.g. /tmp/ttyDXL")
+    p.add_argument("--latency-ms", type=float, default=None, help="USB adapter latency (default 1 ms)")
+    p.add_argument("--no-wire-timing", action="store_true", help="reply at once, no byte/return-delay time")
+    p.set_defaults(func=run)
+
+
+def load_config(args: argparse.Namespace) -> Any:
+    from sim_backend.transport import EmulatorConfig
+
+    table: dict[str, Any] = {}
+    where = "command line"
+    if args.config is not None:
+        where = str(args.config)
+        try:
+            with open(args.config, "rb") as fh:
+                doc = tomllib.load(fh)
+        except FileNotFoundError:
+            raise UserError(f"--config {args.config}: no such file; give the path of a TOML file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise UserError(f"{args.config}: not valid TOML ({exc}); fix the syntax") from None
+        if "emulator" not in doc:
+            raise ConfigError(where, "emulator", None, "add an [emulator] table (ids, protocol, baud, ...)")
+        table = dict(doc["emulator"])
+    overrides = {
+        "ids": list(args.ids) if args.ids else None,
+        "protocol": args.protocol,
+        "baud": args.baud,
+        "latency_ms": args.latency_ms,
+        "wire_timing": False if args.no_wire_timing else None,
+    }
+    for k, v in overrides.items():
+        if v is not None:
+            table[k] = v
+            where = where if args.config else "command line"
+    return EmulatorConfig.from_mapping(table, where)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim_backend.pty_server import PtyServer
+    from sim_backend.transport import build_bus
+
+    config = load_config(args)
+    bus = build_bus(config, RealClock())
+    try:
+        server = PtyServer(bus, args.link)
+    except OSError as exc:
+        raise UserError(
+            f"--link {args.link}: cannot create the symlink ({exc}); choose a writable path"
+        ) from None
+    stopping = {"flag": False}
+
+    def _stop(signum: int, frame: object) -> None:
+        stopping["flag"] = True
+
+    old_term = signal.signal(signal.SIGTERM, _stop)
+    old_int = signal.signal(signal.SIGINT, _stop)
+    try:
+        print(server.path, flush=True)
+        ids = ",".join(str(i) for i in config.ids)
+        print(
+            f"tbg-hil emulate: MX-28 ID {ids}, protocol {config.protocol}.0, {config.baud} bps, "
+            f"wire timing {'on' if config.wire_timing else 'off'}; Ctrl-C to stop",
+            file=sys.stderr,
+            flush=True,
+        )
+        server.serve(lambda: stopping["flag"])
+    finally:
+        server.close()
+        signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
+    return 0
