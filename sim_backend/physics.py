@@ -335,6 +335,25 @@ class PhysicsState:
     temperature: float
 
 
+_SET_T, _SET_THETA, _SET_OMEGA, _SET_I, _SET_TAU, _SET_V, _SET_TEMP = (
+    PhysicsState.__dict__[name].__set__ for name in PhysicsState.__slots__
+)
+
+
+def _new_state(t: float, th: float, om: float, i: float, tau: float, v: float, temp: float) -> PhysicsState:
+    """PhysicsState(...) at half the cost: the frozen __init__ pays object.__setattr__ per field, and a duty
+    callback needs one state per 0.1 ms step. Writes the slots directly; the result is identical."""
+    obj = object.__new__(PhysicsState)
+    _SET_T(obj, t)
+    _SET_THETA(obj, th)
+    _SET_OMEGA(obj, om)
+    _SET_I(obj, i)
+    _SET_TAU(obj, tau)
+    _SET_V(obj, v)
+    _SET_TEMP(obj, temp)
+    return obj
+
+
 class _Coefficients:
     """Plain floats for the hot loop, derived once from PhysicsParams."""
 
@@ -552,7 +571,7 @@ class ServoPhysics:
         c = self._c
         motor_speed = x[4] if self._backlash else x[1]
         i = 0.0 if d is None else (d * self._voltage - c.ke * motor_speed) * c.inv_r
-        return PhysicsState(t, x[0], x[1], i, c.kt * i, self._voltage, x[2])
+        return _new_state(t, x[0], x[1], i, c.kt * i, self._voltage, x[2])
 
     def _run_rigid(
         self, x: tuple[float, ...], n: int, h: float, decay: float, d: float | None

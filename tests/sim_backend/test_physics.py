@@ -266,6 +266,16 @@ def test_one_call_and_many_uneven_calls_give_the_same_state(params):
     assert abs(one.theta - 1.0) < 0.5  # the PD did move the pendulum toward 1 rad
 
 
+def test_the_duty_source_sees_the_grid_state_as_a_frozen_physics_state():
+    seen: list[PhysicsState] = []
+    plant = ServoPhysics(PAPER_RIG, theta0=1.0)
+    s = plant.advance_to(0.5, 0.1)
+    plant.advance_to(0.5 + 1e-4, lambda st: seen.append(st) or 0.1)
+    assert seen == [s]  # 0.5 is a grid point: the source is shown exactly the state reported there
+    with pytest.raises(AttributeError):
+        seen[0].theta = 0.0  # type: ignore[misc]
+
+
 def test_advancing_backwards_or_to_the_same_time_is_a_no_op():
     plant = ServoPhysics(PAPER_RIG, theta0=1.0)
     s = plant.advance_to(0.123, None)
