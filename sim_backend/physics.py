@@ -37,7 +37,8 @@ output shaft, so with backlash the model splits into two inertias. The gear side
 driven by the motor, with the gear friction) and the load side (J_load, gravity and damping; its angle is
 theta, what Present Position reports) interact through a contact torque that is zero inside the play
 |gear - theta| < backlash / 2 and a stiff, damped spring beyond it (gear_stiffness, gear_damping), pushing
-only. The current then follows the gear-side speed.
+only. The current then follows the gear-side speed. A bare inertia with no load-side damping coasts freely
+inside the play, so it may run slightly ahead of the gear at steady speed.
 
 Loads:
 - `PendulumLoad`, the paper's rig (Sec. IV.B): point mass m at length l, J_load = m l**2, gravity torque
@@ -46,12 +47,14 @@ Loads:
   joint torque k l**2 omega. The controller's model uses the same convention.
 - `InertiaLoad`: a bare inertia (a disc on the horn, or nothing: inertia = 0 leaves the rotor alone).
 
-Integration: fixed-step classical RK4 on (theta, omega) with a step of at most 0.1 ms on a time grid
-anchored at the last `set_state` (or construction). The duty is a zero-order hold per grid step, asked for
-once per step. `advance_to(t)` integrates whole grid steps and, if t falls between grid points, reports the
-state at t through a partial step from the last grid point without committing it, so the trajectory does not
-depend on how the time axis is cut into calls: the emulator integrates lazily to the clock's now() whenever
-a packet arrives, and lock-step (virtual) and real-time emulation are one code path.
+Integration: fixed-step classical RK4 on (theta, omega) (plus the gear side with backlash) with a step of at
+most 0.1 ms on a time grid anchored at construction, `set_state` or `set_supply_voltage`. The duty is a
+zero-order hold per grid step, asked for once per step: a Goal PWM written mid-step acts from the next grid
+point, at most 0.1 ms late, like a firmware that updates its PWM on its own tick. `advance_to(t)` integrates
+whole grid steps and, if t falls between grid points, reports the state at t through a partial step from the
+last grid point without committing it, so the trajectory does not depend on how the time axis is cut into
+calls: the emulator integrates lazily to the clock's now() whenever a packet arrives, and lock-step
+(virtual) and real-time emulation are one code path.
 
 Temperature: one lumped first-order node driven by the copper loss I^2 R,
 tau_th dT/dt = (T_amb - T) + R_th I^2 R, integrated exactly per step (exponential decay) with the step's
