@@ -59,12 +59,12 @@ class ControllerConfig:
     Q (diagonal) and R weigh Prop. 3.5's cost (21).
     """
 
-    law: str = field(default="linear", metadata=rng(choices=("linear", "super_twisting")))
+    law: str = field(default="super_twisting", metadata=rng(choices=("linear", "super_twisting")))
     tbg: str = field(default="optimal", metadata=rng(choices=("optimal", "poly")))
     degree: int = field(default=8, metadata=rng(lo=6, hi=20))
     K_f: tuple[float, float] = (11.0, 1.1)
-    k1: float = field(default=1.5, metadata=rng(lo=0.0, lo_open=True))
-    k2: float = field(default=1.1, metadata=rng(lo=0.0, lo_open=True))
+    k1: float = field(default=5.0, metadata=rng(lo=0.0, lo_open=True))
+    k2: float = field(default=10.0, metadata=rng(lo=0.0, lo_open=True))
     K_fr: tuple[float] = (6.0,)
     Q: tuple[float, float] = (1.0, 1.0)
     R: float = field(default=1.0, metadata=rng(lo=0.0, lo_open=True))
@@ -81,7 +81,7 @@ class LimitsConfig:
     capability the planned reference may use.
     """
 
-    angle_window: tuple[float, float] = (-2.0, 5.3)
+    angle_window: tuple[float, float] = (-1.6, 7.9)
     speed_max: float = field(default=8.0, metadata=rng(lo=0.0, lo_open=True, unit="rad/s"))
     torque_max: float = field(default=0.0, metadata=rng(lo=0.0, hi=10.0, unit="N m"))
     torque_clamp_trip_s: float = field(default=0.25, metadata=rng(lo=0.0, unit="s"))

@@ -15,7 +15,7 @@ REACH segment to the start angle and then the experiment's MOVE/HOLD segment to 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -99,12 +99,12 @@ def motor_model(cfg: AppConfig) -> MotorModel:
 
 def _emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[Callable[[], Servo], Any]:
     """The in-process emulator: its bus shares `clock`, so virtual time advances its physics."""
+    from sim_backend import EmulatorConfig, build_bus
     from sim_backend.transport import EmulatedPortHandler
 
-    from sim_backend import EmulatorConfig, build_bus
-
     ecfg = EmulatorConfig.from_mapping(cfg.emulator, f"{cfg.source} [emulator]")
-    bus_emu = build_bus(ecfg, clock)
+    # Virtual time is lock step: replies are ready at once (no wire time against a clock that jumps).
+    bus_emu = build_bus(ecfg, clock, wire_timing=False if isinstance(clock, VirtualClock) else None)
 
     def connect() -> Servo:
         port = EmulatedPortHandler(bus_emu)
@@ -165,6 +165,7 @@ def build_experiment(
     options: RunOptions | None = None,
     clock: Clock | None = None,
     log: Callable[[str], None] | None = None,
+    extra_sinks: Sequence[Any] = (),
 ) -> Experiment:
     """Everything wired but nothing started: no port is opened until `execute()`."""
     options = options or RunOptions()
@@ -211,6 +212,8 @@ def build_experiment(
         force=options.force,
     )
     sink, recorder = make_sink(cfg, options)
+    if extra_sinks:
+        sink = MultiSink([sink, *extra_sinks])
     run = Run(
         spec,
         connect,

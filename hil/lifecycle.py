@@ -222,6 +222,7 @@ class Run:
         self.missed_reads = 0
         self.feasibility_results: list[Feasibility] = []
         self.tau_max = math.inf
+        self.turn_offset = 0.0
         self._last_t_log = 0.0
         self._t_prev = math.nan
 
@@ -264,7 +265,9 @@ class Run:
         self._consecutive_missed = 0
         return st
 
-    def _append(self, t: float, phase: Phase, values: dict[str, float], times: tuple[float, ...]) -> None:
+    def _append(
+        self, t: float, phase: Phase, values: dict[str, float], times: tuple[float, ...], timed: bool = True
+    ) -> None:
         i = self.n
         if i >= self.rows.shape[0]:
             raise StopRun(ExitReason.LIMIT, "recording buffer full (max run time exceeded)")
@@ -282,7 +285,8 @@ class Run:
         p = time.perf_counter()
         self.sink.append(row)
         self._last_t_log = time.perf_counter() - p
-        self.timing.record(t, times[0], times[1], times[2], self._last_t_log)
+        if timed:  # loop statistics cover the paced cycles after arming, not the set-up reads
+            self.timing.record(t, times[0], times[1], times[2], self._last_t_log)
 
     # -- the state machine --------------------------------------------------------------------
     def execute(self) -> RunResult:
@@ -322,7 +326,8 @@ class Run:
             t_read = time.perf_counter() - p
             t = self.clock.now()
             if st is not None:
-                q = self.spec.model.pendulum_angle(st.theta)
+                self._choose_turn(st.theta)
+                q = self._pendulum_angle(st.theta)
                 self._append(
                     t,
                     Phase.FIRST_READ,
@@ -330,23 +335,37 @@ class Run:
                     (t_read, 0, 0),
                 )
                 return st
-            self._append(t, Phase.FIRST_READ, {}, (t_read, 0, 0))
+            self._append(t, Phase.FIRST_READ, {}, (t_read, 0, 0), timed=False)
             self.pacer.wait()
         raise StopRun(ExitReason.COMM_LOST, "no valid state read from the servo")
+
+    def _choose_turn(self, theta: float) -> None:
+        """The pendulum angle is defined modulo 2 pi and the servo reports one turn at power-up: pick the
+        turn that puts the first reading within pi of the first target (the shorter way round)."""
+        target = self.spec.segments[0].target
+        q = theta - self.spec.model.mount_angle
+        self.turn_offset = 2 * math.pi * math.floor((q - target + math.pi) / (2 * math.pi))
+
+    def _pendulum_angle(self, theta: float) -> float:
+        return theta - self.spec.model.mount_angle - self.turn_offset
 
     def _check_plan(self, st: ServoState) -> None:
         """Feasibility of every segment before arming: segment 0 from the measured state, each later one
         from rest at the previous target. Infeasible: stop (torque still off), or warn with --force."""
         if self.feasibility is None:
             return
-        q = st.theta - self.spec.model.mount_angle
+        q = self._pendulum_angle(st.theta)
         start = (q, st.dtheta)
         for seg in self.spec.segments:
             e_i = np.array([start[0] - seg.target, start[1]])
             feas = self.feasibility(seg, e_i, st.voltage)
             self.feasibility_results.append(feas)
             if not feas.feasible:
-                need = f"{feas.min_tau_s:.2f} s" if feas.min_tau_s is not None else "none (even slow moves)"
+                need = (
+                    f"{feas.min_tau_s:.2f} s"
+                    if feas.min_tau_s is not None
+                    else "none: the start state or the load alone needs more (check [model] and the start)"
+                )
                 msg = (
                     f"the move from q = {start[0]:.3f} rad to {seg.target:.3f} rad in "
                     f"tau_s = {seg.tau_s:g} s needs {feas.peak_duty * 100:.0f} % duty "
@@ -404,7 +423,7 @@ class Run:
                     self._append(t, Phase.MOVE if law is not None else Phase.ARM, {}, (p1 - p0, 0.0, 0.0))
                     continue
                 st = st_opt
-                q = st.theta - model.mount_angle
+                q = self._pendulum_angle(st.theta)
                 dq = st.dtheta
                 if law is None:  # the arm cycle: e_i is measured now, with torque on at zero command
                     self.t_arm = seg_t0 = t

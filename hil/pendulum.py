@@ -11,7 +11,8 @@ Dynamics (one joint of paper (26)):
 The paper's damping constant k [kg/s] is a viscous drag force k * (l dq) acting at the bob; about the
 joint that is the torque k l^2 dq, hence b = k l^2 [N m s/rad]. The emulator's physics uses the
 same convention (sim_backend.physics), so a model that matches the true plant cancels it exactly.
-J_rotor is the motor rotor inertia reflected through the 193:1 gearbox (n^2 J_motor).
+J_rotor is the motor rotor inertia reflected through the 193:1 gearbox (n^2 J_motor; default
+8.7e-8 kg m^2 * 193^2 = 3.24e-3 kg m^2, the emulator's motor, comparable to the bob's m l^2 = 4.4e-3).
 
 Computed torque (paper (27) for one joint): tau = J v + b dq + m g l sin(q) turns the plant into the
 double integrator ddq = v of paper (1) with e = [q - theta_d, dq], on which the TBG laws of
@@ -39,7 +40,7 @@ class PendulumParams:
     mass: float = field(default=0.11, metadata=rng(lo=0.0, lo_open=True, hi=5.0, unit="kg"))
     length: float = field(default=0.20, metadata=rng(lo=0.0, lo_open=True, hi=2.0, unit="m"))
     damping: float = field(default=0.11, metadata=rng(lo=0.0, hi=100.0, unit="kg/s"))
-    rotor_inertia: float = field(default=3.7e-4, metadata=rng(lo=0.0, hi=1.0, unit="kg m^2"))
+    rotor_inertia: float = field(default=3.24e-3, metadata=rng(lo=0.0, hi=1.0, unit="kg m^2"))
     gravity: float = field(default=G_STANDARD, metadata=rng(lo=0.0, hi=20.0, unit="m/s^2"))
     mount_angle: float = field(default=0.0, metadata=rng(lo=-4 * math.pi, hi=4 * math.pi, unit="rad"))
 
