@@ -30,7 +30,7 @@ class MultiSink:
 
     def __init__(self, sinks: Iterable[Sink]) -> None:
         # Null sinks are dropped here so that "recording on, Rerun off" costs one append, not two.
-        self.sinks: tuple[Sink, ...] = tuple(s for s in sinks if not isinstance(s, NullSink))
+        self.sinks: tuple[Sink, ...] = tuple(s for s in sinks if type(s) is not NullSink)
 
     def append(self, row: np.ndarray) -> None:
         for sink in self.sinks:
