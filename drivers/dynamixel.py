@@ -173,8 +173,8 @@ class Bus:
     ) -> Bus:
         """Open `port` (a device path, or a PortHandler object used as given) at `baudrate`.
 
-        latency_ms: the adapter's latency timer; None reads it from sysfs for a device path (0 when the
-        port has none, e.g. a pty or an in-process port). margin_ms: slack added to every reply timeout
+        latency_ms: the adapter's latency timer; None reads it from sysfs for a device path (1 ms when the
+        path has none, e.g. a pty; 0 for a PortHandler object). margin_ms: slack added to every reply timeout
         for the servo's return delay and host scheduling."""
         if protocol not in (1, 2):
             raise PortError(str(port), f"protocol {protocol} is not a DYNAMIXEL protocol", "use 1 or 2")
@@ -187,7 +187,9 @@ class Bus:
             except (OSError, serial.SerialException, ValueError) as exc:
                 raise _port_error(port, exc) from None
             if latency_ms is None:
-                latency_ms = float(latency_mod.read_latency_timer(port) or 0)
+                # No sysfs timer (a pty, a non-FTDI adapter): assume 1 ms, what a tuned U2D2 adds.
+                measured = latency_mod.read_latency_timer(port)
+                latency_ms = float(measured) if measured is not None else 1.0
             return cls(handler, protocol, baudrate, latency_ms, margin_ms, owns_port=True)
         if not port.is_open:
             try:

@@ -102,10 +102,7 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
     sid = info.servo_id
     checks: list[Check] = []
     if info.model_number == MX28_P1.model_number:
-        checks.append(
-            Check("firmware", "MX-28 Protocol 1.0 (model 29)", False, str(FirmwareUnsupported(sid)))
-        )
-        return checks
+        raise FirmwareUnsupported(sid)
     if info.model_number != MX28_P2.model_number:
         checks.append(Check("model", info.model_name, False, "this tool drives the MX-28(2.0) only"))
         return checks
