@@ -1,0 +1,169 @@
+"""Every way a run can end goes through safe stop: the emulated servo is left at Goal PWM 0 with torque
+off, the recording holds every cycle up to the stop, and the summary names the reason."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hil.config import AppConfig
+from hil.experiment import Experiment, with_overrides
+from hil.lifecycle import ExitReason, RunResult
+from hil.telemetry import COLUMN_INDEX, Phase, load_recording
+
+from .conftest import CycleHook, virtual_experiment
+
+MID = 1500  # cycle at which faults strike: 1.5 s into the 3 s move
+
+
+def assert_safe_stop(
+    exp: Experiment, res: RunResult, record: Path, reason: ExitReason, goal_pwm_zero: bool = True
+) -> None:
+    servo = exp.emulator.servo(1)
+    assert servo.register("Torque Enable") == 0
+    if goal_pwm_zero:
+        assert servo.register("Goal PWM") == 0
+    exp.clock.advance(0.01)  # type: ignore[attr-defined]  # let the emulated bridge act on it
+    true = servo.true_state()
+    assert true.bridge_open and not true.torque_enable
+    cols = load_recording(record)
+    assert cols["t"].size == res.rows.shape[0] == res.summary["cycles"]
+    np.testing.assert_array_equal(cols["t"], res.rows[:, COLUMN_INDEX["t"]])
+    summary = json.loads(record.with_suffix(".json").read_text())
+    assert summary["exit_reason"] == reason.value
+    assert res.reason is reason
+    assert (res.exit_code != 0) == reason.is_fault
+
+
+def run_with(
+    cfg: AppConfig, tmp_path: Path, action: Callable[[Experiment], Any] | None = None, **options: Any
+) -> tuple[Experiment, RunResult, Path]:
+    record = tmp_path / "run.parquet"
+    hook = CycleHook(MID, action) if action is not None else None
+    exp = virtual_experiment(cfg, record=record, hook=hook, **options)
+    return exp, exp.execute(), record
+
+
+def test_normal_end(base_cfg: AppConfig, tmp_path: Path) -> None:
+    exp, res, record = run_with(base_cfg, tmp_path)
+    assert_safe_stop(exp, res, record, ExitReason.COMPLETED)
+    assert res.exit_code == 0
+
+
+def test_duration_ends_normally_and_early(base_cfg: AppConfig, tmp_path: Path) -> None:
+    exp, res, record = run_with(base_cfg, tmp_path, duration=0.5)
+    assert_safe_stop(exp, res, record, ExitReason.DURATION)
+    assert res.rows[-1, COLUMN_INDEX["t"]] < 0.6
+
+
+@pytest.mark.parametrize(
+    ("sig", "reason", "code"),
+    [(signal.SIGINT, ExitReason.INTERRUPTED, 130), (signal.SIGTERM, ExitReason.TERMINATED, 143)],
+)
+def test_signals(base_cfg: AppConfig, tmp_path: Path, sig: int, reason: ExitReason, code: int) -> None:
+    exp, res, record = run_with(base_cfg, tmp_path, lambda e: os.kill(os.getpid(), sig))
+    assert_safe_stop(exp, res, record, reason)
+    assert res.exit_code == code
+    assert res.rows.shape[0] in (MID, MID + 1)  # stopped within one cycle of the signal
+
+
+class Exploding:
+    """The real law, failing once t passes t_fail (a bug in the control code)."""
+
+    def __init__(self, law: Any, t_fail: float) -> None:
+        self.law, self.t_fail = law, t_fail
+
+    def step(self, t: float, e: np.ndarray) -> Any:
+        if t > self.t_fail:
+            raise ZeroDivisionError("float division by zero")
+        return self.law.step(t, e)
+
+    def reference(self, t: float) -> Any:
+        return self.law.reference(t)
+
+
+def test_exception_in_control_code(base_cfg: AppConfig, tmp_path: Path) -> None:
+    record = tmp_path / "run.parquet"
+    exp = virtual_experiment(base_cfg, record=record)
+    real = exp.run.make_law
+    exp.run.make_law = lambda seg, t, e_i: Exploding(real(seg, t, e_i), t + 1.0)
+    res = exp.execute()
+    assert_safe_stop(exp, res, record, ExitReason.CONTROL_ERROR)
+    assert "ZeroDivisionError" in res.detail
+
+
+def test_lost_comms(base_cfg: AppConfig, tmp_path: Path) -> None:
+    exp, res, record = run_with(base_cfg, tmp_path, lambda e: e.emulator.faults.mute(1))
+    assert_safe_stop(exp, res, record, ExitReason.COMM_LOST)
+    assert res.summary["missed_reads"] >= base_cfg.limits.max_missed_reads
+
+
+def test_a_few_lost_replies_are_survived(base_cfg: AppConfig, tmp_path: Path) -> None:
+    exp, res, record = run_with(base_cfg, tmp_path, lambda e: e.emulator.faults.drop_next(2))
+    assert_safe_stop(exp, res, record, ExitReason.COMPLETED)
+    assert res.summary["missed_reads"] == 2
+
+
+def test_hardware_error(base_cfg: AppConfig, tmp_path: Path) -> None:
+    exp, res, record = run_with(base_cfg, tmp_path, lambda e: e.emulator.faults.raise_hardware_error(1, 0x20))
+    assert_safe_stop(exp, res, record, ExitReason.HARDWARE_ERROR)
+    assert "overload" in res.detail
+
+
+def test_watchdog_trip(base_cfg: AppConfig, tmp_path: Path) -> None:
+    # the host goes silent for 0.5 s (a stalled process): the servo's Bus Watchdog (0.1 s) trips
+    exp, res, record = run_with(base_cfg, tmp_path, lambda e: e.clock.advance(0.5))
+    assert_safe_stop(exp, res, record, ExitReason.WATCHDOG, goal_pwm_zero=False)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="drivers.servo.TorqueServo.safe_stop must clear Bus Watchdog (write 0) before Goal PWM 0: "
+    "after a trip the servo rejects Goal writes, so the last PWM stays latched for the next enable",
+)
+def test_watchdog_trip_leaves_goal_pwm_zero(base_cfg: AppConfig, tmp_path: Path) -> None:
+    exp, _res, _record = run_with(base_cfg, tmp_path, lambda e: e.clock.advance(0.5))
+    assert exp.emulator.servo(1).register("Goal PWM") == 0
+
+
+@pytest.mark.parametrize(
+    ("limits", "name"),
+    [
+        ({"angle_window": (-1.6, 2.0)}, "angle"),
+        ({"speed_max": 0.5}, "speed"),
+        ({"torque_max": 0.05, "torque_clamp_trip_s": 0.05}, "torque clamp duration"),
+        ({"max_run_s": 0.5}, "max run time"),
+    ],
+)
+def test_limit_violation(base_cfg: AppConfig, tmp_path: Path, limits: dict[str, Any], name: str) -> None:
+    cfg = with_overrides(base_cfg, limits=limits)
+    exp, res, record = run_with(cfg, tmp_path)
+    assert_safe_stop(exp, res, record, ExitReason.LIMIT)
+    assert res.detail.startswith(f"{name} limit")
+
+
+def test_infeasible_plan_is_refused_before_torque_goes_on(base_cfg: AppConfig, tmp_path: Path) -> None:
+    cfg = with_overrides(base_cfg, experiment={"tau_s": 0.2})
+    exp, res, record = run_with(cfg, tmp_path)
+    assert_safe_stop(exp, res, record, ExitReason.INFEASIBLE)
+    assert res.exit_code == 2
+    assert "smallest feasible tau_s" in res.detail
+    phases = res.rows[:, COLUMN_INDEX["state"]].astype(int)
+    assert set(phases.tolist()) == {Phase.FIRST_READ}  # nothing commanded
+    min_tau = res.summary["feasibility"][0]["min_tau_s"]
+    assert 0.2 < min_tau < 3.0
+
+
+def test_force_runs_an_infeasible_plan_with_a_warning(base_cfg: AppConfig, tmp_path: Path) -> None:
+    cfg = with_overrides(base_cfg, experiment={"tau_s": 0.6, "hold_s": 0.2})
+    exp, res, _record = run_with(cfg, tmp_path, force=True)
+    assert res.reason is not ExitReason.INFEASIBLE
+    assert any("--force" in e["text"] and e["level"] == "warn" for e in res.summary["events"])
+    assert exp.emulator.servo(1).register("Torque Enable") == 0
