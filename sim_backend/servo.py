@@ -612,6 +612,8 @@ class EmulatedServo:
         if self.protocol == 1 and "Torque Limit" in names and self._get("Torque Limit") > 0:
             self._hw_latched = 0
         self._refresh_cache()
+        if not self._c.torque:
+            self._bridge_open, self._duty_applied = True, 0.0
         if self._c.torque and not old_torque:
             self._integ, self._prev_err, self._stall_time = 0.0, None, 0.0
             self._last_packet_t = self._t
