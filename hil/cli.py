@@ -27,7 +27,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="tbg-hil", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="tbg-hil",
+        description="Predefined-time TBG control (Becerra et al.) of a Dynamixel MX-28T pendulum at 1 kHz, "
+        "on the servo or on its protocol-level emulator.",
+    )
     parser.add_argument("--version", action="version", version=f"tbg-hil {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
