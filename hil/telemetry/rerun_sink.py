@@ -79,7 +79,7 @@ class RerunSpec:
 
 
 RERUN_HELP = (
-    "live plots: spawn | connect[=URL] | serve[=[HOST:]PORT] | save=PATH.rrd (or just PATH.rrd) | off "
+    "live plots: spawn[=PORT] | connect[=URL] | serve[=[HOST:]PORT] | save=PATH.rrd (or just PATH.rrd) | off "
     "(default: spawn with a display, off without one or on CI)"
 )
 
@@ -117,7 +117,7 @@ def _check_target(mode: str, target: str | None, where: str) -> None:
                 f"{where}: the URL must start with rerun+http://, rerun+https:// or rerun:// "
                 f"and end in /proxy, e.g. {DEFAULT_CONNECT_URL}"
             )
-    elif mode == "serve" and target:
+    elif mode in ("serve", "spawn") and target:
         _parse_bind(target, where)
 
 
@@ -151,7 +151,8 @@ class RerunStats:
 class RerunSink:
     """A `Sink` streaming cycles to Rerun from a background thread (see the module docstring).
 
-    mode: "spawn" (a viewer window; without a display, one line on stderr and `serve` instead),
+    mode: "spawn" (a viewer window, target its PORT; without a display, one line on stderr and
+    `serve` on target instead),
     "connect" (target: a viewer's gRPC URL), "serve" (gRPC plus the web viewer; target [HOST:]PORT,
     localhost by default; the URLs are printed), "save" (target: PATH.rrd), "off" (does nothing).
     `theta_d` (rad), if given, is drawn beside theta; `set_target` changes it during the run.
@@ -231,10 +232,11 @@ class RerunSink:
                 self._say(
                     "no display (DISPLAY and WAYLAND_DISPLAY unset), so no viewer window; serving instead"
                 )
-                mode, target = "serve", None
+                mode = "serve"
             else:
-                self.rec.spawn(connect=True)
-                self.url = DEFAULT_CONNECT_URL
+                _, port = _parse_bind(target, f"rerun spawn {target}")
+                self.rec.spawn(port=port, connect=True)
+                self.url = f"rerun+http://127.0.0.1:{port}/proxy"
         if mode == "connect":
             self.url = target or DEFAULT_CONNECT_URL
             self.rec.connect_grpc(self.url)
@@ -351,7 +353,8 @@ class RerunSink:
 
         theta = 0 hangs straight down, pi is upright (the paper's target), in the x-z plane, z up.
         """
-        frame = np.floor(t * self.frame_rate).astype(np.int64)
+        # The 1e-6 keeps cycles on a frame boundary (0.58 * 50 = 28.999...) in the frame they start.
+        frame = np.floor(t * self.frame_rate + 1e-6).astype(np.int64)
         first = np.empty(len(frame), dtype=bool)
         first[0] = frame[0] != self._last_frame
         first[1:] = frame[1:] != frame[:-1]
