@@ -110,7 +110,9 @@ class EmulatedBus:
             self._rx_baud = baud
         self._last_rx = now
         byte_time = BITS_PER_BYTE / baud if self.wire_timing else 0.0
-        listeners = [s for s in self.servos if s.baud == baud]
+        # A UART samples mid-bit: a few percent of rate error still frames (the e-manual's 1.0 baud table
+        # accepts up to 3 %), so 57600 talks to a 1.0 servo at 2 Mbps / 35 = 57143.
+        listeners = [s for s in self.servos if abs(s.baud - baud) <= 0.03 * s.baud]
         protocols = {s.listens_protocol for s in listeners}
         if not listeners:
             self.counters.unheard += 1
