@@ -98,75 +98,92 @@ class PolyakovILF:
         g0, ginf = self._kappa[self.mu0][1], self._kappa[self.mu_inf][1]
         return g0 / (self.alpha * self.mu0) + ginf / (self.alpha * abs(self.mu_inf))
 
-    def solve_v(self, x1: ArrayLike, x2: ArrayLike, lnv0: Array | None = None) -> ILFSolution:
-        """V(x) for arrays x1, x2 by safeguarded Newton on ln V, started at `lnv0` (else 0); V = 0 at x = 0.
-
-        Stops when the last Newton correction is below `step_tol` (G is smooth with |G''| ~ mu^2, so the
-        next correction would be ~step_tol^2) or |G| < `tol`. A Newton step that leaves the bracket
-        (or is not finite) is replaced by bisection of the bracket tightened with the current point."""
-        x1, x2 = np.broadcast_arrays(np.asarray(x1, dtype=float), np.asarray(x2, dtype=float))
+    def _coefficients(self, x1: Array, x2: Array) -> tuple[Array, Array, Array, Array, Array, Array]:
+        """a, b, c of Q = a V^-r1 + b V^-r2 + c V^-2, the rates r1 = 2 + 2 mu, r2 = 2 + mu, and -mu,
+        with the branch mu chosen by x'Px <= 1."""
         p = self.P
-        a, b, c = p[0, 0] * x1 * x1, 2.0 * p[0, 1] * x1 * x2, p[1, 1] * x2 * x2
-        q = a + b + c
-        zero = q <= 0.0
-        inner = q <= 1.0
-        mu = np.where(inner, self.mu0, self.mu_inf)
-        kmin = np.where(inner, self._kappa[self.mu0][0], self._kappa[self.mu_inf][0])
-        kmax = np.where(inner, self._kappa[self.mu0][1], self._kappa[self.mu_inf][1])
-        if zero.any():
-            a, b, c = np.where(zero, 1.0, a), np.where(zero, 0.0, b), np.where(zero, 0.0, c)
-        l = np.zeros_like(a) if lnv0 is None else np.where(np.isfinite(lnv0), lnv0, 0.0)
-        r1, r2 = 2.0 + 2.0 * mu, 2.0 + mu  # decay rates of the x1^2 and x1 x2 terms in l
-        lo = hi = l
+        a = p[0, 0] * x1 * x1
+        b = (2.0 * p[0, 1]) * x1 * x2
+        c = p[1, 1] * x2 * x2
+        inner = a + b + c <= 1.0
+        m0, mi = self.mu0, self.mu_inf
+        r1 = np.where(inner, 2.0 + 2.0 * m0, 2.0 + 2.0 * mi)
+        r2 = np.where(inner, 2.0 + m0, 2.0 + mi)
+        neg_mu = np.where(inner, -m0, -mi)
+        return a, b, c, r1, r2, neg_mu
+
+    def _newton(
+        self, a: Array, b: Array, c: Array, r1: Array, r2: Array, neg_mu: Array, l: Array
+    ) -> tuple[Array, int]:
+        """ln V by Newton on G(l) = ln Q from l, safeguarded by the slope bounds (class docstring).
+
+        The Newton step from l is -G/G' = G / s with s = -G' measured; it lies in the guaranteed bracket
+        l + [G/kmax, G/kmin] exactly when kmin <= s <= kmax, so that check is the safeguard. Where it
+        fails (rounding, overflow, nan) the step is bisection of the bracket: the slope-bound bracket
+        of the current point intersected with every earlier one. Stops when the largest correction is
+        below `step_tol` (G is smooth, |G''| <= mu^2 here, so the error left is ~step_tol^2) or when
+        |G| < `tol` everywhere."""
+        kmin = min(v[0] for v in self._kappa.values()) * (1.0 - 1e-9)
+        kmax = max(v[1] for v in self._kappa.values()) * (1.0 + 1e-9)
+        lo = hi = None
         it = 0
-        for it in range(1, self.max_iter + 1):
+        for it in range(1, self.max_iter + 1):  # noqa: B007 (returned)
             e3 = np.exp(-2.0 * l)
-            em = np.exp(-mu * l)
-            t2 = b * e3 * em
-            t1 = a * e3 * em * em
+            em = np.exp(neg_mu * l)
+            e2 = e3 * em
+            t1 = a * e2 * em
+            t2 = b * e2
             t3 = c * e3
             f = t1 + t2 + t3
             g = np.log(f)
-            dl = g * f / (r1 * t1 + r2 * t2 + 2.0 * t3)  # -G / G'
-            if it == 1:
-                # The slope bounds give a guaranteed bracket from the starting point, padded because
-                # a Newton step can land on an end up to rounding (a slope at the bound).
-                pad = 1e-6 * np.abs(g) / kmin + 1e-12
-                lo = l + np.minimum(g / kmin, g / kmax) - pad
-                hi = l + np.maximum(g / kmin, g / kmax) + pad
-            newton = l + dl
-            ok = (newton >= lo) & (newton <= hi)
-            if not ok.all():  # safeguard: tighten the bracket with this point, bisect where Newton left it
-                lo = np.where(g > 0.0, np.maximum(lo, l), lo)
-                hi = np.where(g < 0.0, np.minimum(hi, l), hi)
-                newton = np.where(ok, newton, 0.5 * (lo + hi))
-                dl = newton - l
-            l = newton
+            slope = (r1 * t1 + r2 * t2 + 2.0 * t3) / f  # -G'
+            ok = (slope >= kmin) & (slope <= kmax)
+            if ok.all():
+                dl = g / slope
+            else:
+                ends = (l + g / kmin, l + g / kmax)
+                lo_now, hi_now = np.fmin(*ends), np.fmax(*ends)
+                lo = lo_now if lo is None else np.fmax(lo, lo_now)
+                hi = hi_now if hi is None else np.fmin(hi, hi_now)
+                dl = np.where(ok, g / slope, 0.5 * (lo + hi) - l)
+            l = l + dl
             if np.max(np.abs(dl)) <= self.step_tol or np.max(np.abs(g)) < self.tol:
                 break
+        return l, it
+
+    def solve_v(self, x1: ArrayLike, x2: ArrayLike, lnv0: Array | None = None) -> ILFSolution:
+        """V(x) for arrays x1, x2 by the safeguarded Newton iteration on ln V, started at `lnv0` (else
+        ln V = 0, i.e. V = 1); V = 0 exactly at x = 0."""
+        x1, x2 = np.broadcast_arrays(np.asarray(x1, dtype=float), np.asarray(x2, dtype=float))
+        a, b, c, r1, r2, neg_mu = self._coefficients(x1, x2)
+        zero = (x1 == 0.0) & (x2 == 0.0)
+        c = np.where(zero, 1.0, c)  # any positive Q: the root is discarded below
+        l0 = np.zeros_like(a) if lnv0 is None else np.where(np.isfinite(lnv0), lnv0, 0.0)
+        l, it = self._newton(a, b, c, r1, r2, neg_mu, l0)
         l = np.where(zero, -np.inf, l)
-        return ILFSolution(V=np.exp(l), lnv=l, mu=mu, iterations=it)
+        return ILFSolution(V=np.exp(l), lnv=l, mu=-neg_mu, iterations=it)
 
     def step(self, t: float, e: Array) -> Array:
         check_state(e)
         w = self.time_scale
         x1, x2 = e[..., 0], e[..., 1] / w
-        shape = np.broadcast(x1, x2).shape
-        guess = None
+        a, b, c, r1, r2, neg_mu = self._coefficients(x1, x2)
+        # At x = 0 the root is V = 0 (ln V = -inf); a floor of 1e-300 on Q's x2 term keeps the iteration
+        # finite there (V ~ 1e-150, u = 0 since x = 0) and changes V elsewhere by a relative 1e-300.
+        c = c + 1e-300
         hist = self._hist
-        if hist and hist[-1][1].shape == shape:
-            (t1, l1) = hist[-1]
+        if hist and hist[-1][1].shape == a.shape:
+            t1, l1 = hist[-1]
             guess = l1
             if len(hist) == 2 and t1 > hist[0][0]:  # linear predictor from the last two steps
                 t0, l0 = hist[0]
                 guess = l1 + (l1 - l0) * ((t - t1) / (t1 - t0))
-        sol = self.solve_v(x1, x2, guess)
-        self._hist = [*hist[-1:], (t, sol.lnv)]
-        finite = np.isfinite(sol.lnv)
-        l = np.where(finite, sol.lnv, 0.0)
-        vm = np.exp(-sol.mu * l)  # V^-mu
-        u = self.K[0] * x1 * vm * vm + self.K[1] * x2 * vm
-        return np.where(finite, -(w * w) * u, 0.0)
+        else:
+            guess = np.zeros_like(a)
+        lnv, _ = self._newton(a, b, c, r1, r2, neg_mu, guess)
+        self._hist = [*hist[-1:], (t, lnv)]
+        vm = np.exp(neg_mu * lnv)  # V^-mu
+        return (-(w * w)) * (self.K[0] * x1 * vm * vm + self.K[1] * x2 * vm)
 
     def reset(self) -> None:
         self._hist = []

@@ -1,0 +1,144 @@
+"""`tbg-hil compare [CONFIG] --out DIR [--json]`: the paper's Fig. 1 comparison (Sec. IV.A.1).
+
+Tunes every baseline to settle in 6 s from (1, 0.5), sweeps x1(0) over [0, 100] with x2(0) = 0.5, and
+writes DIR/fig1.csv (settling time and max |u| per controller and initial condition), DIR/fig1.png and
+DIR/summary.json. Without CONFIG the paper's settings (= configs/paper_fig1.toml) are used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from hil.errors import UserError
+from hil.schema import from_mapping
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("compare", help="Fig. 1: TBG vs finite/fixed-time controllers over x1(0) in [0, 100]")
+    p.add_argument("config", nargs="?", help="comparison config (TOML), e.g. configs/paper_fig1.toml")
+    p.add_argument("--out", required=True, help="output directory for fig1.csv, fig1.png, summary.json")
+    p.add_argument("--json", action="store_true", help="print the summary JSON to stdout")
+    p.add_argument("--no-plot", action="store_true", help="skip fig1.png (no matplotlib needed)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def load_compare_config(path: str | None) -> Any:
+    """The [sweep]/[tuning]/[tbg] config as a CompareConfig; bad values raise ConfigError."""
+    from hil.baselines.comparison import CompareConfig
+
+    if path is None:
+        return CompareConfig()
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(
+            f"{p}: no such config file; pass an existing .toml (e.g. configs/paper_fig1.toml)"
+        ) from None
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read the config file ({exc.strerror}); check the path") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{p}: not valid TOML ({exc}); fix the syntax at that line") from None
+    return from_mapping(CompareConfig, data, str(p))
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x)) if math.isfinite(x) else "nan"
+
+
+def write_table(comparison: Any, path: Path) -> None:
+    """One row per controller and initial condition; settling_time_s is nan when never settled."""
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["controller", "x1_0", "x2_0", "settled", "settling_time_s", "max_abs_u"])
+        x2 = comparison.config.sweep.x2
+        for r in comparison.results:
+            for x1, T, u in zip(comparison.x1, r.settling_time, r.max_abs_u, strict=True):
+                w.writerow([r.name, _fmt(x1), _fmt(x2), str(math.isfinite(T)).lower(), _fmt(T), _fmt(u)])
+
+
+class _Bar:
+    """tqdm over simulated seconds (tuning, then sweep), updated every 0.25 simulated s."""
+
+    def __init__(self, tuning_s: float, sweep_s: float, quiet: bool) -> None:
+        from tqdm import tqdm
+
+        self.offsets = {"tuning": 0.0, "sweep": tuning_s}
+        self.bar = tqdm(
+            total=round(tuning_s + sweep_s, 2),
+            unit="sim s",
+            file=sys.stderr,
+            disable=quiet,
+            desc="compare",
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
+        )
+        self.next = 0.0
+        self.phase = ""
+
+    def __call__(self, phase: str, t: float) -> None:
+        pos = self.offsets[phase] + t
+        if pos >= self.next:
+            if phase != self.phase:
+                self.phase = phase
+                self.bar.set_description(f"compare ({phase})")
+            self.bar.update(min(pos, self.bar.total) - self.bar.n)
+            self.next = pos + 0.25
+
+    def close(self) -> None:
+        self.bar.update(self.bar.total - self.bar.n)
+        self.bar.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    from hil.baselines.comparison import run_comparison, sim_seconds
+
+    cfg = load_compare_config(args.config)
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(
+            f"--out {out}: cannot create the directory ({exc.strerror}); choose another path"
+        ) from None
+    if not args.no_plot:
+        from hil.figures.fig1 import _pyplot
+
+        _pyplot()  # fail before the long run, not after it
+    bar = _Bar(*sim_seconds(cfg), quiet=args.quiet)
+    try:
+        comparison = run_comparison(cfg, progress=bar)
+    except ValueError as exc:  # e.g. no time scale reaches the target within [w_min, w_max]
+        raise UserError(f"{args.config or 'defaults'}: {exc}") from None
+    finally:
+        bar.close()
+    write_table(comparison, out / "fig1.csv")
+    summary = comparison.summary()
+    (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    if not args.no_plot:
+        from hil.figures.fig1 import plot_fig1
+
+        plot_fig1(comparison, out / "fig1.png")
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"wrote {out / 'fig1.csv'}, {out / 'summary.json'}"
+            + ("" if args.no_plot else f", {out / 'fig1.png'}")
+        )
+        for r in comparison.results:
+            T = [t for t in r.settling_time if math.isfinite(t)]
+            never = len(r.settling_time) - len(T)
+            span = f"{min(T):.2f}-{max(T):.2f} s" if T else "never"
+            extra = f", {never} not settled by {cfg.sweep.t_end:g} s" if never else ""
+            print(f"  {r.label:30s} settling {span}{extra}; max|u| up to {max(r.max_abs_u):.4g}")
+    return 0

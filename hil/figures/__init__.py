@@ -1,0 +1,1 @@
+"""Figures that reproduce the paper's plots (matplotlib, imported lazily: extra [plots])."""
