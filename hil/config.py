@@ -44,7 +44,7 @@ class ExperimentConfig:
     theta_d: float = field(default=math.pi, metadata=rng(lo=-4 * math.pi, hi=4 * math.pi, unit="rad"))
     settle_angle_tol: float = field(default=0.01, metadata=rng(lo=0.0, lo_open=True, unit="rad"))
     settle_speed_tol: float = field(default=0.05, metadata=rng(lo=0.0, lo_open=True, unit="rad/s"))
-    watchdog_s: float = field(default=0.1, metadata=rng(lo=0.0, hi=2.54, unit="s"))
+    watchdog_s: float = field(default=0.3, metadata=rng(lo=0.0, hi=2.54, unit="s"))
     realtime: bool = True
     cpu: int = field(default=-1, metadata=rng(lo=-1, hi=1023))
 

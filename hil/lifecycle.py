@@ -333,6 +333,7 @@ class Run:
                     Phase.FIRST_READ,
                     {"theta": float(q), "dtheta": st.dtheta, "voltage": st.voltage},
                     (t_read, 0, 0),
+                    timed=False,
                 )
                 return st
             self._append(t, Phase.FIRST_READ, {}, (t_read, 0, 0), timed=False)
@@ -403,6 +404,7 @@ class Run:
         self.pacer.wait()
         self.servo.enable()
         self.armed = True
+        self.pacer.start()  # the deadline grid starts after arming (enable's verified writes take ms)
         self._event("armed: torque on at Goal PWM 0")
         monitor = LimitMonitor(spec.limits, self.period)
         seg_idx = 0

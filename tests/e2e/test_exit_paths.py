@@ -118,7 +118,7 @@ def test_hardware_error(base_cfg: AppConfig, tmp_path: Path) -> None:
 
 
 def test_watchdog_trip(base_cfg: AppConfig, tmp_path: Path) -> None:
-    # the host goes silent for 0.5 s (a stalled process): the servo's Bus Watchdog (0.1 s) trips
+    # the host goes silent for 0.5 s (a stalled process): the servo's Bus Watchdog (0.3 s) trips
     exp, res, record = run_with(base_cfg, tmp_path, lambda e: e.clock.advance(0.5))
     assert_safe_stop(exp, res, record, ExitReason.WATCHDOG, goal_pwm_zero=False)
 
