@@ -120,12 +120,16 @@ class PolyakovILF:
         The Newton step from l is -G/G' = G / s with s = -G' measured; it lies in the guaranteed bracket
         l + [G/kmax, G/kmin] exactly when kmin <= s <= kmax, so that check is the safeguard. Where it
         fails (rounding, overflow, nan) the step is bisection of the bracket: the slope-bound bracket
-        of the current point intersected with every earlier one. Stops when the largest correction is
-        below `step_tol` (G is smooth, |G''| <= mu^2 here, so the error left is ~step_tol^2) or when
-        |G| < `tol` everywhere."""
+        of l = 0 (into which the start is clipped), tightened by every point where G was evaluated.
+        Stops when the largest correction is below `step_tol` (G is smooth, |G''| <= mu^2 here, so
+        the error left is ~step_tol^2) or when |G| < `tol` everywhere."""
         kmin = min(v[0] for v in self._kappa.values()) * (1.0 - 1e-9)
         kmax = max(v[1] for v in self._kappa.values()) * (1.0 + 1e-9)
-        lo = hi = None
+        # The bracket from l = 0, where G(0) = ln x'Px: the start is clipped into it, so no start
+        # (however far off) can overflow the exponentials.
+        g0 = np.log(a + b + c)
+        lo, hi = np.fmin(g0 / kmin, g0 / kmax) - 1e-9, np.fmax(g0 / kmin, g0 / kmax) + 1e-9
+        l = np.clip(l, lo, hi)
         it = 0
         for it in range(1, self.max_iter + 1):  # noqa: B007 (returned)
             e3 = np.exp(-2.0 * l)
@@ -140,11 +144,9 @@ class PolyakovILF:
             ok = (slope >= kmin) & (slope <= kmax)
             if ok.all():
                 dl = g / slope
-            else:
-                ends = (l + g / kmin, l + g / kmax)
-                lo_now, hi_now = np.fmin(*ends), np.fmax(*ends)
-                lo = lo_now if lo is None else np.fmax(lo, lo_now)
-                hi = hi_now if hi is None else np.fmin(hi, hi_now)
+            else:  # bisection where Newton would leave the bracket; tighten it with this point first
+                lo = np.where(g > 0.0, np.fmax(lo, l), lo)
+                hi = np.where(g < 0.0, np.fmin(hi, l), hi)
                 dl = np.where(ok, g / slope, 0.5 * (lo + hi) - l)
             l = l + dl
             if np.max(np.abs(dl)) <= self.step_tol or np.max(np.abs(g)) < self.tol:
@@ -168,9 +170,9 @@ class PolyakovILF:
         w = self.time_scale
         x1, x2 = e[..., 0], e[..., 1] / w
         a, b, c, r1, r2, neg_mu = self._coefficients(x1, x2)
-        # At x = 0 the root is V = 0 (ln V = -inf); a floor of 1e-300 on Q's x2 term keeps the iteration
-        # finite there (V ~ 1e-150, u = 0 since x = 0) and changes V elsewhere by a relative 1e-300.
-        c = c + 1e-300
+        # At x = 0 the root is V = 0 (ln V = -inf); a floor of 1e-100 on Q's x2 term keeps the iteration
+        # finite there (V ~ 1e-50, and u = 0 since x = 0) and changes V only where |x| ~ 1e-50.
+        c = c + 1e-100
         hist = self._hist
         if hist and hist[-1][1].shape == a.shape:
             t1, l1 = hist[-1]
