@@ -2,9 +2,11 @@
 
 A Parquet file has no readable footer until it is closed, so while the run is going the rows live in
 a journal next to it, `<path>.partial.arrows`: an Arrow IPC stream to which a background thread
-appends one record batch every `flush_interval` (50 ms by default) and flushes to the OS. The OS
-keeps what was flushed even if the process is killed outright, so at most one interval plus one
-batch is lost. `close()` turns the journal into the final `<path>` Parquet (atomically, via a
+appends one record batch every `flush_interval` (20 ms by default, at most 50 ms) and flushes to
+the OS. The OS keeps what was flushed even if the process is killed outright, so a kill loses the
+rows of the current interval and the batch being written; the 20 ms default leaves room for the
+writer thread being scheduled late on a busy 2-core machine and still meet the 100 ms bound.
+`close()` turns the journal into the final `<path>` Parquet (atomically, via a
 temporary file) and removes it. `load_recording` reads either, and reads a journal whose last batch
 was cut short by the kill up to the last complete batch.
 
@@ -71,7 +73,7 @@ class RunRecorder:
         self,
         path: Path | str,
         columns: Sequence[str] = CYCLE_COLUMNS,
-        flush_interval: float = 0.05,
+        flush_interval: float = 0.02,
         capacity: int = 1 << 16,
     ) -> None:
         self.path = Path(path)
