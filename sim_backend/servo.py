@@ -40,6 +40,7 @@ Firmware behaviour (e-manual MX-28(2.0) control table, facts file `dynamixel-mx2
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 
 from hil.clock import Clock
@@ -95,7 +96,16 @@ _HW_TO_P1 = {HW_VOLTAGE: 0x01, HW_OVERHEAT: 0x04, HW_OVERLOAD: 0x20}
 TICKS_PER_RAD = 4096.0 / (2.0 * math.pi)
 RPM_P1 = 0.114  # Protocol 1.0 speed unit [rpm]
 _GOALS_P2 = ("Goal PWM", "Goal Velocity", "Goal Position")
-_PER_STEP = object()  # sentinel: run the firmware loop on every physics step
+_PER_STEP = object()
+_P2_PRESENT_A = struct.Struct("<HBBhhii")
+_P2_PRESENT_B = struct.Struct("<HB")
+
+
+def _i32(v: int) -> int:
+    return max(-(2**31), min(2**31 - 1, v))
+
+
+# sentinel: run the firmware loop on every physics step
 
 
 @dataclass(frozen=True)
@@ -170,6 +180,7 @@ class _Cache:
     temp_limit: float = 80.0
     wheel: bool = False
     torque_limit: int = 1023
+    moving_threshold: int = 10
     extra: dict[str, int] = field(default_factory=dict)
 
 
@@ -188,6 +199,7 @@ class EmulatedServo:
         if protocol not in TABLES:
             raise ValueError(f"protocol must be 1 or 2, got {protocol}")
         self.table: ControlTable = TABLES[protocol]
+        self._srl_addr = self.table["Status Return Level"].addr
         self.protocol = protocol
         self.physics = physics
         self.clock = clock
@@ -307,6 +319,7 @@ class EmulatedServo:
             c.shutdown = g("Shutdown")
             c.v_min, c.v_max = g("Min Voltage Limit") / 10.0, g("Max Voltage Limit") / 10.0
             c.temp_limit = float(g("Temperature Limit"))
+            c.moving_threshold = g("Moving Threshold")
         else:
             c.torque = bool(g("Torque Enable"))
             cw, ccw = g("CW Angle Limit"), g("CCW Angle Limit")
@@ -448,21 +461,21 @@ class EmulatedServo:
         vel = c.sign * velocity_units(s.omega)
         if self.protocol == 2:
             pos = self._position_fw(s.theta)
-            self._set("Present Position", pos)
-            self._set("Present Velocity", vel)
-            self._set("Present PWM", round(885.0 * duty_fw))
-            self._set("Present Load", load_units)
-            self._set("Present Input Voltage", round(s.voltage * 10.0))
-            self._set("Present Temperature", max(0, min(255, round(s.temperature))))
-            self._set("Realtime Tick", tick)
-            moving = abs(vel) > self._get("Moving Threshold")
-            self._set("Moving", int(moving))
-            status = 0
+            moving = abs(vel) > c.moving_threshold
+            status = 0x02 if moving else 0
             if c.mode in (3, 4) and abs(c.goal_pos - pos) <= self.fw.in_position_ticks:
                 status |= 0x01
-            if moving:
-                status |= 0x02
-            self._set("Moving Status", status)
+            pwm = max(-885, min(885, round(885.0 * duty_fw)))
+            # 120..135 (Realtime Tick .. Present Position) and 144..146 in two packs: this runs per packet
+            _P2_PRESENT_A.pack_into(
+                self.mem, 120, tick, int(moving), status, pwm, load_units, _i32(vel), _i32(pos)
+            )
+            _P2_PRESENT_B.pack_into(
+                self.mem,
+                144,
+                max(0, min(65535, round(s.voltage * 10.0))),
+                max(0, min(255, round(s.temperature))),
+            )
         else:
             pos = self._position_fw(s.theta)
             self._set("Present Position", pos % 4096 if c.mode != 4 else pos & 0xFFFF)
@@ -659,7 +672,7 @@ class EmulatedServo:
         return self._process1(frame)
 
     def _srl_allows(self, instruction: int) -> bool:
-        srl = self._get("Status Return Level")
+        srl = self.mem[self._srl_addr]
         if instruction == PING:
             return True
         if instruction in (READ, SYNC_READ, BULK_READ):
