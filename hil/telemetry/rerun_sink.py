@@ -153,8 +153,10 @@ class RerunSink:
 
     mode: "spawn" (a viewer window, target its PORT; without a display, one line on stderr and
     `serve` on target instead),
-    "connect" (target: a viewer's gRPC URL), "serve" (gRPC plus the web viewer; target [HOST:]PORT,
-    localhost by default; the URLs are printed), "save" (target: PATH.rrd), "off" (does nothing).
+    "connect" (target: a viewer's gRPC URL), "serve" (a gRPC server, target [HOST:]PORT, localhost
+    by default; the URL and viewer commands are printed; the in-process web viewer, which rerun binds
+    to all interfaces, only with a non-local HOST or `web_viewer=True`), "save" (target: PATH.rrd),
+    "off" (does nothing).
     `theta_d` (rad), if given, is drawn beside theta; `set_target` changes it during the run.
     `blueprint=False` leaves the layout to the viewer (offline series through `log_series`).
     """
@@ -173,7 +175,7 @@ class RerunSink:
         window: float = 10.0,
         frame_rate: float = 50.0,
         blueprint: bool = True,
-        web_viewer: bool = True,
+        web_viewer: bool | None = None,
         out: IO[str] | None = None,
     ) -> None:
         if mode not in MODES:
@@ -225,7 +227,7 @@ class RerunSink:
     def _say(self, text: str) -> None:
         print(f"rerun: {text}", file=self._out, flush=True)
 
-    def _open(self, mode: str, target: str | None, web_viewer: bool) -> None:
+    def _open(self, mode: str, target: str | None, web_viewer: bool | None) -> None:
         assert self.rec is not None
         if mode == "spawn":
             if not has_display():
@@ -249,11 +251,18 @@ class RerunSink:
             server = rr.GrpcServerSink(bind_ip=host, port=port, server_memory_limit="512MiB")
             self.rec.set_sinks(server)
             self.url = server.uri
-            line = f"serving on {self.url} (native viewer: rerun {self.url})"
-            if web_viewer:
+            line = f"serving on {self.url} (native viewer: rerun {self.url}"
+            # rerun 0.41's in-process web viewer always listens on 0.0.0.0, so by default it is only
+            # started when the user already chose to expose the server beyond localhost.
+            if web_viewer is None:
+                web_viewer = host not in ("127.0.0.1", "localhost", "::1")
+            if not web_viewer:
+                line += f"; web viewer: rerun --serve-web --bind 127.0.0.1 {self.url})"
+            else:
+                line += ")"
                 try:
                     rr.serve_web_viewer(web_port=DEFAULT_WEB_PORT, open_browser=False, connect_to=self.url)
-                    line += f"; web viewer: http://localhost:{DEFAULT_WEB_PORT}/?url={self.url}"
+                    line += f"; web viewer (all interfaces): http://{host}:{DEFAULT_WEB_PORT}/?url={self.url}"
                 except Exception as exc:  # a taken web port must not stop the run; gRPC still serves
                     line += f"; web viewer not started ({exc})"
             self._say(line)
