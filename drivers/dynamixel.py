@@ -38,6 +38,7 @@ from drivers.errors import (
 COMM_SUCCESS = sdk.COMM_SUCCESS
 BROADCAST_ID = sdk.BROADCAST_ID
 P2_ALERT = 0x80
+_SDK_UNCOUNTED_BYTES = 17  # 14 B instruction in flight + 3 B of a PING reply the SDK does not count
 # Protocol 1.0 error-byte bits that are hardware alarms (voltage, overheating, overload); the others
 # (angle limit, range, checksum, instruction) say the instruction was refused.
 P1_ALARM_BITS = 0x01 | 0x04 | 0x20
@@ -208,9 +209,15 @@ class Bus:
         return n_bytes * 10_000.0 / self.baudrate + 2.0 * self.latency_ms + self.margin_ms
 
     def _set_packet_timeout(self, packet_length: int) -> None:
+        """The SDK's hook: it passes the reply's minimum length only (11 for a PING whose reply is 14 B) and
+        starts the clock while its instruction (up to 14 B for PING/READ/REBOOT) is still on the wire."""
+        self._arm_timeout(packet_length + _SDK_UNCOUNTED_BYTES)
+
+    def _arm_timeout(self, n_bytes: int) -> None:
+        """Start the reply timeout for `n_bytes` on the wire (instruction still in flight + reply)."""
         p = self.port
         p.packet_start_time = p.getCurrentTime()
-        p.packet_timeout = self.reply_timeout_ms(packet_length)
+        p.packet_timeout = self.reply_timeout_ms(n_bytes)
 
     def set_baudrate(self, baudrate: int) -> None:
         """Change the host side's baud rate (the servo's is changed with a WRITE of Baud Rate)."""
@@ -309,7 +316,7 @@ class Bus:
     def transact_read(self, template: list[int], servo_id: int, length: int, what: str = "READ") -> Reply:
         """One READ round trip from a prepared packet; the reply is length-checked, errors are not."""
         self._tx(list(template), servo_id, what)
-        self._set_packet_timeout(len(template) + length + (11 if self.protocol == 2 else 6))
+        self._arm_timeout(len(template) + length + (11 if self.protocol == 2 else 6))
         return self._rx(servo_id, length, what)
 
     def read(self, servo_id: int, address: int, length: int, what: str | None = None) -> Reply:
@@ -344,7 +351,7 @@ class Bus:
         if not ack or servo_id == BROADCAST_ID:
             self.port.is_using = False
             return
-        self._set_packet_timeout(len(tx) + (11 if self.protocol == 2 else 6))
+        self._arm_timeout(len(tx) + (11 if self.protocol == 2 else 6))
         reply = self._rx(servo_id, 0, what)
         if self.protocol == 2 and reply.error & 0x7F:
             raise PacketError(servo_id, what, reply.error & 0x7F)
@@ -377,7 +384,7 @@ class Bus:
         tx = [0, 0, 0, 0, BROADCAST_ID, n & 0xFF, n >> 8, sdk.INST_SYNC_READ, address & 0xFF, address >> 8,
               length & 0xFF, length >> 8, *ids, 0, 0]  # fmt: skip
         self._tx(tx, None, "SYNC READ")
-        self._set_packet_timeout(len(tx) + (11 + length) * len(ids))
+        self._arm_timeout(len(tx) + (11 + length) * len(ids))
 
     def sync_read_receive(self, servo_id: int, length: int) -> Reply:
         return self._rx(servo_id, length, "SYNC READ")

@@ -47,6 +47,7 @@ from drivers.errors import (
     DriverError,
     FirmwareUnsupported,
     HardwareError,
+    ServoNotFound,
     ServoReset,
     WatchdogTripped,
 )
@@ -205,7 +206,13 @@ class TorqueServo:
     def identify(self) -> None:
         """Ping every servo and check its model (29 is recognized, other models refused)."""
         for s in self._slots:
-            s.model = self.bus.require(s.id)
+            for attempt in range(3):  # a single lost reply is not "not found"
+                try:
+                    s.model = self.bus.require(s.id)
+                    break
+                except (ServoNotFound, CorruptReply):
+                    if attempt == 2:
+                        raise
             table_for_model(s.model, s.id)
 
     def configure(self) -> None:

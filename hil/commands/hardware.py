@@ -5,16 +5,29 @@ firmware) becomes a `UserError`: one line, exit 2."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import time
 from dataclasses import asdict, dataclass
 
 from drivers.control_table import MX28_P1, MX28_P2
 from drivers.dynamixel import SCAN_BAUDRATES, Bus, PingResult, scan
-from drivers.errors import CommError, DriverError, FirmwareUnsupported, decode_hardware_error
+from drivers.errors import (
+    CommError,
+    CommTimeout,
+    CorruptReply,
+    DriverError,
+    FirmwareUnsupported,
+    decode_hardware_error,
+)
 from drivers.latency import ensure_low_latency
 from hil.errors import UserError
 
 RECOMMENDED_MIN_BAUD = 1_000_000  # 1 kHz needs one READ + one WRITE per ms (facts file, "The wire")
+# These commands are not time-critical: wait longer for each reply than the 1 kHz loop does, so that a
+# busy host or a slow adapter does not turn into "not found".
+MARGIN_MS = 10.0
+RETRIES = 3
 
 
 def _int_list(text: str, what: str, lo: int, hi: int) -> list[int]:
@@ -50,7 +63,11 @@ def _protocols(args: argparse.Namespace) -> list[int]:
 
 def _locate(args: argparse.Namespace, servo_id: int) -> PingResult:
     """Find `servo_id` at the given (or any) baud rate and protocol."""
-    found = scan(args.port, _bauds(args), _protocols(args), [servo_id])
+    found: list[PingResult] = []
+    for _ in range(RETRIES):  # one lost reply is not "not found"
+        found = scan(args.port, _bauds(args), _protocols(args), [servo_id], margin_ms=args.reply_margin_ms)
+        if found:
+            break
     if not found:
         bauds = args.baud or "any standard rate"
         proto = args.protocol or "1 or 2"
@@ -66,7 +83,7 @@ def _locate(args: argparse.Namespace, servo_id: int) -> PingResult:
 
 def cmd_scan(args: argparse.Namespace) -> int:
     ids = _int_list(args.ids, "ids", 0, 252) if args.ids else list(range(253))
-    found = scan(args.port, _bauds(args), _protocols(args), ids)
+    found = scan(args.port, _bauds(args), _protocols(args), ids, margin_ms=args.reply_margin_ms)
     if not found:
         raise UserError(
             f"no servo answered on {args.port} (baud {args.baud or 'all standard rates'}, protocol "
@@ -109,7 +126,7 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
     checks.append(Check("firmware", f"MX-28(2.0) v{info.firmware}", True))
 
     def reg(name: str) -> int:
-        return bus.read_register(sid, name)
+        return _read(bus, sid, name)
 
     baud_ok = info.baudrate >= RECOMMENDED_MIN_BAUD
     checks.append(
@@ -206,13 +223,13 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
 def cmd_doctor(args: argparse.Namespace) -> int:
     lat = ensure_low_latency(args.port)
     if args.id is None:
-        found = scan(args.port, _bauds(args), _protocols(args), range(253))
+        found = scan(args.port, _bauds(args), _protocols(args), range(253), margin_ms=args.reply_margin_ms)
         if not found:
             raise UserError(f"no servo answered on {args.port}: check power and cable")
         info = found[0]
     else:
         info = _locate(args, args.id)
-    with Bus.open(args.port, info.baudrate, info.protocol) as bus:
+    with Bus.open(args.port, info.baudrate, info.protocol, margin_ms=args.reply_margin_ms) as bus:
         checks = [
             Check(
                 "latency timer", "n/a" if lat.value_ms is None else f"{lat.value_ms} ms", lat.ok, lat.advice
@@ -234,8 +251,39 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- setup
 
 
+def _read(bus: Bus, sid: int, name: str) -> int:
+    """A register, retried: a lost reply here is noise, not a verdict."""
+    for attempt in range(RETRIES):
+        try:
+            return bus.read_register(sid, name)
+        except (CommTimeout, CorruptReply):
+            if attempt == RETRIES - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+def _settle(bus: Bus) -> None:
+    """Let an unwanted acknowledgement arrive, then drop it, so the next read gets its own reply."""
+    time.sleep(bus.reply_timeout_ms(12) / 1000.0)
+    bus.port.clearPort()
+
+
+def _ping(bus: Bus, sid: int) -> int | None:
+    for _ in range(RETRIES):
+        model = bus.ping(sid)
+        if model is not None:
+            return model
+    return None
+
+
+def _write(bus: Bus, sid: int, name: str, value: int, verify_id: int | None = None) -> None:
+    bus.write_register(sid, name, value, ack=False)
+    _settle(bus)
+    _verify(bus, sid if verify_id is None else verify_id, name, value)
+
+
 def _verify(bus: Bus, sid: int, name: str, wanted: int) -> None:
-    got = bus.read_register(sid, name)
+    got = _read(bus, sid, name)
     if got != wanted:
         raise UserError(f"servo ID {sid}: {name} reads {got} after writing {wanted}: retry; check the cable")
 
@@ -255,26 +303,27 @@ def cmd_setup(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"--baud {new_baud}: {exc}") from None
     sid = info.servo_id
-    with Bus.open(args.port, info.baudrate, 2) as bus:
-        if new_id != sid and bus.ping(new_id) is not None:
+    with Bus.open(args.port, info.baudrate, 2, margin_ms=args.reply_margin_ms) as bus:
+        if new_id != sid and _ping(bus, new_id) is not None:
             raise UserError(f"ID {new_id} is already taken on {args.port}: choose another --new-id")
-        # Acknowledged writes need Status Return Level 2 (RAM, so this does not persist).
-        bus.write_register(sid, "status_return_level", 2, ack=False)
-        bus.port.clearPort()
-        bus.write_register(sid, "torque_enable", 0)  # EEPROM is locked while torque is on
-        _verify(bus, sid, "torque_enable", 0)
-        if bus.read_register(sid, "return_delay_time") != 0:
-            bus.write_register(sid, "return_delay_time", 0)
-        _verify(bus, sid, "return_delay_time", 0)
+        # Every write goes out unacknowledged and is verified by reading back: that works whatever the
+        # Status Return Level, and for the ID and baud-rate writes, whose reply comes from the new ID or at
+        # the new rate.
+        _write(bus, sid, "torque_enable", 0)  # EEPROM is locked while torque is on
+        if _read(bus, sid, "return_delay_time") != 0:
+            _write(bus, sid, "return_delay_time", 0)
         if new_id != sid:
-            bus.write_register(sid, "id", new_id)
-            _verify(bus, new_id, "id", new_id)
+            _write(bus, sid, "id", new_id, verify_id=new_id)
         if new_baud != info.baudrate:
-            # The reply to this write comes back at the old rate or not at all: do not wait for it.
             bus.write_register(new_id, "baud_rate", baud_code, ack=False)
+            # Switching the host's rate while the packet is still leaving would garble it: drain the output,
+            # then give the servo its reply time to act on it.
+            with contextlib.suppress(OSError, AttributeError):
+                bus.port.ser.flush()
+            _settle(bus)
             bus.set_baudrate(new_baud)
-            bus.port.clearPort()
-            if bus.ping(new_id) is None:
+            _settle(bus)
+            if _ping(bus, new_id) is None:
                 raise UserError(
                     f"servo ID {new_id} does not answer at {new_baud} bps after the change: run "
                     f"`tbg-hil scan --port {args.port}` to find it"
@@ -302,8 +351,18 @@ def _guard(func):  # type: ignore[no-untyped-def]
     return run
 
 
+def _margin(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--reply-margin-ms",
+        type=float,
+        default=MARGIN_MS,
+        help=f"extra wait for each reply beyond wire time and adapter latency (default {MARGIN_MS:g} ms)",
+    )
+
+
 def _common(p: argparse.ArgumentParser, with_id: bool) -> None:
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 (or a pty path)")
+    _margin(p)
     p.add_argument("--baud", default=None, help="baud rate(s) to try, e.g. 57600,1000000 (default: all)")
     p.add_argument("--protocol", type=int, choices=(1, 2), default=None, help="1 or 2 (default: both)")
     if with_id:
@@ -323,6 +382,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
     p = subparsers.add_parser("setup", help="set a servo's ID, baud rate and return delay, verified")
     p.add_argument("--port", required=True, help="serial device")
+    _margin(p)
     p.add_argument("--id", type=int, required=True, help="the servo's current ID")
     p.add_argument("--new-id", type=int, default=None, help="new ID (0-252)")
     p.add_argument("--baud", dest="new_baud", type=int, default=None, help="new baud rate, e.g. 3000000")
