@@ -306,12 +306,6 @@ class EmulatorConfig:
             raise ConfigError(where, prefix.rstrip("."), d, "expected a table [emulator]")
         rest = dict(d)
         plant_raw = rest.pop("plant", None)
-        if "faults" in rest and isinstance(rest["faults"], Mapping):
-            rest["faults"] = from_mapping(FaultConfig, rest["faults"], where, prefix=prefix + "faults.")
-        if "firmware" in rest and isinstance(rest["firmware"], Mapping):
-            rest["firmware"] = from_mapping(
-                FirmwareParams, rest["firmware"], where, prefix=prefix + "firmware."
-            )
         base = from_mapping(_EmulatorScalars, rest, where, prefix=prefix)
         plant = (
             PhysicsParams()
