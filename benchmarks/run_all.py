@@ -1,7 +1,7 @@
 """Run every benchmark (benchmarks/bench_*.py) and print its figures. Figures, not asserts.
 
-    python benchmarks/run_all.py            # all
-    python benchmarks/run_all.py control    # only bench_control.py
+python benchmarks/run_all.py            # all
+python benchmarks/run_all.py control    # only bench_control.py
 """
 
 from __future__ import annotations
