@@ -73,7 +73,6 @@ def load_config(args: argparse.Namespace) -> Any:
     for k, v in overrides.items():
         if v is not None:
             table[k] = v
-            where = where if args.config else "command line"
     return EmulatorConfig.from_mapping(table, where)
 
 

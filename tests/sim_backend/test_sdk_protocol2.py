@@ -396,3 +396,13 @@ def test_true_state_needs_no_bus(make_rig, protocol: int) -> None:
     rig = make_rig(protocol=protocol)
     st = rig.bus.servo(1).true_state()
     assert st.id == 1 and not st.torque_enable and st.hardware_error == 0 and st.bridge_open
+
+
+def test_byte_stuffing_both_ways_through_the_sdk(make_rig) -> None:
+    # Homing Offset -131073 is FF FF FD FF on the wire: the SDK stuffs the WRITE, we unstuff it; our
+    # status packet for the READ is stuffed and the SDK unstuffs it.
+    rig = make_rig()
+    assert rig.ph.write4ByteTxRx(rig.port, 1, 20, (-131073) & 0xFFFFFFFF) == (COMM_SUCCESS, OK)
+    assert rig.bus.servo(1).register("Homing Offset") == -131073
+    value, result, error = rig.ph.read4ByteTxRx(rig.port, 1, 20)
+    assert (s32(value), result, error) == (-131073, COMM_SUCCESS, OK)
