@@ -329,10 +329,17 @@ class Bus:
             raise PacketError(servo_id, what, reply.error)
         return reply
 
-    def read_register(self, servo_id: int, reg: Register | str) -> int:
-        """A register's signed device value."""
+    def read_register(self, servo_id: int, reg: Register | str, retries: int = 2) -> int:
+        """A register's signed device value. Not for the 1 kHz path: a lost or corrupt reply is retried
+        `retries` times (a late reply to the first attempt then answers the retry with the same data)."""
         r = self.table[reg] if isinstance(reg, str) else reg
-        reply = self.read(servo_id, r.address, r.size, f"READ {r.name}")
+        for attempt in range(retries + 1):
+            try:
+                reply = self.read(servo_id, r.address, r.size, f"READ {r.name}")
+                break
+            except (CommTimeout, CorruptReply):
+                if attempt == retries:
+                    raise
         return r.decode(r.from_bytes(reply.data, r.address))
 
     def write(
