@@ -15,6 +15,7 @@ REACH segment to the start angle and then the experiment's MOVE/HOLD segment to 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -199,6 +200,13 @@ def build_experiment(
     def torque_limit(voltage: float) -> float:
         return stall_torque(motor, voltage)
 
+    realtime = exp.realtime and not options.virtual_time
+    notes: list[str] = []
+    if realtime and use_hw and _is_pty(options.port or exp.port):
+        # The SDK busy-polls for replies: at SCHED_FIFO it would starve an emulator process serving the
+        # pty on the same CPU until every read timed out.
+        realtime = False
+        notes.append("real-time hardening off: the port is a pty (an emulator on this machine)")
     spec = RunSpec(
         segments=segments,
         model=cfg.model,
@@ -207,7 +215,7 @@ def build_experiment(
         duration=options.duration,
         settle_angle_tol=exp.settle_angle_tol,
         settle_speed_tol=exp.settle_speed_tol,
-        realtime=exp.realtime and not options.virtual_time,
+        realtime=realtime,
         cpu=exp.cpu,
         force=options.force,
     )
@@ -225,7 +233,13 @@ def build_experiment(
         write_summary=recorder.write_summary if recorder is not None else None,
         log=log,
     )
+    run.notes.extend(notes)
     return Experiment(cfg, options, clock, run, emulator, recorder)
+
+
+def _is_pty(port: str) -> bool:
+    real = os.path.realpath(port)
+    return real.startswith("/dev/pts/") or real.startswith("/dev/pty")
 
 
 def run_experiment(

@@ -30,7 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from drivers.errors import CommError, HardwareError, WatchdogTripped
+from drivers.errors import CommError, HardwareError, ServoNotFound, WatchdogTripped
 from drivers.state import Servo, ServoState
 from hil.clock import Clock
 from hil.config import LimitsConfig
@@ -309,14 +309,27 @@ class Run:
                 summary = self._safe_stop(reason, detail)
         return RunResult(reason, detail, self.rows[: self.n].copy(), self._stats(), summary)
 
-    def _setup(self) -> None:
-        self.signals.check()
-        self._event("connect")
-        self.servo = self.connect()
-        self.signals.check()
-        self._event("configure")
-        self.servo.configure()
-        self.signals.check()
+    def _setup(self, attempts: int = 3) -> None:
+        """connect + configure; a transient communication failure is retried (torque is still off)."""
+        for attempt in range(1, attempts + 1):
+            self.signals.check()
+            self._event("connect")
+            try:
+                self.servo = self.connect()
+                self.signals.check()
+                self._event("configure")
+                self.servo.configure()
+                self.signals.check()
+                return
+            except (CommError, ServoNotFound) as exc:
+                if attempt == attempts:
+                    raise
+                self._event(f"set-up attempt {attempt} failed ({exc}); retrying", "warn")
+                if self.servo is not None:
+                    self.servo.safe_stop()
+                    with contextlib.suppress(Exception):
+                        self.servo.close()
+                    self.servo = None
 
     def _first_valid_read(self) -> ServoState:
         for _ in range(self.spec.limits.max_missed_reads + 1):
