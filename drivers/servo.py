@@ -282,7 +282,9 @@ class TorqueServo:
         for s in self._slots:
             steps: list[tuple[str, int]] = [("torque_enable", 0)]
             if self._table is MX28_P2:
-                steps.insert(0, ("goal_pwm", 0))
+                # After a watchdog trip the servo rejects Goal writes until Bus Watchdog is written 0, and the
+                # last Goal PWM would stay latched for the next torque-on: clear the trip first.
+                steps[:0] = [("bus_watchdog", 0), ("goal_pwm", 0)]
             for name, value in steps:
                 try:
                     self.bus.port.is_using = False

@@ -239,7 +239,10 @@ def test_watchdog_trip_is_reported_at_once(rig: RigFactory) -> None:
         r.cycles(1, tau=0.5)
     assert info.value.gap_s == pytest.approx(0.251, abs=1e-6)
     truth = r.emu.servo(1).true_state()
-    assert truth.watchdog_tripped and truth.duty == 0.0 and not truth.torque_enable
+    # the safe stop that followed cleared the trip (Bus Watchdog := 0) so that Goal PWM 0 could land
+    assert (
+        not truth.watchdog_tripped and truth.goal_pwm == 0 and truth.duty == 0.0 and not truth.torque_enable
+    )
 
 
 def test_a_brown_out_while_armed_is_reported(rig: RigFactory) -> None:
@@ -253,7 +256,7 @@ def test_safe_stop_never_raises_and_stops_what_it_can(rig: RigFactory) -> None:
     r = _armed(rig)
     r.emu.faults.close_port()
     r.servo.safe_stop()  # the port is gone: every step fails, none raises
-    assert len(r.servo.stop_log) == 2
+    assert len(r.servo.stop_log) == 3  # bus_watchdog := 0, goal_pwm := 0, torque_enable := 0
     r.emu.faults.port_closed = False
     r.servo.safe_stop()
     truth = r.emu.servo(1).true_state()

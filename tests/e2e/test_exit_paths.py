@@ -123,11 +123,6 @@ def test_watchdog_trip(base_cfg: AppConfig, tmp_path: Path) -> None:
     assert_safe_stop(exp, res, record, ExitReason.WATCHDOG, goal_pwm_zero=False)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="drivers.servo.TorqueServo.safe_stop must clear Bus Watchdog (write 0) before Goal PWM 0: "
-    "after a trip the servo rejects Goal writes, so the last PWM stays latched for the next enable",
-)
 def test_watchdog_trip_leaves_goal_pwm_zero(base_cfg: AppConfig, tmp_path: Path) -> None:
     exp, _res, _record = run_with(base_cfg, tmp_path, lambda e: e.clock.advance(0.5))
     assert exp.emulator.servo(1).register("Goal PWM") == 0
