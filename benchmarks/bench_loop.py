@@ -3,15 +3,16 @@
 Both loops do the same work per cycle (one READ through the real driver and dynamixel_sdk into the
 emulator, the TBG law, computed torque, one Goal PWM write). The paced loop is `tbg-hil run`'s own
 (hil.lifecycle on absolute deadlines, sleep-then-spin, hardening where permitted); the naive loop
-sleeps `period` after its work. Figures: period p50/p99/max, p99 period error, overruns, and drift
-(the time 10,000 cycles took minus 10 s).
+sleeps `period` after its work. Figures: period p50/p99/max, p99 period error, overruns (paced: deadlines
+skipped; naive: periods over 2 T), and drift (paced: the last cycle's start against its slot on the
+deadline grid; naive: the time its cycles took minus cycles * T).
 
     /work/venv/bin/python benchmarks/bench_loop.py [seconds]
 """
 
 from __future__ import annotations
 
-import math
+import os
 import sys
 import time
 
@@ -41,9 +42,8 @@ def paced(seconds: float) -> dict[str, float]:
     st = res.stats
     n = t.size
     periods = np.diff(t)
-    cycles_10s = round(seconds * cfg.experiment.rate_hz)
-    k = min(cycles_10s, n - 1)
-    drift = float(t[k] - t[0] - k / cfg.experiment.rate_hz) if n > 1 else math.nan
+    # drift: where the last cycle started against its slot on the absolute deadline grid
+    drift = st.drift_s
     return {
         "cycles": float(n),
         "p50_us": float(np.percentile(periods, 50) * 1e6),
@@ -52,6 +52,7 @@ def paced(seconds: float) -> dict[str, float]:
         "err_p99_us": float(np.percentile(np.abs(periods - 1e-3), 99) * 1e6),
         "overruns": float(st.overruns),
         "drift_ms": drift * 1e3,
+        "elapsed_s": float(t[-1] - t[0]),
         "reason": res.reason.value,  # type: ignore[dict-item]
         "notes": "; ".join(res.summary.get("notes", [])),  # type: ignore[dict-item]
     }
@@ -96,12 +97,14 @@ def naive(seconds: float) -> dict[str, float]:
         "err_p99_us": float(np.percentile(np.abs(periods - period), 99) * 1e6),
         "overruns": float(np.sum(periods > 2 * period)),
         "drift_ms": float(starts[-1] - starts[0] - (n - 1) * period) * 1e3,
+        "elapsed_s": float(starts[-1] - starts[0]),
     }
 
 
 def main() -> None:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
-    print(f"bench_loop: {seconds:g} s at 1 kHz, real time, in-process emulator, real driver")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"bench_loop: {seconds:g} s at 1 kHz, real time, in-process emulator, real driver; load {load:.2f}")
     a = paced(seconds)
     b = naive(seconds)
     print(f"{'':24s}{'tbg-hil loop':>16s}{'naive sleep':>16s}")
@@ -113,6 +116,7 @@ def main() -> None:
         ("err_p99_us", "|period-T| p99 [us]"),
         ("overruns", "overruns"),
         ("drift_ms", "drift [ms]"),
+        ("elapsed_s", "elapsed [s]"),
     ]:
         print(f"{label:24s}{a[key]:16.1f}{b[key]:16.1f}")
     print(f"paced run ended: {a['reason']}")

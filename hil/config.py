@@ -106,13 +106,13 @@ class RecordingConfig:
 
 @dataclass(frozen=True, slots=True)
 class SequenceConfig:
-    """Fig. 4: starts [[q0, dq0], ...] [rad, rad/s], each reached first (a TBG move of reach_tau_s,
-    then reach_hold_s at rest), then the experiment's tau_s move to theta_d and its hold."""
+    """Fig. 4: start angles q0 [rad] run in sequence. Each start is reached first (a TBG move of
+    reach_tau_s [s], then reach_hold_s [s] at rest), then the experiment's tau_s move to theta_d and its
+    hold. Starts are at rest: a TBG move ends with zero velocity."""
 
-    starts: tuple[tuple[float, float], ...] = ()
+    starts: tuple[float, ...] = ()
     reach_tau_s: float = field(default=2.0, metadata=rng(lo=0.05, unit="s"))
     reach_hold_s: float = field(default=0.5, metadata=rng(lo=0.0, unit="s"))
-    compare: str = field(default="none", metadata=rng(choices=("none", "polyakov")))
 
 
 @dataclass(frozen=True, slots=True)

@@ -88,7 +88,7 @@ def segments_for(cfg: AppConfig) -> tuple[Segment, ...]:
     if seq is None or not seq.starts:
         return (main,)
     out: list[Segment] = []
-    for q0, _dq0 in seq.starts:
+    for q0 in seq.starts:
         out.append(Segment(q0, seq.reach_tau_s, seq.reach_hold_s, Phase.REACH, Phase.REACH))
         out.append(main)
     return tuple(out)

@@ -6,12 +6,14 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
 from hil.config import load_config
 from hil.errors import UserError
 from hil.experiment import RunOptions, build_experiment
 from hil.lifecycle import ExitReason, RunResult
+from hil.telemetry import COLUMN_INDEX
 
 RERUN_MODES = ("off", "save", "serve", "connect", "spawn")
 
@@ -99,6 +101,50 @@ def format_summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def plot_run(result: RunResult, out_dir: str) -> Path:
+    """The paper's Fig. 4(b) layout: theta(t) and dtheta(t) of every MOVE segment against time since its
+    t_i (top), the commanded torque (bottom), tau_s marked. One segment for a single run."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise UserError("--plot needs matplotlib: pip install 'tbg-hil[plots]'") from None
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--plot {out_dir}: cannot create the directory ({exc.strerror})") from None
+    rows, col = result.rows, COLUMN_INDEX
+    segs = result.summary.get("segments", [])
+    moves = [(k, g) for k, g in enumerate(segs) if g["phase"] == "MOVE"]
+    fig, (ax_q, ax_u) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.5))
+    tau_s = None
+    for k, g in moves:
+        end = segs[k + 1]["row_start"] if k + 1 < len(segs) else rows.shape[0]
+        r = rows[g["row_start"] : end]
+        t = r[:, col["t"]] - g["t_i"]
+        q0 = g["target"] + g["e_i"][0]
+        (line,) = ax_q.plot(t, r[:, col["theta"]], label=f"theta, q0 = {q0:.2f} rad")
+        ax_q.plot(t, r[:, col["dtheta"]], "--", color=line.get_color(), linewidth=0.8)
+        ax_u.plot(t, r[:, col["tau"]], color=line.get_color(), linewidth=0.8)
+        tau_s = g["tau_s"]
+    if tau_s is not None:
+        for ax in (ax_q, ax_u):
+            ax.axvline(tau_s, color="k", linewidth=0.6, linestyle=":")
+    ax_q.set_ylabel("theta [rad] (solid), dtheta [rad/s] (dashed)")
+    ax_q.legend(fontsize=8)
+    ax_u.set_ylabel("tau [N m]")
+    ax_u.set_xlabel("t - t_i [s]")
+    ax_q.set_title(f"TBG pendulum, tau_s = {tau_s} s: {result.reason.value}")
+    fig.tight_layout()
+    path = out / ("fig4.png" if len(moves) > 1 else "run.png")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _json_default(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
@@ -126,9 +172,7 @@ def handle(args: argparse.Namespace) -> int:
     if experiment.recorder is not None:
         summary["recording"] = str(experiment.recorder.path)
     if args.plot:
-        from hil.figures import plot_run
-
-        summary["figures"] = [str(p) for p in plot_run(result, cfg, args.plot)]
+        summary["figures"] = [str(plot_run(result, args.plot))]
     if args.json:
         summary.pop("events", None)
         print(json.dumps(summary, default=_json_default))
