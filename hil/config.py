@@ -35,7 +35,7 @@ class ExperimentConfig:
 
     backend: str = field(default="emulator", metadata=rng(choices=("emulator", "hardware")))
     port: str = ""
-    baudrate: int = field(default=1_000_000, metadata=rng(lo=9600, hi=4_500_000, unit="bit/s"))
+    baudrate: int = field(default=3_000_000, metadata=rng(lo=9600, hi=4_500_000, unit="bit/s"))
     protocol: int = field(default=2, metadata=rng(choices=(2,)))
     servo_id: int = field(default=1, metadata=rng(lo=0, hi=252))
     rate_hz: float = field(default=1000.0, metadata=rng(lo=10.0, hi=4000.0, unit="Hz"))

@@ -103,7 +103,9 @@ def _emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[
     from sim_backend import EmulatorConfig, build_bus
     from sim_backend.transport import EmulatedPortHandler
 
-    ecfg = EmulatorConfig.from_mapping(cfg.emulator, f"{cfg.source} [emulator]")
+    table = dict(cfg.emulator)
+    table.setdefault("baud", cfg.experiment.baudrate)  # a config without [emulator] still connects
+    ecfg = EmulatorConfig.from_mapping(table, f"{cfg.source} [emulator]")
     # Virtual time is lock step: replies are ready at once (no wire time against a clock that jumps).
     bus_emu = build_bus(ecfg, clock, wire_timing=False if isinstance(clock, VirtualClock) else None)
 

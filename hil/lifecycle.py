@@ -30,7 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from drivers.errors import CommError, HardwareError, ServoNotFound, WatchdogTripped
+from drivers.errors import CommError, HardwareError, PortError, ServoNotFound, WatchdogTripped
 from drivers.state import Servo, ServoState
 from hil.clock import Clock
 from hil.config import LimitsConfig
@@ -322,7 +322,7 @@ class Run:
                 self.signals.check()
                 return
             except (CommError, ServoNotFound) as exc:
-                if attempt == attempts:
+                if attempt == attempts or isinstance(exc, PortError):  # a missing port stays missing
                     raise
                 self._event(f"set-up attempt {attempt} failed ({exc}); retrying", "warn")
                 if self.servo is not None:
@@ -509,7 +509,8 @@ class Run:
             self.servo.safe_stop()  # never raises (Servo protocol)
             with contextlib.suppress(Exception):
                 self.servo.close()
-        level = "error" if reason.is_fault else "info"
+        # refusals (infeasible plan, set-up failure) are reported once, by the caller, as a UserError
+        level = "error" if reason.is_fault and reason.exit_code != 2 else "info"
         self._event(f"safe stop: {reason.value}: {detail}", level)
         summary = self._summary(reason, detail)
         with contextlib.suppress(Exception):

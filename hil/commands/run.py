@@ -176,10 +176,8 @@ def handle(args: argparse.Namespace) -> int:
     if args.json:
         summary.pop("events", None)
         print(json.dumps(summary, default=_json_default))
-    else:
+    elif result.reason not in (ExitReason.SETUP_ERROR, ExitReason.INFEASIBLE):  # the error line says it
         print(format_summary(summary))
     if result.reason in (ExitReason.INFEASIBLE, ExitReason.SETUP_ERROR):
         raise UserError(result.detail)
-    if result.reason.is_fault:
-        log(f"stopped: {result.reason.value}: {result.detail}")
     return result.exit_code
