@@ -98,16 +98,10 @@ class _Reference:
         return self._P1 @ ((s - 1.0) ** self._m)
 
 
-class TBGLinear:
-    """Theorem 3.2, (10): u = K_t(t) e_i - K_f (e - H(t) e_i).
+class _TrackingLaw:
+    """What Theorems 3.2 and 3.3 share: the TBG reference H(t) e_i and feed-forward K_t(t) e_i."""
 
-    The tracking error eps = e - H e_i obeys eps' = (A - B K_f) eps (11), so K_f must make A - B K_f
-    Hurwitz (checked here). For t >= t_f the law is u = -K_f e. e_i may be a batch (B, n)."""
-
-    def __init__(self, tbg: TBG, K_f: ArrayLike, e_i: ArrayLike) -> None:
-        self.K_f = check_hurwitz(K_f, "K_f")
-        if self.K_f.size != tbg.n:
-            raise ValueError(f"K_f has {self.K_f.size} gains, the TBG has order n = {tbg.n}")
+    def __init__(self, tbg: TBG, e_i: ArrayLike) -> None:
         self.tbg = tbg
         self._ref = _Reference(tbg, e_i)
 
@@ -120,6 +114,19 @@ class TBGLinear:
         r = self._ref(t)
         return r[..., :-1], r[..., -1]
 
+
+class TBGLinear(_TrackingLaw):
+    """Theorem 3.2, (10): u = K_t(t) e_i - K_f (e - H(t) e_i).
+
+    The tracking error eps = e - H e_i obeys eps' = (A - B K_f) eps (11), so K_f must make A - B K_f
+    Hurwitz (checked here). For t >= t_f the law is u = -K_f e. e_i may be a batch (B, n)."""
+
+    def __init__(self, tbg: TBG, K_f: ArrayLike, e_i: ArrayLike) -> None:
+        self.K_f = check_hurwitz(K_f, "K_f")
+        if self.K_f.size != tbg.n:
+            raise ValueError(f"K_f has {self.K_f.size} gains, the TBG has order n = {tbg.n}")
+        super().__init__(tbg, e_i)
+
     def step(self, t: float, e: FloatArray) -> FloatArray:
         r = self._ref(t)
         return r[..., -1] - (e - r[..., :-1]) @ self.K_f
@@ -128,7 +135,7 @@ class TBGLinear:
         """Theorem 3.2's law has no state."""
 
 
-class TBGSuperTwisting:
+class TBGSuperTwisting(_TrackingLaw):
     """Theorem 3.3, (12): the super-twisting law on the sliding variable s = [K_fr, 1] eps:
 
         u = K_t(t) e_i - K_fr eps_{2:n} - k1 |s|^(1/2) sign(s) + v,   v' = -k2 sign(s),
@@ -148,18 +155,9 @@ class TBGSuperTwisting:
             )
         self.K_fr = check_hurwitz(K_fr, "K_fr")
         self.k1, self.k2 = float(k1), float(k2)
-        self.tbg = tbg
-        self._ref = _Reference(tbg, e_i)
+        super().__init__(tbg, e_i)
         self._S = np.append(self.K_fr, 1.0)  # s = [K_fr, 1] eps
         self.reset()
-
-    @property
-    def t_f(self) -> float:
-        return self.tbg.t_f
-
-    def reference(self, t: float) -> tuple[FloatArray, FloatArray]:
-        r = self._ref(t)
-        return r[..., :-1], r[..., -1]
 
     def reset(self) -> None:
         self.v: FloatArray | float = 0.0
