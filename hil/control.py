@@ -64,6 +64,8 @@ def gains_from_poles(poles: ArrayLike) -> FloatArray:
     """K with eig(A - B K) = poles for the chain of order len(poles): the characteristic polynomial
     s^n + a_{n-1} s^(n-1) + ... + a_0 gives K = [a_0, ..., a_{n-1}]. Complex poles need their conjugates."""
     p = np.atleast_1d(np.asarray(poles, dtype=complex))
+    if p.size == 0:  # a chain of order 0 (Theorem 3.3's K_fr for n = 1)
+        return np.zeros(0)
     coeffs = np.poly(p)  # [1, a_{n-1}, ..., a_0]
     if np.abs(coeffs.imag).max() > 1e-9 * max(1.0, np.abs(coeffs).max()):
         raise ValueError(f"poles {p.tolist()}: complex poles must come with their conjugates")

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from hil import disturbance as dist
-from hil.control import Controller, TBGLemma, TBGLinear, TBGSuperTwisting
+from hil.control import Controller, TBGLemma, TBGLinear, TBGSuperTwisting, gains_from_poles
 from hil.errors import ConfigError, UserError
 from hil.schema import from_mapping, rng
 from hil.tbg import TBG, tbg_optimal, tbg_poly
@@ -43,7 +43,8 @@ class TBGSpec:
 @dataclass(frozen=True)
 class ControllerSpec:
     """law = "linear" (Theorem 3.2: K_f), "super_twisting" (Theorem 3.3: k1, k2, K_fr),
-    "lemma" (Lemma 3.1: K_f for the regulation it switches to near t_f)."""
+    "lemma" (Lemma 3.1: K_f for the regulation it switches to near t_f). Omitted gains default to
+    closed-loop poles -1..-n for K_f and -2..-n for K_fr (the paper's [2, 3] and (6, 5))."""
 
     law: str = field(default="linear", metadata=rng(choices=("linear", "super_twisting", "lemma")))
     K_f: tuple[float, ...] | None = None
@@ -161,16 +162,14 @@ def build_law(cfg: SimulationConfig) -> Controller:
     e_i = np.asarray(cfg.tbg.e_i if cfg.tbg.e_i is not None else cfg.simulation.x0, dtype=float)
     tbg = build_tbg(cfg)
     if c.law == "super_twisting":
-        if c.K_fr is None and n > 1:
-            raise ValueError(f"controller.K_fr is required for the super-twisting law: give {n - 1} gains")
-        return TBGSuperTwisting(tbg, c.k1, c.k2, c.K_fr or (), e_i)
-    if c.K_f is None:
-        raise ValueError(
-            f"controller.K_f is required for the {c.law} law: give {n} gains (A - B K_f Hurwitz)"
-        )
+        # default surface: reduced-chain poles -2, -3, ..., -n (the paper's K_fr = (6, 5) for n = 3)
+        K_fr = c.K_fr if c.K_fr is not None else gains_from_poles(-np.arange(2.0, n + 1))
+        return TBGSuperTwisting(tbg, c.k1, c.k2, K_fr, e_i)
+    # default: poles -1, ..., -n (the paper's K_f = [2, 3] for n = 2)
+    K_f = c.K_f if c.K_f is not None else gains_from_poles(-np.arange(1.0, n + 1))
     if c.law == "lemma":
-        return TBGLemma(tbg, c.K_f)
-    return TBGLinear(tbg, c.K_f, e_i)
+        return TBGLemma(tbg, K_f)
+    return TBGLinear(tbg, K_f, e_i)
 
 
 def with_defaults(cfg: SimulationConfig, **simulation: Any) -> SimulationConfig:
