@@ -78,3 +78,10 @@ def test_bad_input_is_one_line_exit_2(capsys, argv, needle) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and "Traceback" not in err and len(err.splitlines()) == 1
+
+
+def test_simulate_without_a_config_runs_the_fig1_like_default(capsys) -> None:
+    """No config: n = 2, tau_s = 6, Theorem 3.2 with the default poles -1, -2 (K_f = [2, 3]), from (1, 0)."""
+    assert main(["simulate", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["law"] == "linear" and 5.5 <= out["settling_time"] <= 6.0
