@@ -121,7 +121,10 @@ def _torque_servo(port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock) ->
     from drivers.servo import DriverSettings, ServoSettings, TorqueServo
 
     exp = cfg.experiment
-    bus = Bus.open(port, exp.baudrate, exp.protocol)
+    # A pty's peer is an emulator process that the OS may not schedule for several ms: a wider reply
+    # margin turns those waits into late cycles instead of lost replies.
+    margin = {"margin_ms": 10.0} if isinstance(port, str) and _is_pty(port) else {}
+    bus = Bus.open(port, exp.baudrate, exp.protocol, **margin)
     try:
         return TorqueServo(
             bus,

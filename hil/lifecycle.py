@@ -30,7 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from drivers.errors import CommError, HardwareError, PortError, ServoNotFound, WatchdogTripped
+from drivers.errors import CommError, DriverError, HardwareError, PortError, ServoNotFound, WatchdogTripped
 from drivers.state import Servo, ServoState
 from hil.clock import Clock
 from hil.config import LimitsConfig
@@ -245,13 +245,21 @@ class Run:
         except HardwareError as exc:
             raise StopRun(ExitReason.HARDWARE_ERROR, str(exc)) from exc
         except CommError as exc:
-            self.missed_reads += 1
-            self._consecutive_missed += 1
-            if self._consecutive_missed >= self.spec.limits.max_missed_reads:
-                raise StopRun(
-                    ExitReason.COMM_LOST, f"{self._consecutive_missed} consecutive reads failed; last: {exc}"
-                ) from exc
-            return None
+            return self._missed(exc)
+        except DriverError as exc:  # e.g. ServoReset: the servo rebooted or browned out while armed
+            raise StopRun(ExitReason.HARDWARE_ERROR, str(exc)) from exc
+        return self._check_state(st)
+
+    def _missed(self, exc: CommError) -> None:
+        """Count a failed read; `max_missed_reads` in a row mean the link is lost."""
+        self.missed_reads += 1
+        self._consecutive_missed += 1
+        if self._consecutive_missed >= self.spec.limits.max_missed_reads:
+            raise StopRun(
+                ExitReason.COMM_LOST, f"{self._consecutive_missed} consecutive reads failed; last: {exc}"
+            ) from exc
+
+    def _check_state(self, st: ServoState) -> ServoState | None:
         if st.hardware_error:
             raise StopRun(
                 ExitReason.HARDWARE_ERROR, f"servo reports Hardware Error Status 0x{st.hardware_error:02X}"
