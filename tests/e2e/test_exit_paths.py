@@ -23,13 +23,10 @@ from .conftest import CycleHook, virtual_experiment
 MID = 1500  # cycle at which faults strike: 1.5 s into the 3 s move
 
 
-def assert_safe_stop(
-    exp: Experiment, res: RunResult, record: Path, reason: ExitReason, goal_pwm_zero: bool = True
-) -> None:
+def assert_safe_stop(exp: Experiment, res: RunResult, record: Path, reason: ExitReason) -> None:
     servo = exp.emulator.servo(1)
     assert servo.register("Torque Enable") == 0
-    if goal_pwm_zero:
-        assert servo.register("Goal PWM") == 0
+    assert servo.register("Goal PWM") == 0
     exp.clock.advance(0.01)  # type: ignore[attr-defined]  # let the emulated bridge act on it
     true = servo.true_state()
     assert true.bridge_open and not true.torque_enable
@@ -120,12 +117,8 @@ def test_hardware_error(base_cfg: AppConfig, tmp_path: Path) -> None:
 def test_watchdog_trip(base_cfg: AppConfig, tmp_path: Path) -> None:
     # the host goes silent for 0.5 s (a stalled process): the servo's Bus Watchdog (0.3 s) trips
     exp, res, record = run_with(base_cfg, tmp_path, lambda e: e.clock.advance(0.5))
-    assert_safe_stop(exp, res, record, ExitReason.WATCHDOG, goal_pwm_zero=False)
-
-
-def test_watchdog_trip_leaves_goal_pwm_zero(base_cfg: AppConfig, tmp_path: Path) -> None:
-    exp, _res, _record = run_with(base_cfg, tmp_path, lambda e: e.clock.advance(0.5))
-    assert exp.emulator.servo(1).register("Goal PWM") == 0
+    # safe stop clears the trip first, so Goal PWM 0 is accepted and no PWM stays latched
+    assert_safe_stop(exp, res, record, ExitReason.WATCHDOG)
 
 
 @pytest.mark.parametrize(
