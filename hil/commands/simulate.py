@@ -14,6 +14,7 @@ from hil import disturbance as dist
 from hil.errors import UserError
 from hil.sim_config import build_law, load_simulation
 from hil.simulate import simulate_chain
+from hil.telemetry.offline import add_rerun_option
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,6 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--save", type=Path, help="write the trajectories (t, e_1..e_n, reference, u) to a CSV file"
     )
     p.add_argument("--plot", type=Path, help="write a figure (states against references, the input) as PNG")
+    add_rerun_option(p)
     p.set_defaults(func=run)
 
 
@@ -36,7 +38,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_simulation(args.config, args.overrides)
     law = build_law(cfg)
     sim = cfg.simulation
-    store = max(1, round(1e-2 / sim.dt)) if (args.save or args.plot) else 0
+    rerun = _rerun_spec(args.rerun)
+    # The CSV, the figure and the Rerun plots share one trajectory, every 10 ms.
+    store = max(1, round(1e-2 / sim.dt)) if (args.save or args.plot or rerun) else 0
     res = simulate_chain(
         law,
         np.array(sim.x0),
@@ -65,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
         _save_csv(args.save, law, res)
     if args.plot:
         _plot(args.plot, law, res, summary)
+    if rerun:
+        _rerun(rerun, law, res, summary)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -80,6 +86,29 @@ def run(args: argparse.Namespace) -> int:
 def _references(law: object, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ref = [law.reference(float(tt)) for tt in t]  # type: ignore[attr-defined]
     return np.array([r[0] for r in ref]).reshape(len(t), -1), np.array([r[1] for r in ref]).reshape(len(t))
+
+
+def _rerun_spec(text: str | None) -> object | None:
+    """The parsed `--rerun` (before the run, so that a typo fails at once); None when off."""
+    from hil.telemetry.offline import rerun_spec
+
+    spec = rerun_spec(text)
+    return None if spec.mode == "off" else spec
+
+
+def _rerun(spec: object, law: object, res: object, summary: dict) -> None:
+    """The stored trajectory (the CSV's rows) as Rerun plots on `sim_time`."""
+    from hil.telemetry.offline import finish, log_simulation, open_rerun
+
+    t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[attr-defined]
+    e_ref, u_ff = _references(law, t)
+    lines = [f"**TBG {summary['law']} law**, order {summary['order']}, tau_s = {summary['tau_s']} s", ""]
+    lines += [f"- {k}: {v}" for k, v in summary.items()]
+    sink = open_rerun(spec, "tbg-hil-simulate")
+    try:
+        log_simulation(sink, t, e, e_ref, u, u_ff, "\n".join(lines))
+    finally:
+        finish(sink)
 
 
 def _save_csv(path: Path, law: object, res: object) -> None:
