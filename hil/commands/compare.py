@@ -18,6 +18,7 @@ from typing import Any
 
 from hil.errors import UserError
 from hil.schema import from_mapping
+from hil.telemetry.offline import add_rerun_option
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the summary JSON to stdout")
     p.add_argument("--no-plot", action="store_true", help="skip fig1.png (no matplotlib needed)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_rerun_option(p)
     p.set_defaults(func=run)
 
 
@@ -99,10 +101,57 @@ class _Bar:
         self.bar.close()
 
 
+def gains_markdown(comparison: Any) -> str:
+    """The tuned gains per controller as a markdown table (the Rerun view's text document)."""
+    tc = comparison.config.tuning
+    lines = [
+        f"**Tuned gains**: every baseline scaled to settle in {tc.target:g} s from ({tc.x1:g}, {tc.x2:g}); "
+        f"sweep x2(0) = {comparison.config.sweep.x2:g}.",
+        "",
+        "| controller | time scale w | gains |",
+        "|---|---|---|",
+    ]
+    for r in comparison.results:
+        w = "-" if r.time_scale is None else f"{r.time_scale:.6g}"
+        gains = ", ".join(f"{k} = {_gain(v)}" for k, v in r.gains.items())
+        lines.append(f"| {r.label} | {w} | {gains} |")
+    return "\n".join(lines)
+
+
+def _gain(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_gain(x) for x in v) + "]"
+    return str(v)
+
+
+def _rerun(spec: Any, comparison: Any) -> None:
+    """The sweep as Rerun plots: settling time and max |u| against x1(0), one series per controller."""
+    import numpy as np
+
+    from hil.telemetry.offline import finish, log_comparison, open_rerun
+
+    sink = open_rerun(spec, "tbg-hil-compare")
+    try:
+        log_comparison(
+            sink,
+            comparison.x1,
+            [r.label for r in comparison.results],
+            np.stack([r.settling_time for r in comparison.results], 1),
+            np.stack([r.max_abs_u for r in comparison.results], 1),
+            gains_markdown(comparison),
+        )
+    finally:
+        finish(sink)
+
+
 def run(args: argparse.Namespace) -> int:
     from hil.baselines.comparison import run_comparison, sim_seconds
+    from hil.telemetry.offline import rerun_spec
 
     cfg = load_compare_config(args.config)
+    rerun = rerun_spec(args.rerun)  # before the long run: a typo fails at once
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -128,6 +177,8 @@ def run(args: argparse.Namespace) -> int:
         from hil.figures.fig1 import plot_fig1
 
         plot_fig1(comparison, out / "fig1.png")
+    if rerun.mode != "off":
+        _rerun(rerun, comparison)
     if args.json:
         print(json.dumps(summary))
     else:
