@@ -177,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
         from hil.figures.fig1 import plot_fig1
 
         plot_fig1(comparison, out / "fig1.png")
-    if rerun.mode != "off":
+    if rerun is not None:
         _rerun(rerun, comparison)
     if args.json:
         print(json.dumps(summary))

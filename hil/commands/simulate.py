@@ -14,7 +14,7 @@ from hil import disturbance as dist
 from hil.errors import UserError
 from hil.sim_config import build_law, load_simulation
 from hil.simulate import simulate_chain
-from hil.telemetry.offline import add_rerun_option
+from hil.telemetry.offline import add_rerun_option, rerun_spec
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_simulation(args.config, args.overrides)
     law = build_law(cfg)
     sim = cfg.simulation
-    rerun = _rerun_spec(args.rerun)
+    rerun = rerun_spec(args.rerun)  # before the run: a typo fails at once
     # The CSV, the figure and the Rerun plots share one trajectory, every 10 ms.
     store = max(1, round(1e-2 / sim.dt)) if (args.save or args.plot or rerun) else 0
     res = simulate_chain(
@@ -78,7 +78,9 @@ def run(args: argparse.Namespace) -> int:
         head = f"order-{summary['order']} chain, {summary['law']} law, tau_s = {summary['tau_s']} s"
         print(f"{head} ({sim.method}, dt = {sim.dt} s)")
         print(f"  settling time (||e|| < {sim.eps} to the end): {'never' if st is None else f'{st:.4f} s'}")
-        print(f"  ||e(t_f)|| = {summary['error_at_tf']:.3e}, final ||e|| = {summary['final_error']:.3e}")
+        etf = summary["error_at_tf"]
+        at_tf = "n/a (the run ends before t_f)" if etf is None else f"{etf:.3e}"
+        print(f"  ||e(t_f)|| = {at_tf}, final ||e|| = {summary['final_error']:.3e}")
         print(f"  max |u| = {summary['max_abs_u']:.4g}")
     return 0
 
@@ -86,14 +88,6 @@ def run(args: argparse.Namespace) -> int:
 def _references(law: object, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ref = [law.reference(float(tt)) for tt in t]  # type: ignore[attr-defined]
     return np.array([r[0] for r in ref]).reshape(len(t), -1), np.array([r[1] for r in ref]).reshape(len(t))
-
-
-def _rerun_spec(text: str | None) -> object | None:
-    """The parsed `--rerun` (before the run, so that a typo fails at once); None when off."""
-    from hil.telemetry.offline import rerun_spec
-
-    spec = rerun_spec(text)
-    return None if spec.mode == "off" else spec
 
 
 def _rerun(spec: object, law: object, res: object, summary: dict) -> None:

@@ -4,18 +4,22 @@
 The streaming `RerunSink` of `hil.telemetry.rerun_sink` opens the recording (spawn / connect / serve /
 save, its fall-backs and its bounded close); here it is built with no cycle columns and no blueprint, and
 the data goes out as one `send_columns` per plot. Nothing in this module imports rerun at import time,
-so that registering `--rerun` costs the CLI's start-up nothing and "off" never loads rerun's viewer side.
+so that registering `--rerun` costs the CLI's start-up nothing, and with "off" rerun is never loaded.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+
+from hil.errors import UserError
 
 RERUN_OPTION_HELP = (
     "Rerun plots: spawn[=PORT] | connect[=URL] | serve[=[HOST:]PORT] | save=PATH.rrd (or just PATH.rrd) | "
@@ -32,22 +36,41 @@ def add_rerun_option(parser: Any) -> None:
     parser.add_argument("--rerun", metavar="MODE[=TARGET]", default=None, help=RERUN_OPTION_HELP)
 
 
-def rerun_spec(text: str | None) -> Any:
-    """The parsed `--rerun` value (a `RerunSpec`); bad input is a `UserError` naming the fix.
+def rerun_spec(text: str | None, env: Mapping[str, str] = os.environ) -> Any:
+    """The parsed `--rerun` value (a `RerunSpec`), or None for off; bad input is a `UserError`.
 
-    Call it before any long computation, so that a typo fails at once.
+    Call it before any long computation, so that a typo fails at once. Off (given, or the default on
+    CI and without a display) is decided without importing rerun.
     """
+    if text is not None and text.strip().lower() == "off":
+        return None
+    if not text and default_is_off(env):
+        return None
     from hil.telemetry.rerun_sink import parse_rerun_spec
 
-    return parse_rerun_spec(text)
+    spec = parse_rerun_spec(text, env)
+    if spec.mode == "save":
+        # parse_rerun_spec checks the directory for "save=PATH.rrd" but not for a bare PATH.rrd; without
+        # this the mistake would surface only after the work, when the sink opens.
+        parent = Path(spec.target).expanduser().parent
+        if not parent.is_dir():
+            raise UserError(
+                f"--rerun {text!r}: directory {parent} does not exist; create it or choose another path"
+            )
+    return None if spec.mode == "off" else spec
+
+
+def default_is_off(env: Mapping[str, str] = os.environ) -> bool:
+    """`rerun_sink.default_rerun_mode(env) == "off"` without importing rerun: on CI, or no display."""
+    return bool(env.get("CI")) or not (env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
 
 
 def open_rerun(spec: Any, app_id: str, out: IO[str] | None = None) -> Any:
-    """A `RerunSink` for `spec` with no cycle columns and no cycle blueprint, or None when off.
+    """A `RerunSink` for `spec` with no cycle columns and no cycle blueprint, or None when off (None).
 
-    With "off" nothing of rerun's is built (the caller skips every send).
+    With off nothing of rerun's is imported or built (the caller skips every send).
     """
-    if spec.mode == "off":
+    if spec is None or spec.mode == "off":
         return None
     from hil.telemetry.rerun_sink import RerunSink
 
