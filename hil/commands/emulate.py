@@ -14,6 +14,7 @@ from typing import Any
 
 from hil.clock import RealClock
 from hil.errors import ConfigError, UserError
+from hil.telemetry.offline import add_rerun_option
 
 
 def _ids(text: str) -> tuple[int, ...]:
@@ -43,6 +44,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--link", default=None, help="also create this symlink to the device, e.g. /tmp/ttyDXL")
     p.add_argument("--latency-ms", type=float, default=None, help="USB adapter latency (default 1 ms)")
     p.add_argument("--no-wire-timing", action="store_true", help="reply at once, no byte/return-delay time")
+    add_rerun_option(p)
     p.set_defaults(func=run)
 
 
@@ -77,10 +79,12 @@ def load_config(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hil.telemetry.offline import open_rerun, rerun_spec
     from sim_backend.pty_server import PtyServer
     from sim_backend.transport import build_bus
 
     config = load_config(args)
+    spec = rerun_spec(args.rerun)
     bus = build_bus(config, RealClock())
     try:
         server = PtyServer(bus, args.link)
@@ -93,9 +97,24 @@ def run(args: argparse.Namespace) -> int:
     def _stop(signum: int, frame: object) -> None:
         stopping["flag"] = True
 
+    sink: Any = None
+    monitor: Any = None
+
+    def should_stop() -> bool:
+        # `serve` asks this on every pass of its loop (at least every 2 ms): the monitor's hook. It samples
+        # only every 20 ms and leaves the sending to its own thread, so no packet waits for Rerun.
+        if monitor is not None:
+            monitor.poll()
+        return stopping["flag"]
+
     old_term = signal.signal(signal.SIGTERM, _stop)
     old_int = signal.signal(signal.SIGINT, _stop)
     try:
+        sink = open_rerun(spec, "tbg-hil-emulate")
+        if sink is not None:
+            from sim_backend.monitor import BusMonitor
+
+            monitor = BusMonitor(bus, sink.rec)
         print(server.path, flush=True)
         ids = ",".join(str(i) for i in config.ids)
         print(
@@ -104,9 +123,14 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
             flush=True,
         )
-        server.serve(lambda: stopping["flag"])
+        server.serve(should_stop)
     finally:
         server.close()
+        # The servo is gone from the bus now; the plots' last samples and the flush may take a while.
+        if monitor is not None:
+            monitor.close()
+        if sink is not None:
+            sink.close()
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)
     return 0
