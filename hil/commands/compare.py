@@ -177,8 +177,6 @@ def run(args: argparse.Namespace) -> int:
         from hil.figures.fig1 import plot_fig1
 
         plot_fig1(comparison, out / "fig1.png")
-    if rerun is not None:
-        _rerun(rerun, comparison)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -192,4 +190,7 @@ def run(args: argparse.Namespace) -> int:
             span = f"{min(T):.2f}-{max(T):.2f} s" if T else "never"
             extra = f", {never} not settled by {cfg.sweep.t_end:g} s" if never else ""
             print(f"  {r.label:30s} settling {span}{extra}; max|u| up to {max(r.max_abs_u):.4g}")
+    if rerun is not None:  # last: `serve` keeps the process alive until Ctrl-C, after the results are out
+        sys.stdout.flush()
+        _rerun(rerun, comparison)
     return 0

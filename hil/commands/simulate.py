@@ -6,6 +6,7 @@ import argparse
 import csv
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -69,8 +70,6 @@ def run(args: argparse.Namespace) -> int:
         _save_csv(args.save, law, res)
     if args.plot:
         _plot(args.plot, law, res, summary)
-    if rerun:
-        _rerun(rerun, law, res, summary)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -82,6 +81,9 @@ def run(args: argparse.Namespace) -> int:
         at_tf = "n/a (the run ends before t_f)" if etf is None else f"{etf:.3e}"
         print(f"  ||e(t_f)|| = {at_tf}, final ||e|| = {summary['final_error']:.3e}")
         print(f"  max |u| = {summary['max_abs_u']:.4g}")
+    if rerun:  # last: `serve` keeps the process alive until Ctrl-C, after the results are out
+        sys.stdout.flush()
+        _rerun(rerun, law, res, summary)
     return 0
 
 
