@@ -7,8 +7,10 @@ packet would bring it) and, from the servo's memory at that same instant, the pr
 decoded as a host decodes them (e-manual MX-28(2.0) "Present Position (132)": 0.088 deg/tick, "Present
 Velocity (128)": 0.229 rpm, "Present PWM (124)": 1/885, "Present Input Voltage (144)": 0.1 V; MX-28(1.0)
 "Present Speed (38)": 0.114 rpm, sign in bit 10). The sample is a row copied into a `RowRing`; a
-background thread sends what has accumulated every `interval`, one `send_columns` per plot. The serving
-loop never calls rerun, so packets are answered as promptly as with the monitor off.
+background thread sends what has accumulated every `send_interval` (100 ms), one `send_columns` per plot.
+The serving loop never calls rerun, so packets are answered as promptly as with the monitor off. The
+batching matters: seven sends cost the sender ~1.8 ms whether they carry 1 row or 5 (measured), time in
+which the serving thread may wait for the GIL; at 100 ms that is ~2 % of the time instead of ~9 %.
 
 Reading the registers straight from memory, not through the bus, keeps the monitor off the protocol:
 no packet is sent, no Bus Watchdog is restarted, `bus.counters` do not move.
@@ -120,7 +122,7 @@ class _Registers:
 
 
 class BusMonitor:
-    """Samples every servo of `bus` at most every `interval` s and streams the rows to `rec`.
+    """Samples every servo of `bus` at most every `interval` s; sends the rows to `rec` every `send_interval`.
 
     `rec` is an `rr.RecordingStream` (e.g. `RerunSink.rec`). Call `poll()` from the serving thread and
     `close()` once serving has stopped (a last sample, a last send). `window` is the scrolling plots'
@@ -132,12 +134,14 @@ class BusMonitor:
         bus: EmulatedBus,
         rec: Any,
         interval: float = 0.02,
+        send_interval: float = 0.1,
         capacity: int = 1 << 12,
         window: float = 10.0,
     ) -> None:
         self.bus = bus
         self.rec = rec
         self.interval = float(interval)
+        self.send_interval = float(send_interval)
         self.servos: list[EmulatedServo] = list(bus.servos)
         self._regs = [_Registers(s) for s in self.servos]
         self._ring = RowRing(capacity, 1 + len(FIELDS) * len(self.servos))
@@ -208,7 +212,7 @@ class BusMonitor:
         self.rec.send_blueprint(emulator_blueprint([s.id for s in self.servos], window))
 
     def _run(self) -> None:
-        while not self._stop.wait(self.interval):
+        while not self._stop.wait(self.send_interval):
             self._pump()
 
     def _pump(self) -> None:

@@ -95,9 +95,9 @@ def test_emulate_saves_true_state_beside_the_registers(tmp_path: Path) -> None:
             proc.kill()
             proc.wait()
     s = _series(rrd)
-    # ~50 Hz, never faster: consecutive samples of the serving loop are at least 20 ms apart (the last
-    # one is taken at shutdown and may be closer).
-    assert np.all(np.diff(s["t"][:-1]) >= 0.02 - 1e-9)
+    # ~50 Hz, never faster: consecutive samples of the serving loop are 20 ms apart or more (to the few us
+    # between the poll's clock read and the sample's; the last one is taken at shutdown, maybe sooner).
+    assert np.all(np.diff(s["t"][:-1]) >= 0.02 - 1e-4)
     _assert_registers_agree_with_truth(s)
     on = s["torque_enable"] == 1.0
     assert on.any() and not on[0]  # the plots show the host switching the torque on
@@ -137,3 +137,32 @@ def test_monitor_is_off_the_protocol_and_shows_a_watchdog_trip(tmp_path: Path) -
     first = s["t"][np.argmax(tripped)]
     assert tripped.any() and 0.6 <= first <= 0.6 + 0.02 + 1e-9
     assert np.all(s["duty"][tripped] == 0.0) and np.all(s["duty"][(s["t"] > 0.01) & (s["t"] < 0.59)] > 0)
+
+
+def test_protocol1_registers_decode_as_a_1_0_host_reads_them(tmp_path: Path) -> None:
+    clock = VirtualClock()
+    bus = build_bus(EmulatorConfig(protocol=1, baud=1_000_000), clock, wire_timing=False)
+    port = EmulatedPortHandler(bus)
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    ph = PacketHandler(1.0)
+    # wheel mode (CW = CCW Angle Limit = 0), Moving Speed 300 counter-clockwise, torque on (MX-28(1.0))
+    for addr, value in ((6, 0), (8, 0), (32, 300)):
+        assert ph.write2ByteTxRx(port, 1, addr, value)[0] == COMM_SUCCESS
+    assert ph.write1ByteTxRx(port, 1, 24, 1)[0] == COMM_SUCCESS
+    rrd = tmp_path / "p1.rrd"
+    sink = open_rerun(rerun_spec(f"save={rrd}"), "test-emulate-p1")
+    monitor = BusMonitor(bus, sink.rec)
+    for _ in range(1500):
+        clock.advance(1e-3)
+        bus.tick()
+        monitor.poll()
+    monitor.close()
+    sink.close()
+    s = _series(rrd)
+    # 1.0 wraps Present Position into one turn (0..4095)
+    wrapped = np.mod(s["theta"], 2 * np.pi)
+    gap = np.abs(wrapped - s["present_position"])
+    assert np.all(np.minimum(gap, 2 * np.pi - gap) <= RAD_PER_TICK / 2 + 1e-9)
+    unit = 0.114 * 2 * np.pi / 60  # Present Speed (38), sign-magnitude, rounded
+    assert np.all(np.abs(s["omega"] - s["present_velocity"]) <= unit / 2 + 1e-9)
+    assert np.max(np.abs(s["omega"])) > 1.0 and np.all(np.isnan(s["present_pwm"]))  # 1.0 has no Present PWM
