@@ -32,7 +32,7 @@ SWEEP_SCALE = 1000
 
 
 def add_rerun_option(parser: Any) -> None:
-    """`--rerun MODE[=TARGET]`, parsed later by `open_rerun` (same syntax as `add_rerun_argument`)."""
+    """`--rerun MODE[=TARGET]`, parsed later by `rerun_spec` (the syntax of `add_rerun_argument`)."""
     parser.add_argument("--rerun", metavar="MODE[=TARGET]", default=None, help=RERUN_OPTION_HELP)
 
 
@@ -66,7 +66,7 @@ def default_is_off(env: Mapping[str, str] = os.environ) -> bool:
 
 
 def open_rerun(spec: Any, app_id: str, out: IO[str] | None = None) -> Any:
-    """A `RerunSink` for `spec` with no cycle columns and no cycle blueprint, or None when off (None).
+    """A `RerunSink` for `spec` with no cycle columns and no cycle blueprint, or None when off.
 
     With off nothing of rerun's is imported or built (the caller skips every send).
     """
