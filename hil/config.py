@@ -4,7 +4,9 @@ Sections (all optional; defaults are the paper's Sec. IV.B experiment on the emb
 [experiment] backend, port, timing, target; [controller] the TBG law (Theorem 3.2 or 3.3, Prop. 3.4 or
 3.5); [model] the controller's pendulum model (hil.pendulum.PendulumParams); [limits] safety limits;
 [recording]; [emulator] the true plant and emulated servo (validated by sim_backend.EmulatorConfig);
-[motor] overrides for the driver's DC-motor model; [sequence] the multi-start run of Fig. 4.
+[motor] overrides for the driver's DC-motor model; [sequence] the multi-start run of Fig. 4;
+[polyakov] the parameters of law = "polyakov" (Polyakov's fixed-time ILF law, the paper's Fig. 4(c));
+[comparison] other laws `tbg-hil run` repeats the same experiment with (Fig. 4(b) against 4(c)).
 
 Every error names the file, the dotted key, the value and the fix (hil.schema.from_mapping).
 """
@@ -23,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from hil.errors import ConfigError, UserError
-from hil.pendulum import PendulumParams
+from hil.pendulum import FRICTION_MODES, PendulumParams
 from hil.schema import from_mapping, rng
 
 DEFAULT_CONFIG_NAME = "pendulum.toml"
@@ -55,11 +57,18 @@ class ControllerConfig:
 
     law "linear": Theorem 3.2, u = K_t e_i - K_f (e - H e_i), K_f must make A - B K_f Hurwitz.
     law "super_twisting": Theorem 3.3 with gains k1, k2 and K_fr (n - 1 = 1 entries).
+    law "polyakov": Polyakov's fixed-time ILF law (hil.baselines.PolyakovILF, parameters in [polyakov])
+    on the same e, feeding v of the computed torque; a comparison law with no reference trajectory (the
+    Fig. 4 sequence still reaches each start with the TBG law).
     tbg "optimal": Prop. 3.5 with polynomial degree `degree` (the paper uses s = 8); "poly": Prop. 3.4.
     Q (diagonal) and R weigh Prop. 3.5's cost (21).
+    friction_compensation: "reference" (feed-forward tau_f(dq_ref) in the computed torque, the driver's
+    own compensation off), "measured" (the driver's, from the measured velocity) or "off"; see
+    hil.pendulum. friction_deadband [rad]: in regulation (t >= t_f, or law "polyakov") no compensation
+    once |e1| is below it, so the static friction holds the target without a limit cycle.
     """
 
-    law: str = field(default="super_twisting", metadata=rng(choices=("linear", "super_twisting")))
+    law: str = field(default="super_twisting", metadata=rng(choices=("linear", "super_twisting", "polyakov")))
     tbg: str = field(default="optimal", metadata=rng(choices=("optimal", "poly")))
     degree: int = field(default=8, metadata=rng(lo=6, hi=20))
     K_f: tuple[float, float] = (11.0, 1.1)
@@ -68,6 +77,40 @@ class ControllerConfig:
     K_fr: tuple[float] = (6.0,)
     Q: tuple[float, float] = (1.0, 1.0)
     R: float = field(default=1.0, metadata=rng(lo=0.0, lo_open=True))
+    friction_compensation: str = field(default="reference", metadata=rng(choices=FRICTION_MODES))
+    friction_deadband: float = field(default=0.003, metadata=rng(lo=0.0, hi=0.5, unit="rad"))
+
+
+@dataclass(frozen=True, slots=True)
+class PolyakovConfig:
+    """Polyakov's ILF law (hil.baselines.PolyakovILF) for law = "polyakov": base gains K, exponents mu0,
+    mu_inf, decay rate alpha, and the time scale w that makes it a nominal `nominal_s` [s] law.
+
+    tuning "first_start": w such that, on the double integrator (Euler, 1 ms, ||e|| < 1e-2), it settles
+    in nominal_s from the first move's start, e = [q0 - theta_d, 0] with q0 the first [sequence] start
+    (or `tune_from` = [e1, e2] if given); "bound": w such that Polyakov's settling-time bound equals
+    nominal_s (far faster in practice and, for the pendulum, beyond the MX-28's torque and speed)."""
+
+    K: tuple[float, float] = (2.0, 3.0)
+    mu0: float = field(default=0.5, metadata=rng(lo=0.0, lo_open=True, hi=1.0))
+    mu_inf: float = field(default=-0.5, metadata=rng(lo=-1.0, lo_open=True, hi=0.0, hi_open=True))
+    alpha: float = field(default=1.0, metadata=rng(lo=0.0, lo_open=True))
+    tuning: str = field(default="first_start", metadata=rng(choices=("first_start", "bound")))
+    nominal_s: float = field(default=3.0, metadata=rng(lo=0.05, hi=600.0, unit="s"))
+    tune_from: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class ComparisonConfig:
+    """Laws to repeat the same experiment with, each a separate run (connect .. safe stop) on the same
+    backend; `--plot` overlays them (Fig. 4(b) and (c)). Only "polyakov" is available."""
+
+    laws: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for law in self.laws:
+            if law != "polyakov":
+                raise ValueError(f'comparison law {law!r} is not available: use laws = ["polyakov"]')
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +170,8 @@ class AppConfig:
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     sequence: SequenceConfig | None = None
+    polyakov: PolyakovConfig = field(default_factory=PolyakovConfig)
+    comparison: ComparisonConfig = field(default_factory=ComparisonConfig)
     emulator: Mapping[str, Any] = field(default_factory=dict)
     motor: Mapping[str, Any] = field(default_factory=dict)
 
@@ -138,6 +183,8 @@ _SECTIONS: dict[str, type] = {
     "limits": LimitsConfig,
     "recording": RecordingConfig,
     "sequence": SequenceConfig,
+    "polyakov": PolyakovConfig,
+    "comparison": ComparisonConfig,
 }
 _RAW_SECTIONS = ("emulator", "motor")
 
@@ -155,6 +202,31 @@ def _check_hurwitz(where: str, K_f: tuple[float, ...]) -> None:
             "controller.K_f",
             list(K_f),
             "A - B K_f must be Hurwitz (for n = 2: both gains > 0), e.g. K_f = [11.0, 1.1]",
+        )
+
+
+def _check_polyakov(where: str, cfg: AppConfig) -> None:
+    """The [polyakov] law must be constructible (K Hurwitz, alpha in range) and its tuning point known."""
+    from hil.baselines import PolyakovILF
+
+    p = cfg.polyakov
+    try:
+        PolyakovILF(p.K, p.mu0, p.mu_inf, p.alpha)
+    except ValueError as exc:
+        raise ConfigError(where, "polyakov", {"K": list(p.K), "alpha": p.alpha}, str(exc)) from None
+    if p.tune_from and len(p.tune_from) != 2:
+        raise ConfigError(
+            where,
+            "polyakov.tune_from",
+            list(p.tune_from),
+            "give [e1, e2] = [q0 - theta_d, dq0], or leave it out",
+        )
+    if p.tuning == "first_start" and not p.tune_from and (cfg.sequence is None or not cfg.sequence.starts):
+        raise ConfigError(
+            where,
+            "polyakov.tuning",
+            p.tuning,
+            "'first_start' needs [sequence] starts or polyakov.tune_from = [e1, e2]; or use tuning = 'bound'",
         )
 
 
@@ -185,6 +257,8 @@ def config_from_mapping(data: Mapping[str, Any], where: str) -> AppConfig:
             kwargs[name] = dict(data[name])
     cfg = AppConfig(source=where, **kwargs)
     _check_hurwitz(where, cfg.controller.K_f)
+    if cfg.controller.law == "polyakov" or cfg.comparison.laws:
+        _check_polyakov(where, cfg)
     if cfg.experiment.backend == "hardware" and not cfg.experiment.port:
         raise ConfigError(
             where, "experiment.port", "", "backend = 'hardware' needs a port, e.g. port = '/dev/ttyUSB0'"

@@ -5,7 +5,11 @@
   emulator's port (`sim_backend`) or on a device path (hardware, or a pty served by `tbg-hil emulate`);
 - the clock: real time, or virtual time shared with the emulator (lock step, as fast as possible);
 - the law: Theorem 3.2 (`TBGLinear`) or 3.3 (`TBGSuperTwisting`) on the Prop. 3.4 or 3.5 TBG, shifted
-  to the arm time and started from the measured e_i;
+  to the arm time and started from the measured e_i; or, for law = "polyakov", Polyakov's fixed-time ILF
+  law (time scale tuned once, before the loop) on the MOVE segments, the REACH segments still by
+  Theorem 3.2;
+- the friction compensation ([controller] friction_compensation, hil.pendulum): the driver's motor model
+  keeps its friction terms only in mode "measured"; in mode "reference" the loop adds tau_f itself;
 - the feasibility check (hil.safety) and the torque clamp from the motor model at the measured voltage;
 - the sinks: the Parquet recorder (crash-safe) and optionally Rerun.
 
@@ -15,6 +19,7 @@ REACH segment to the start angle and then the experiment's MOVE/HOLD segment to 
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -25,11 +30,13 @@ import numpy as np
 
 from drivers.motor_model import MotorModel
 from drivers.state import Servo
+from hil.baselines import PolyakovILF
 from hil.clock import Clock, RealClock, VirtualClock
 from hil.config import AppConfig, ControllerConfig
 from hil.control import TBGLinear, TBGSuperTwisting
 from hil.errors import UserError
 from hil.lifecycle import Law, Run, RunResult, RunSpec, Segment
+from hil.pendulum import FrictionCompensation
 from hil.safety import Feasibility, check_feasibility, stall_torque
 from hil.tbg import TBG, tbg_optimal, tbg_poly
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
@@ -68,14 +75,86 @@ class TBGCache:
         return tbg
 
 
-def law_factory(ctrl: ControllerConfig, tbgs: TBGCache) -> Callable[[Segment, float, np.ndarray], Law]:
-    """The law armed at time t from the measured e_i: Theorem 3.2 or 3.3 on the TBG shifted to t."""
+class RegulationLaw:
+    """A law without a reference trajectory (Polyakov's) behind the `Law` interface: its reference is the
+    target itself (e_ref = 0, no feed-forward), so the loop's friction compensation regulates."""
+
+    def __init__(self, law: PolyakovILF) -> None:
+        self.law = law
+        self._zero = np.zeros(2)
+
+    def step(self, t: float, e: np.ndarray) -> float:
+        return float(self.law.step(t, e))
+
+    def reference(self, t: float) -> tuple[np.ndarray, float]:
+        return self._zero, 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PolyakovTuning:
+    """The Polyakov law used for law = "polyakov": its time scale w, how it was chosen, and what it does on
+    the double integrator from the tuning point (settling time, Polyakov's bound)."""
+
+    law: PolyakovILF
+    w: float
+    method: str
+    x0: tuple[float, float] | None
+    settling_time: float
+    settling_bound: float
+
+    def describe(self) -> str:
+        how = (
+            f"settles in {self.settling_time:.3f} s from e = [{self.x0[0]:.3f}, {self.x0[1]:.3f}] "
+            "on the double integrator"
+            if self.x0 is not None
+            else "its settling-time bound is the nominal time"
+        )
+        return f"Polyakov ILF time scale w = {self.w:.4f} ({how}; bound {self.settling_bound:.3f} s)"
+
+
+def tune_polyakov(cfg: AppConfig) -> PolyakovTuning:
+    """PolyakovILF from [polyakov], time-scaled to a nominal [polyakov] nominal_s (see PolyakovConfig).
+
+    "bound": w = T_bound(1) / nominal_s (the bound scales as 1/w). "first_start": hil.baselines.tuning's
+    batched search on the double integrator at the loop period, from e = [q0 - theta_d, 0]."""
+    from hil.baselines.tuning import tune
+
+    p = cfg.polyakov
+    base = PolyakovILF(p.K, p.mu0, p.mu_inf, p.alpha)
+    if p.tuning == "bound":
+        w = base.settling_bound / p.nominal_s
+        law = base.time_scaled(w)
+        return PolyakovTuning(law, w, "bound", None, math.nan, float(law.settling_bound))
+    if p.tune_from:
+        x0 = (float(p.tune_from[0]), float(p.tune_from[1]))
+    else:
+        assert cfg.sequence is not None and cfg.sequence.starts  # checked by the config
+        x0 = (cfg.sequence.starts[0] - cfg.experiment.theta_d, 0.0)
+    dt = 1.0 / cfg.experiment.rate_hz
+    try:
+        tuned = tune([base], target=p.nominal_s, x0=x0, dt=dt, refinements=1)[0]
+    except ValueError as exc:
+        raise UserError(f"{cfg.source} [polyakov]: {exc}") from None
+    law = tuned.law
+    assert isinstance(law, PolyakovILF)
+    return PolyakovTuning(law, tuned.w, "first_start", x0, tuned.settling_time, float(law.settling_bound))
+
+
+def law_factory(
+    ctrl: ControllerConfig, tbgs: TBGCache, polyakov: PolyakovILF | None = None
+) -> Callable[[Segment, float, np.ndarray], Law]:
+    """The law armed at time t from the measured e_i: Theorem 3.2 or 3.3 on the TBG shifted to t; with
+    law "polyakov", `polyakov` (a fresh copy, so no warm start leaks between segments) on MOVE segments
+    and Theorem 3.2 on the REACH segments that bring the pendulum to each start."""
 
     def make(seg: Segment, t: float, e_i: np.ndarray) -> Law:
+        if ctrl.law == "polyakov" and seg.move_phase == Phase.MOVE:
+            assert polyakov is not None
+            return RegulationLaw(polyakov.time_scaled(1.0))
         tbg = tbgs(seg.tau_s).shifted(t)
-        if ctrl.law == "linear":
-            return TBGLinear(tbg, ctrl.K_f, e_i)
-        return TBGSuperTwisting(tbg, ctrl.k1, ctrl.k2, ctrl.K_fr, e_i)
+        if ctrl.law == "super_twisting":
+            return TBGSuperTwisting(tbg, ctrl.k1, ctrl.k2, ctrl.K_fr, e_i)
+        return TBGLinear(tbg, ctrl.K_f, e_i)
 
     return make
 
@@ -95,7 +174,34 @@ def segments_for(cfg: AppConfig) -> tuple[Segment, ...]:
 
 
 def motor_model(cfg: AppConfig) -> MotorModel:
+    """The identified motor model of [motor], friction terms included."""
     return MotorModel.from_mapping(cfg.motor, f"{cfg.source} [motor]") if cfg.motor else MotorModel()
+
+
+def driver_motor_model(cfg: AppConfig) -> MotorModel:
+    """The driver's motor model: its measured-velocity friction compensation only in mode "measured";
+    otherwise zero friction, so that the loop's feed-forward is not counted twice."""
+    motor = motor_model(cfg)
+    if cfg.controller.friction_compensation == "measured":
+        return motor
+    return replace(motor, friction_coulomb=0.0, friction_viscous=0.0)
+
+
+def friction_compensation(cfg: AppConfig) -> FrictionCompensation | None:
+    """The loop's feed-forward (mode "reference") from [motor]'s identified friction, else None."""
+    ctrl = cfg.controller
+    if ctrl.friction_compensation != "reference":
+        return None
+    from drivers.control_table import RAD_S_PER_P2_VEL
+
+    motor = motor_model(cfg)
+    return FrictionCompensation(
+        motor.friction_coulomb,
+        motor.friction_viscous,
+        ctrl.friction_deadband,
+        back_emf=motor.damping,
+        velocity_lsb=RAD_S_PER_P2_VEL,
+    )
 
 
 def _emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[Callable[[], Servo], Any]:
@@ -161,6 +267,7 @@ class Experiment:
     run: Run
     emulator: Any = None
     recorder: RunRecorder | None = None
+    polyakov: PolyakovTuning | None = None
 
     def execute(self) -> RunResult:
         return self.run.execute()
@@ -183,7 +290,7 @@ def build_experiment(
         raise UserError("--virtual-time needs the in-process emulator: drop --port (or pass --emulator)")
     if clock is None:
         clock = VirtualClock() if options.virtual_time else RealClock()
-    motor = motor_model(cfg)
+    motor = driver_motor_model(cfg)
     emulator = None
     if use_hw:
         port = options.port or exp.port
@@ -197,7 +304,11 @@ def build_experiment(
     for seg in segments:
         tbgs(seg.tau_s)  # build before the loop starts
 
-    def feasibility(seg: Segment, e_i: np.ndarray, voltage: float) -> Feasibility:
+    polyakov = tune_polyakov(cfg) if cfg.controller.law == "polyakov" else None
+
+    def feasibility(seg: Segment, e_i: np.ndarray, voltage: float) -> Feasibility | None:
+        if polyakov is not None and seg.move_phase == Phase.MOVE:
+            return None  # no planned trajectory to check: the limits guard the run
         return check_feasibility(
             tbgs, seg.tau_s, e_i, seg.target, cfg.model, motor, voltage, cfg.limits.feasibility_margin
         )
@@ -223,6 +334,7 @@ def build_experiment(
         realtime=realtime,
         cpu=exp.cpu,
         force=options.force,
+        friction=friction_compensation(cfg),
     )
     sink, recorder = make_sink(cfg, options)
     if extra_sinks:
@@ -232,14 +344,16 @@ def build_experiment(
         connect,
         clock,
         sink,
-        law_factory(cfg.controller, tbgs),
+        law_factory(cfg.controller, tbgs, polyakov.law if polyakov is not None else None),
         torque_limit,
         feasibility=feasibility,
         write_summary=recorder.write_summary if recorder is not None else None,
         log=log,
     )
+    if polyakov is not None:
+        notes.append(polyakov.describe())
     run.notes.extend(notes)
-    return Experiment(cfg, options, clock, run, emulator, recorder)
+    return Experiment(cfg, options, clock, run, emulator, recorder, polyakov)
 
 
 def _is_pty(port: str) -> bool:
@@ -269,11 +383,16 @@ def with_overrides(cfg: AppConfig, **sections: Mapping[str, Any]) -> AppConfig:
 
 __all__ = [
     "Experiment",
+    "PolyakovTuning",
+    "RegulationLaw",
     "RunOptions",
     "TBGCache",
     "build_experiment",
+    "driver_motor_model",
+    "friction_compensation",
     "law_factory",
     "run_experiment",
     "segments_for",
+    "tune_polyakov",
     "with_overrides",
 ]

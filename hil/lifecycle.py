@@ -36,7 +36,7 @@ from hil.clock import Clock
 from hil.config import LimitsConfig
 from hil.errors import UserError
 from hil.loop import LoopStats, Pacer, TimingLog, realtime_hardening
-from hil.pendulum import PendulumParams, computed_torque_scalar
+from hil.pendulum import FrictionCompensation, PendulumParams, computed_torque_scalar
 from hil.safety import Feasibility, LimitMonitor, clamp_torque
 from hil.telemetry.schema import COLUMN_INDEX, CYCLE_COLUMNS, Phase
 
@@ -112,6 +112,7 @@ class RunSpec:
     realtime: bool = True
     cpu: int = -1
     force: bool = False  # run an infeasible plan anyway (with a warning)
+    friction: FrictionCompensation | None = None  # the loop's friction feed-forward (hil.pendulum)
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,7 +131,7 @@ class RunResult:
 
 
 LawFactory = Callable[[Segment, float, np.ndarray], Law]
-FeasibilityCheck = Callable[[Segment, np.ndarray, float], Feasibility]
+FeasibilityCheck = Callable[[Segment, np.ndarray, float], Feasibility | None]  # None: not checkable
 TorqueLimit = Callable[[float], float]  # measured voltage [V] -> torque clamp [N m]
 
 
@@ -381,6 +382,9 @@ class Run:
         for seg in self.spec.segments:
             e_i = np.array([start[0] - seg.target, start[1]])
             feas = self.feasibility(seg, e_i, st.voltage)
+            if feas is None:  # a law without a planned trajectory: only the per-cycle limits apply
+                start = (seg.target, 0.0)
+                continue
             self.feasibility_results.append(feas)
             if not feas.feasible:
                 need = (
@@ -414,6 +418,7 @@ class Run:
     def _loop(self) -> tuple[ExitReason, str]:
         spec = self.spec
         model = spec.model
+        friction = spec.friction
         assert self.servo is not None
         self.pacer.start()
         st = self._first_valid_read()
@@ -468,6 +473,8 @@ class Run:
                     v = float(law.step(t, e))
                     e_ref, _u_ff = law.reference(t)
                     tau_demand = computed_torque_scalar(model, q, dq, v)
+                    if friction is not None:
+                        tau_demand += friction.torque(float(e_ref[1]), float(e[0]), dq, v)
                 except Exception as exc:
                     raise StopRun(
                         ExitReason.CONTROL_ERROR, f"{type(exc).__name__} in the control law: {exc}"

@@ -16,8 +16,23 @@ J_rotor is the motor rotor inertia reflected through the 193:1 gearbox (n^2 J_mo
 
 Computed torque (paper (27) for one joint): tau = J v + b dq + m g l sin(q) turns the plant into the
 double integrator ddq = v of paper (1) with e = [q - theta_d, dq], on which the TBG laws of
-Theorems 3.2 / 3.3 compute v. Friction in the gearbox is the driver's business (its motor model
-adds the friction compensation when it converts torque to PWM duty).
+Theorems 3.2 / 3.3 compute v. Gearbox friction tau_f(w) = c sign(w) + b_f w (Coulomb + viscous, the
+config's [motor] friction) is compensated by one of (`FrictionCompensation`, `[controller]
+friction_compensation`):
+
+- "reference" (default): feed-forward from the DESIRED velocity, tau += tau_f(dq_ref), the usual
+  computed-torque remedy (the reference is noise-free, so the Coulomb term can switch with the exact sign
+  of dq_ref and does not fade out during the TBG's slow final approach), and the driver's back-EMF
+  compensation corrected for the quantization of the velocity reading (`FrictionCompensation`).
+  Where there is no reference velocity (t >= t_f, where H(t) e_i = 0 by (19), or a regulation law such
+  as Polyakov's), `FrictionCompensation.torque` compensates from the measured velocity while moving and,
+  at rest, pushes with c in the direction of the feedback demand v while |e1| exceeds a deadband; inside
+  the deadband nothing, so the static friction itself holds the target and no limit cycle can start.
+- "measured": the driver's motor model compensates tau_f from the measured velocity (faded to zero below
+  0.05 rad/s against velocity noise): at rest nothing breaks the stiction.
+- "off": no compensation.
+
+In "reference" and "off" modes the driver's motor model gets zero friction, so nothing is counted twice.
 """
 
 from __future__ import annotations
@@ -66,6 +81,62 @@ class PendulumParams:
     def servo_angle(self, q: ArrayLike) -> NDArray[np.float64] | float:
         """Pendulum angle q [rad] -> servo shaft angle [rad]."""
         return np.asarray(q, dtype=float) + self.mount_angle
+
+
+FRICTION_MODES = ("reference", "measured", "off")
+
+
+@dataclass(frozen=True, slots=True)
+class FrictionCompensation:
+    """The loop's velocity-dependent feed-forward in mode "reference" (see the module docstring).
+
+    coulomb [N m] and viscous [N m s/rad]: the identified gearbox friction (the config's [motor]).
+    back_emf [N m s/rad] = k_t k_e / R, the back-EMF the driver compensates from the MEASURED velocity, and
+    velocity_lsb [rad/s], the resolution of that reading (Present Velocity, 0.229 rpm): the firmware's
+    integer conversion truncates toward zero (sim_backend.physics.velocity_units), so a reading r says the
+    speed lies in [r, r + lsb) away from zero and the driver's compensation is short by up to one LSB
+    times back_emf, ~0.01 N m: a third of the Coulomb friction, and enough to leave Theorem 3.2's soft
+    K_f = [11, 1.1] 0.05 rad behind at t_f. The missing back_emf (estimate - reading) is added, the
+    estimate being the reference velocity clipped into that interval (or its middle in regulation).
+    deadband [rad]: in regulation no compensation once |e1| is below it; rest_speed [rad/s]: below this
+    reading the joint counts as at rest (two LSBs)."""
+
+    coulomb: float = 0.0
+    viscous: float = 0.0
+    deadband: float = 0.003
+    back_emf: float = 0.0
+    velocity_lsb: float = 0.0
+    rest_speed: float = 0.05
+
+    def speed_interval(self, dq: float) -> tuple[float, float]:
+        """Where the true speed lies given the reading dq: [dq, dq + lsb] (mirrored for dq < 0), the
+        firmware truncating toward zero; (-lsb, lsb) for a zero reading."""
+        lsb = self.velocity_lsb
+        if dq > 0.0:
+            return dq, dq + lsb
+        if dq < 0.0:
+            return dq - lsb, dq
+        return -lsb, lsb
+
+    def torque(self, dq_ref: float, e1: float, dq: float, v: float) -> float:
+        """The torque to add to the computed torque (27) [N m].
+
+        Tracking (dq_ref != 0): tau_f(dq_ref) = c sign(dq_ref) + b dq_ref, plus back_emf times (speed
+        estimate - reading), the estimate being dq_ref clipped into `speed_interval(dq)`. Regulation
+        (dq_ref == 0: t >= t_f, where H(t) e_i = 0 by (19), or a law without a reference): |e1| <
+        deadband: 0, the static friction holds the target (no limit cycle); moving (|dq| >= rest_speed):
+        tau_f(dq) and the back-EMF correction to the middle of the interval, both opposing real losses;
+        at rest: c sign(v), breaking the stiction in the direction the feedback asks for."""
+        if dq_ref != 0.0:
+            lo, hi = self.speed_interval(dq)
+            speed = lo if dq_ref < lo else (hi if dq_ref > hi else dq_ref)
+            return math.copysign(self.coulomb, dq_ref) + self.viscous * dq_ref + self.back_emf * (speed - dq)
+        if abs(e1) < self.deadband:
+            return 0.0
+        if abs(dq) >= self.rest_speed:
+            half = math.copysign(0.5 * self.velocity_lsb, dq)
+            return math.copysign(self.coulomb, dq) + self.viscous * dq + self.back_emf * half
+        return math.copysign(self.coulomb, v) if v != 0.0 else 0.0
 
 
 def computed_torque(p: PendulumParams, q: ArrayLike, dq: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
