@@ -14,17 +14,12 @@ import signal
 import sys
 import threading
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
-from hil.errors import UserError
+from hil.telemetry.rerun_spec import RerunSpec, add_rerun_argument, default_rerun_mode, parse_rerun_spec
 
-RERUN_OPTION_HELP = (
-    "Rerun plots: spawn[=PORT] | connect[=URL] | serve[=[HOST:]PORT] | save=PATH.rrd (or just PATH.rrd) | "
-    "off (default: spawn with a display, off without one or on CI)"
-)
 SIM_ROOT = "simulate"
 COMPARE_ROOT = "compare"
 SWEEP_TIMELINE = "x1_0_milli"  # compare: sequence index round(1000 * x1(0)), see `sweep_indexes`
@@ -32,37 +27,20 @@ SWEEP_SCALE = 1000
 
 
 def add_rerun_option(parser: Any) -> None:
-    """`--rerun MODE[=TARGET]`, parsed later by `rerun_spec` (the syntax of `add_rerun_argument`)."""
-    parser.add_argument("--rerun", metavar="MODE[=TARGET]", default=None, help=RERUN_OPTION_HELP)
+    """`--rerun MODE[=TARGET]` (see `hil.telemetry.rerun_spec`)."""
+    add_rerun_argument(parser)
 
 
-def rerun_spec(text: str | None, env: Mapping[str, str] = os.environ) -> Any:
-    """The parsed `--rerun` value (a `RerunSpec`), or None for off; bad input is a `UserError`.
-
-    Call it before any long computation, so that a typo fails at once. Off (given, or the default on
-    CI and without a display) is decided without importing rerun.
-    """
-    if text is not None and text.strip().lower() == "off":
-        return None
-    if not text and default_is_off(env):
-        return None
-    from hil.telemetry.rerun_sink import parse_rerun_spec
-
+def rerun_spec(text: str | None, env: Mapping[str, str] = os.environ) -> RerunSpec | None:
+    """The parsed `--rerun` value, or None for off (given, or the default on CI and without a display);
+    bad input is a `UserError`. Call it before any long computation, so that a typo fails at once."""
     spec = parse_rerun_spec(text, env)
-    if spec.mode == "save":
-        # parse_rerun_spec checks the directory for "save=PATH.rrd" but not for a bare PATH.rrd; without
-        # this the mistake would surface only after the work, when the sink opens.
-        parent = Path(spec.target).expanduser().parent
-        if not parent.is_dir():
-            raise UserError(
-                f"--rerun {text!r}: directory {parent} does not exist; create it or choose another path"
-            )
     return None if spec.mode == "off" else spec
 
 
 def default_is_off(env: Mapping[str, str] = os.environ) -> bool:
-    """`rerun_sink.default_rerun_mode(env) == "off"` without importing rerun: on CI, or no display."""
-    return bool(env.get("CI")) or not (env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+    """True where `--rerun` defaults to off: on CI, or without a display."""
+    return default_rerun_mode(env) == "off"
 
 
 def open_rerun(spec: Any, app_id: str, out: IO[str] | None = None) -> Any:

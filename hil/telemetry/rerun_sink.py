@@ -15,13 +15,12 @@ emulator view, or tests in parallel) do not mix.
 from __future__ import annotations
 
 import contextlib
-import os
 import sys
 import threading
 import time
 import uuid
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
@@ -42,13 +41,23 @@ from hil.telemetry.blueprint import (
     static_styles,
 )
 from hil.telemetry.fanout import MultiSink, NullSink
+from hil.telemetry.rerun_spec import (  # noqa: F401  (re-exported: the sink's public option API)
+    DEFAULT_CONNECT_URL,
+    DEFAULT_GRPC_PORT,
+    DEFAULT_WEB_PORT,
+    MODES,
+    RERUN_HELP,
+    RerunSpec,
+    add_rerun_argument,
+    check_target,
+    default_rerun_mode,
+    has_display,
+    parse_bind,
+    parse_rerun_spec,
+)
 from hil.telemetry.ring import RowRing
 from hil.telemetry.schema import CYCLE_COLUMNS, Event, Sink, check_level
 
-MODES: tuple[str, ...] = ("spawn", "connect", "serve", "save", "off")
-DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
-DEFAULT_GRPC_PORT = 9876
-DEFAULT_WEB_PORT = 9090
 _TEXT_LEVEL = {
     "debug": rr.TextLogLevel.DEBUG,
     "info": rr.TextLogLevel.INFO,
@@ -56,85 +65,6 @@ _TEXT_LEVEL = {
     "error": rr.TextLogLevel.ERROR,
     "critical": rr.TextLogLevel.CRITICAL,
 }
-
-
-def has_display(env: Mapping[str, str] = os.environ) -> bool:
-    """A viewer window can open: X11 or Wayland. Without one `rr.spawn` hangs ~11 s, then fails."""
-    return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
-
-
-def default_rerun_mode(env: Mapping[str, str] = os.environ) -> str:
-    """`spawn` on a desktop, `off` without a display or on CI (the CI variable set)."""
-    if env.get("CI") or not has_display(env):
-        return "off"
-    return "spawn"
-
-
-@dataclass(frozen=True)
-class RerunSpec:
-    """A parsed `--rerun` value: the mode and its optional target (URL, [HOST:]PORT or PATH.rrd)."""
-
-    mode: str
-    target: str | None = None
-
-
-RERUN_HELP = (
-    "live plots: spawn[=PORT] | connect[=URL] | serve[=[HOST:]PORT] | save=PATH.rrd (or just PATH.rrd) | off "
-    "(default: spawn with a display, off without one or on CI)"
-)
-
-
-def parse_rerun_spec(text: str | None, env: Mapping[str, str] = os.environ) -> RerunSpec:
-    """`--rerun MODE[=TARGET]` to a `RerunSpec`; None gives the default mode. Bad input: `UserError`."""
-    if text is None or text == "":
-        return RerunSpec(default_rerun_mode(env))
-    mode, sep, target = text.partition("=")
-    mode = mode.strip().lower()
-    if not sep and mode.endswith(".rrd"):
-        return RerunSpec("save", text)
-    if mode not in MODES:
-        raise UserError(f"--rerun {text!r}: unknown mode {mode!r}; use one of {RERUN_HELP.split(': ', 1)[1]}")
-    spec = RerunSpec(mode, target or None)
-    _check_target(spec.mode, spec.target, where=f"--rerun {text!r}")
-    return spec
-
-
-def add_rerun_argument(parser: object) -> None:
-    """Add `--rerun MODE[=TARGET]` to an argparse parser (for run, simulate, compare, emulate)."""
-    parser.add_argument("--rerun", metavar="MODE[=TARGET]", default=None, help=RERUN_HELP)  # type: ignore[attr-defined]
-
-
-def _check_target(mode: str, target: str | None, where: str) -> None:
-    if mode == "save":
-        if not target or not target.endswith(".rrd"):
-            raise UserError(f"{where}: save needs a file name ending in .rrd, e.g. save=run.rrd")
-        parent = Path(target).expanduser().parent
-        if not parent.is_dir():
-            raise UserError(f"{where}: directory {parent} does not exist; create it or choose another path")
-    elif mode == "connect":
-        if target and not target.startswith(("rerun://", "rerun+http://", "rerun+https://")):
-            raise UserError(
-                f"{where}: the URL must start with rerun+http://, rerun+https:// or rerun:// "
-                f"and end in /proxy, e.g. {DEFAULT_CONNECT_URL}"
-            )
-    elif mode in ("serve", "spawn") and target:
-        _parse_bind(target, where)
-
-
-def _parse_bind(target: str | None, where: str) -> tuple[str, int]:
-    """`[HOST:]PORT` for serve; localhost unless the user names another interface."""
-    if not target:
-        return "127.0.0.1", DEFAULT_GRPC_PORT
-    host, sep, port = target.rpartition(":")
-    if not sep:
-        host, port = "127.0.0.1", target
-    try:
-        number = int(port)
-    except ValueError:
-        number = -1
-    if not 0 < number < 65536:
-        raise UserError(f"{where}: serve takes [HOST:]PORT with PORT in 1..65535, e.g. serve=127.0.0.1:9876")
-    return host or "127.0.0.1", number
 
 
 @dataclass(frozen=True)
@@ -180,7 +110,7 @@ class RerunSink:
     ) -> None:
         if mode not in MODES:
             raise UserError(f"rerun mode {mode!r}: use one of {', '.join(MODES)}")
-        _check_target(mode, target, where=f"rerun {mode}")
+        check_target(mode, target, where=f"rerun {mode}")
         self.columns: tuple[str, ...] = tuple(columns)
         if "t" not in self.columns:
             raise ValueError("RerunSink: the columns must include the time column 't'")
@@ -236,7 +166,7 @@ class RerunSink:
                 )
                 mode = "serve"
             else:
-                _, port = _parse_bind(target, f"rerun spawn {target}")
+                _, port = parse_bind(target, f"rerun spawn {target}")
                 self.rec.spawn(port=port, connect=True)
                 self.url = f"rerun+http://127.0.0.1:{port}/proxy"
         if mode == "connect":
@@ -247,7 +177,7 @@ class RerunSink:
             self.url = str(Path(target).expanduser())
             self.rec.save(self.url)
         elif mode == "serve":
-            host, port = _parse_bind(target, f"rerun serve {target}")
+            host, port = parse_bind(target, f"rerun serve {target}")
             server = rr.GrpcServerSink(bind_ip=host, port=port, server_memory_limit="512MiB")
             self.rec.set_sinks(server)
             self.url = server.uri
