@@ -101,10 +101,33 @@ def naive(seconds: float) -> dict[str, float]:
     }
 
 
+def machine_stalls(seconds: float = 2.0, gap_s: float = 100e-6) -> dict[str, float]:
+    """The machine's own baseline: a bare spin loop doing nothing, and the gaps in it longer than
+    `gap_s` (preemption, a VM's stolen time). No loop on this machine can beat these figures."""
+    gaps = []
+    t0 = last = time.perf_counter()
+    while last - t0 < seconds:
+        t = time.perf_counter()
+        if t - last > gap_s:
+            gaps.append(t - last)
+        last = t
+    return {
+        "gaps": float(len(gaps)),
+        "lost_pct": 100.0 * sum(gaps) / seconds,
+        "max_ms": 1e3 * max(gaps, default=0.0),
+    }
+
+
 def main() -> None:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_loop: {seconds:g} s at 1 kHz, real time, in-process emulator, real driver; load {load:.2f}")
+    m = machine_stalls()
+    print(
+        f"machine baseline (bare spin loop, 2 s): {m['gaps']:.0f} gaps > 100 us, "
+        f"{m['lost_pct']:.1f} % of the time "
+        f"lost, longest {m['max_ms']:.1f} ms"
+    )
     a = paced(seconds)
     b = naive(seconds)
     print(f"{'':24s}{'tbg-hil loop':>16s}{'naive sleep':>16s}")
