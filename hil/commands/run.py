@@ -1,4 +1,8 @@
-"""`tbg-hil run`: the paper's pendulum experiment (Sec. IV.B) on the emulator or the real servo."""
+"""`tbg-hil run`: the paper's pendulum experiment (Sec. IV.B) on the emulator or the real servo.
+
+With a `[comparison]` section (configs/paper_fig4.toml) the same experiment runs again with each listed law
+(Polyakov's), each a full run of its own (connect .. safe stop), once the TBG run has ended normally;
+`--plot DIR` then writes the paper's Fig. 4 (b) and (c) side by side (hil.figures.fig4)."""
 
 from __future__ import annotations
 
@@ -9,11 +13,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hil.config import load_config
+from hil.config import AppConfig, load_config
 from hil.errors import UserError
-from hil.experiment import RunOptions, build_experiment
+from hil.experiment import RunOptions, build_experiment, with_overrides
+from hil.figures.fig4 import plot_fig4, plot_run
 from hil.lifecycle import ExitReason, RunResult
-from hil.telemetry import COLUMN_INDEX
 
 RERUN_MODES = ("off", "save", "serve", "connect", "spawn")
 
@@ -94,55 +98,20 @@ def format_summary(s: dict[str, Any]) -> str:
         f"p99 {_fmt(loop.get('period_p99_us'), '.0f')} us, max {_fmt(loop.get('period_max_us'), '.0f')} us, "
         f"overruns {loop.get('overruns', 0)}",
     ]
+    segs = [g for g in s.get("segments", []) if g.get("phase") == "MOVE"]
+    if len(segs) > 1:
+        lines.append(
+            "moves: "
+            + "; ".join(
+                f"q0 {g['target'] + g['e_i'][0]:.2f} rad settled {_fmt(g.get('settling_time'), '.3f', ' s')}"
+                for g in segs
+            )
+        )
     for note in s.get("notes", []):
         lines.append(f"note: {note}")
     if s.get("recording"):
         lines.append(f"recording: {s['recording']}")
     return "\n".join(lines)
-
-
-def plot_run(result: RunResult, out_dir: str) -> Path:
-    """The paper's Fig. 4(b) layout: theta(t) and dtheta(t) of every MOVE segment against time since its
-    t_i (top), the commanded torque (bottom), tau_s marked. One segment for a single run."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise UserError("--plot needs matplotlib: pip install 'tbg-hil[plots]'") from None
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"--plot {out_dir}: cannot create the directory ({exc.strerror})") from None
-    rows, col = result.rows, COLUMN_INDEX
-    segs = result.summary.get("segments", [])
-    moves = [(k, g) for k, g in enumerate(segs) if g["phase"] == "MOVE"]
-    fig, (ax_q, ax_u) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.5))
-    tau_s = None
-    for k, g in moves:
-        end = segs[k + 1]["row_start"] if k + 1 < len(segs) else rows.shape[0]
-        r = rows[g["row_start"] : end]
-        t = r[:, col["t"]] - g["t_i"]
-        q0 = g["target"] + g["e_i"][0]
-        (line,) = ax_q.plot(t, r[:, col["theta"]], label=f"theta, q0 = {q0:.2f} rad")
-        ax_q.plot(t, r[:, col["dtheta"]], "--", color=line.get_color(), linewidth=0.8)
-        ax_u.plot(t, r[:, col["tau"]], color=line.get_color(), linewidth=0.8)
-        tau_s = g["tau_s"]
-    if tau_s is not None:
-        for ax in (ax_q, ax_u):
-            ax.axvline(tau_s, color="k", linewidth=0.6, linestyle=":")
-    ax_q.set_ylabel("theta [rad] (solid), dtheta [rad/s] (dashed)")
-    ax_q.legend(fontsize=8)
-    ax_u.set_ylabel("tau [N m]")
-    ax_u.set_xlabel("t - t_i [s]")
-    ax_q.set_title(f"TBG pendulum, tau_s = {tau_s} s: {result.reason.value}")
-    fig.tight_layout()
-    path = out / ("fig4.png" if len(moves) > 1 else "run.png")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
 
 
 def _json_default(obj: Any) -> Any:
@@ -153,6 +122,38 @@ def _json_default(obj: Any) -> Any:
     return str(obj)
 
 
+def _comparison_options(options: RunOptions, law: str) -> RunOptions:
+    """A comparison run records next to the main recording (NAME.LAW.parquet) and does not stream."""
+    record = options.record
+    if record:
+        p = Path(record)
+        record = str(p.with_name(f"{p.stem}.{law}{p.suffix or '.parquet'}"))
+    return RunOptions(
+        port=options.port,
+        emulator=options.emulator,
+        virtual_time=options.virtual_time,
+        duration=options.duration,
+        record=record,
+        rerun="off",
+        force=options.force,
+    )
+
+
+def _execute(cfg: AppConfig, options: RunOptions, args: argparse.Namespace, log: Any, label: str) -> Any:
+    experiment = build_experiment(cfg, options, log=log)
+    if not args.json:
+        where = options.port or (
+            "hardware " + cfg.experiment.port if experiment.emulator is None else "emulator"
+        )
+        clock = "virtual time" if options.virtual_time else "real time"
+        print(f"tbg-hil run: {cfg.source}{label} on {where}, {clock}", flush=True)
+    result: RunResult = experiment.execute()
+    summary = dict(result.summary)
+    if experiment.recorder is not None:
+        summary["recording"] = str(experiment.recorder.path)
+    return result, summary
+
+
 def handle(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     options = _options(args)
@@ -160,24 +161,41 @@ def handle(args: argparse.Namespace) -> int:
     def log(msg: str) -> None:
         print(f"tbg-hil run: {msg}", file=sys.stderr, flush=True)
 
-    experiment = build_experiment(cfg, options, log=log)
+    result, summary = _execute(cfg, options, args, log, "")
+    if result.reason in (ExitReason.INFEASIBLE, ExitReason.SETUP_ERROR):
+        if args.json:
+            summary.pop("events", None)
+            print(json.dumps(summary, default=_json_default))
+        raise UserError(result.detail)
     if not args.json:
-        where = options.port or (
-            "hardware " + cfg.experiment.port if experiment.emulator is None else "emulator"
-        )
-        clock = "virtual time" if options.virtual_time else "real time"
-        print(f"tbg-hil run: {cfg.source} on {where}, {clock}", flush=True)
-    result: RunResult = experiment.execute()
-    summary = dict(result.summary)
-    if experiment.recorder is not None:
-        summary["recording"] = str(experiment.recorder.path)
+        print(format_summary(summary), flush=True)
+    exit_code = result.exit_code
+    compared: dict[str, RunResult] = {}
+    summaries: dict[str, dict[str, Any]] = {}
+    if exit_code == 0:  # an interrupted or faulty run does not go on to the comparison
+        for law in cfg.comparison.laws:
+            c_cfg = with_overrides(cfg, controller={"law": law})
+            c_res, c_sum = _execute(
+                c_cfg, _comparison_options(options, law), args, log, f" [comparison {law}]"
+            )
+            compared[law], summaries[law] = c_res, c_sum
+            if not args.json and c_res.reason not in (ExitReason.SETUP_ERROR, ExitReason.INFEASIBLE):
+                print(format_summary(c_sum), flush=True)
+            if c_res.exit_code != 0:
+                exit_code = c_res.exit_code
+                if c_res.reason in (ExitReason.SETUP_ERROR, ExitReason.INFEASIBLE):
+                    log(f"comparison {law}: {c_res.detail}")
+                break
     if args.plot:
-        summary["figures"] = [str(plot_run(result, args.plot))]
+        path = plot_fig4(result, compared, args.plot) if compared else plot_run(result, args.plot)
+        summary["figures"] = [str(path)]
+        if not args.json:
+            print(f"figure: {path}")
     if args.json:
         summary.pop("events", None)
+        if summaries:
+            summary["comparison"] = {
+                law: {k: v for k, v in s.items() if k != "events"} for law, s in summaries.items()
+            }
         print(json.dumps(summary, default=_json_default))
-    elif result.reason not in (ExitReason.SETUP_ERROR, ExitReason.INFEASIBLE):  # the error line says it
-        print(format_summary(summary))
-    if result.reason in (ExitReason.INFEASIBLE, ExitReason.SETUP_ERROR):
-        raise UserError(result.detail)
-    return result.exit_code
+    return exit_code
