@@ -122,9 +122,8 @@ def tune_polyakov(cfg: AppConfig) -> PolyakovTuning:
     p = cfg.polyakov
     base = PolyakovILF(p.K, p.mu0, p.mu_inf, p.alpha)
     if p.tuning == "bound":
-        w = base.settling_bound / p.nominal_s
-        law = base.time_scaled(w)
-        return PolyakovTuning(law, w, "bound", None, math.nan, float(law.settling_bound))
+        w = base.settling_bound / p.nominal_s  # the bound is for time scale 1 and scales as 1 / w
+        return PolyakovTuning(base.time_scaled(w), w, "bound", None, math.nan, p.nominal_s)
     if p.tune_from:
         x0 = (float(p.tune_from[0]), float(p.tune_from[1]))
     else:
@@ -137,7 +136,8 @@ def tune_polyakov(cfg: AppConfig) -> PolyakovTuning:
         raise UserError(f"{cfg.source} [polyakov]: {exc}") from None
     law = tuned.law
     assert isinstance(law, PolyakovILF)
-    return PolyakovTuning(law, tuned.w, "first_start", x0, tuned.settling_time, float(law.settling_bound))
+    bound = base.settling_bound / tuned.w
+    return PolyakovTuning(law, tuned.w, "first_start", x0, tuned.settling_time, bound)
 
 
 def law_factory(
