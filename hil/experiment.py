@@ -251,7 +251,10 @@ def make_sink(cfg: AppConfig, options: RunOptions) -> tuple[Any, RunRecorder | N
     if mode != "off":
         from hil.telemetry.rerun_sink import make_rerun_sink
 
-        sinks.append(make_rerun_sink(mode, options.rerun_target or cfg.recording.rerun_target or None))
+        target = options.rerun_target or cfg.recording.rerun_target or None
+        sinks.append(
+            make_rerun_sink(mode, target, theta_d=cfg.experiment.theta_d, pendulum_length=cfg.model.length)
+        )
     if not sinks:
         return NullSink(), None
     return (sinks[0] if len(sinks) == 1 else MultiSink(sinks)), recorder

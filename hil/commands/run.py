@@ -18,8 +18,7 @@ from hil.errors import UserError
 from hil.experiment import RunOptions, build_experiment, with_overrides
 from hil.figures.fig4 import plot_fig4, plot_run
 from hil.lifecycle import ExitReason, RunResult
-
-RERUN_MODES = ("off", "save", "serve", "connect", "spawn")
+from hil.telemetry.rerun_spec import add_rerun_argument, parse_rerun_spec
 
 
 def register(subparsers: Any) -> None:
@@ -45,9 +44,7 @@ def register(subparsers: Any) -> None:
         "--record", metavar="PATH", help="record every cycle to PATH (.parquet) and a .json summary"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument(
-        "--rerun", nargs="+", metavar=("MODE", "TARGET"), help=f"stream to Rerun: {', '.join(RERUN_MODES)}"
-    )
+    add_rerun_argument(p)
     p.add_argument("--force", action="store_true", help="run even if the feasibility check fails (warns)")
     p.add_argument("--plot", metavar="DIR", help="write the run's figure(s) to DIR (needs matplotlib)")
     p.set_defaults(func=handle)
@@ -55,13 +52,9 @@ def register(subparsers: Any) -> None:
 
 def _options(args: argparse.Namespace) -> RunOptions:
     rerun = target = None
-    if args.rerun:
-        if len(args.rerun) > 2 or args.rerun[0] not in RERUN_MODES:
-            raise UserError(
-                f"--rerun {' '.join(args.rerun)}: use --rerun MODE [TARGET], MODE one of {RERUN_MODES}"
-            )
-        rerun = args.rerun[0]
-        target = args.rerun[1] if len(args.rerun) == 2 else None
+    if args.rerun is not None:  # otherwise [recording] rerun of the config decides (default off)
+        spec = parse_rerun_spec(args.rerun)
+        rerun, target = spec.mode, spec.target
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise UserError(f"--duration {args.duration}: use a positive number of seconds, e.g. --duration 5")
     return RunOptions(
