@@ -134,13 +134,24 @@ class HardwareError(DriverError, UserError):
 class WatchdogTripped(DriverError, UserError):
     """The servo's Bus Watchdog expired: the host went silent for longer than the watchdog period."""
 
-    def __init__(self, servo_id: int, gap_s: float | None = None) -> None:
+    def __init__(self, servo_id: int, gap_s: float | None = None, watchdog_s: float | None = None) -> None:
         self.servo_id = servo_id
         self.gap_s = gap_s
-        gap = f" (host silent for {gap_s * 1e3:.0f} ms)" if gap_s is not None else ""
+        self.watchdog_s = watchdog_s
+        if gap_s is not None and watchdog_s is not None and gap_s < watchdog_s:
+            # the host kept its rhythm, so the silence happened on the way: say so rather than blame the loop
+            why = (
+                f" (this host's last packet went out {gap_s * 1e3:.0f} ms before, under the "
+                f"{watchdog_s * 1e3:.0f} ms watchdog, so packets were held up on the way: a stalled USB "
+                f"adapter, a loaded machine or an emulator process that did not run)"
+            )
+        elif gap_s is not None:
+            why = f" (host silent for {gap_s * 1e3:.0f} ms: the control loop missed its deadlines)"
+        else:
+            why = ""
         super().__init__(
-            f"servo ID {servo_id} bus watchdog tripped{gap}: the servo stopped; the control loop missed its "
-            f"deadlines (a stalled process or a lost cable). Reconfigure to clear it (Bus Watchdog := 0)"
+            f"servo ID {servo_id} bus watchdog tripped{why}: the servo stopped. Check the cable and the "
+            f"machine's load, then reconfigure to clear it (Bus Watchdog := 0)"
         )
 
 

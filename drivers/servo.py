@@ -371,7 +371,7 @@ class TorqueServo:
                 watchdog = struct.unpack_from("<b", data, 0)[0]
                 if self._enabled:
                     if watchdog == -1:
-                        self._fatal(WatchdogTripped(s.id, gap))
+                        self._fatal(WatchdogTripped(s.id, gap, self.settings.watchdog_s))
                     if watchdog == 0 and self._watchdog_raw > 0:  # RAM back to defaults
                         self._fatal(ServoReset(s.id))
                 s.voltage = (data[46] | (data[47] << 8)) * 0.1

@@ -15,7 +15,7 @@ import pytest
 import serial
 
 from drivers.dynamixel import Bus
-from drivers.servo import ServoSettings, TorqueServo
+from drivers.servo import DriverSettings, ServoSettings, TorqueServo
 from hil.cli import main
 
 Emulate = Callable[..., str]
@@ -87,7 +87,9 @@ def test_torque_servo_over_the_pty(two_servos: str) -> None:
     # The emulator behind a pty is a Python process on a shared host: give its replies the slack the CLI
     # commands use instead of the 1.5 ms the 1 kHz loop assumes for a U2D2.
     bus = Bus.open(two_servos, 57600, 2, margin_ms=MARGIN_MS)
-    servo = TorqueServo(bus, [ServoSettings(id=1, pwm_limit=0.5)])
+    # and a watchdog far longer than the 1 kHz loop's: this test is not paced, and the emulator process can
+    # be descheduled for 100 ms on a loaded machine (a trip then is the test rig's, not the driver's)
+    servo = TorqueServo(bus, [ServoSettings(id=1, pwm_limit=0.5)], settings=DriverSettings(watchdog_s=2.0))
     try:
         servo.configure()
         servo.enable()
