@@ -200,6 +200,7 @@ class EmulatedServo:
             raise ValueError(f"protocol must be 1 or 2, got {protocol}")
         self.table: ControlTable = TABLES[protocol]
         self._srl_addr = self.table["Status Return Level"].addr
+        self._registered_name = "Registered Instruction" if protocol == 2 else "Registered"
         self.protocol = protocol
         self.physics = physics
         self.clock = clock
@@ -679,6 +680,26 @@ class EmulatedServo:
             return srl >= 1
         return srl >= 2
 
+    def _write_or_register(self, inst: int, addr: int, data: bytes) -> int:
+        """WRITE applies at once; REG_WRITE holds the write for ACTION (both protocols). Error code."""
+        err, regs = self._check_write(addr, data)
+        if err == OK:
+            if inst == WRITE:
+                self._apply(addr, data, regs)
+            else:
+                self._registered = (addr, data)
+                self._set(self._registered_name, 1)
+        return err
+
+    def _action(self) -> int:
+        """ACTION: apply the write REG_WRITE held; an instruction error when there is none."""
+        if self._registered is None:
+            return INSTRUCTION
+        addr, data = self._registered
+        self._registered = None
+        self._set(self._registered_name, 0)
+        return self.write(addr, data)
+
     def _reply(self, frame: Frame, kind: int, params: bytes = b"", order: int = 0) -> Reply | None:
         inst = frame.instruction
         broadcast = frame.id == BROADCAST_ID
@@ -753,22 +774,9 @@ class EmulatedServo:
         if inst in (WRITE, REG_WRITE):
             if len(p) < 3:
                 return self._reply(f, LENGTH)
-            addr, data = p[0] | p[1] << 8, p[2:]
-            err, regs = self._check_write(addr, data)
-            if err == OK:
-                if inst == WRITE:
-                    self._apply(addr, data, regs)
-                else:
-                    self._registered = (addr, data)
-                    self._set("Registered Instruction", 1)
-            return self._reply(f, err)
+            return self._reply(f, self._write_or_register(inst, p[0] | p[1] << 8, p[2:]))
         if inst == ACTION:
-            if self._registered is None:
-                return self._reply(f, INSTRUCTION)
-            addr, data = self._registered
-            self._registered = None
-            self._set("Registered Instruction", 0)
-            return self._reply(f, self.write(addr, data))
+            return self._reply(f, self._action())
         if inst == FACTORY_RESET:
             if len(p) != 1:
                 return self._reply(f, LENGTH)
@@ -847,22 +855,9 @@ class EmulatedServo:
         if inst in (WRITE, REG_WRITE):
             if len(p) < 2:
                 return self._reply(f, LENGTH)
-            addr, data = p[0], p[1:]
-            err, regs = self._check_write(addr, data)
-            if err == OK:
-                if inst == WRITE:
-                    self._apply(addr, data, regs)
-                else:
-                    self._registered = (addr, data)
-                    self._set("Registered", 1)
-            return self._reply(f, err)
+            return self._reply(f, self._write_or_register(inst, p[0], p[1:]))
         if inst == ACTION:
-            if self._registered is None:
-                return self._reply(f, INSTRUCTION)
-            addr, data = self._registered
-            self._registered = None
-            self._set("Registered", 0)
-            return self._reply(f, self.write(addr, data))
+            return self._reply(f, self._action())
         if inst == FACTORY_RESET:  # 1.0 RESET: everything, ID included
             reply = self._reply(f, OK)
             self.factory_reset(0xFF)
