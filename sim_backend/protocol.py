@@ -139,14 +139,17 @@ def status1(packet_id: int, error: int, params: bytes = b"") -> bytes:
     return encode1(packet_id, error, params)
 
 
-class Parser2:
-    """Incremental Protocol 2.0 instruction parser: `feed(bytes) -> list[Frame]`.
+class _StreamParser:
+    """Incremental instruction-packet parser: `feed(bytes) -> list[Frame]`, shared by both protocols.
 
-    Never raises on any input; the buffer is bounded by MAX_LENGTH + header. See the module docstring
-    for what happens to garbage, damaged and truncated frames.
+    Never raises on any input. Subclasses give the header, `_check` (at a header position: the frame
+    length if complete and valid, 0 if incomplete, -1 if not a header, -2 if the CRC/checksum fails),
+    `_frame` (the Frame of a valid raw packet) and `_keep` (how many trailing bytes may start a header).
+    See the module docstring for what happens to garbage, damaged and truncated frames.
     """
 
-    protocol = 2
+    protocol: int
+    header: bytes
 
     def __init__(self) -> None:
         self._buf = bytearray()
@@ -163,8 +166,62 @@ class Parser2:
         return len(self._buf)
 
     def _check(self, buf: bytearray, p: int) -> int:
-        """At header position p: frame length if complete and valid, 0 if incomplete, -1 if bad header,
-        -2 if CRC mismatch."""
+        raise NotImplementedError
+
+    def _frame(self, raw: bytes) -> Frame:
+        raise NotImplementedError
+
+    def _keep(self, buf: bytearray) -> int:
+        raise NotImplementedError
+
+    def feed(self, data: bytes) -> list[Frame]:
+        buf = self._buf
+        buf += data
+        frames: list[Frame] = []
+        header = self.header
+        while True:
+            p = buf.find(header)
+            if p < 0:
+                keep = self._keep(buf)
+                self.skipped_bytes += len(buf) - keep
+                del buf[: len(buf) - keep]
+                return frames
+            if p:
+                self.skipped_bytes += p
+                del buf[:p]
+            r = self._check(buf, 0)
+            if r > 0:
+                raw = bytes(buf[:r])
+                del buf[:r]
+                frames.append(self._frame(raw))
+                continue
+            if r < 0:  # not a header here, or a damaged frame: move one byte on
+                if r == -2:
+                    self.bad_frames += 1
+                self.skipped_bytes += 1
+                del buf[:1]
+                continue
+            # incomplete: a complete valid frame starting later means this one was truncated
+            q = buf.find(header, 1)
+            while q > 0:
+                if self._check(buf, q) > 0:
+                    break
+                q = buf.find(header, q + 1)
+            if q > 0:
+                self.bad_frames += 1
+                self.skipped_bytes += q
+                del buf[:q]
+                continue
+            return frames
+
+
+class Parser2(_StreamParser):
+    """Incremental Protocol 2.0 instruction parser; the buffer is bounded by MAX_LENGTH + header."""
+
+    protocol = 2
+    header = HEADER2
+
+    def _check(self, buf: bytearray, p: int) -> int:
         n = len(buf)
         if n - p < 7:
             return 0
@@ -182,75 +239,24 @@ class Parser2:
             return -2
         return total
 
-    def feed(self, data: bytes) -> list[Frame]:
-        buf = self._buf
-        buf += data
-        frames: list[Frame] = []
-        while True:
-            p = buf.find(HEADER2)
-            if p < 0:
-                # keep a possible header prefix at the end
-                keep = 0
-                for k in (3, 2, 1):
-                    if len(buf) >= k and buf[-k:] == HEADER2[:k]:
-                        keep = k
-                        break
-                self.skipped_bytes += len(buf) - keep
-                del buf[: len(buf) - keep]
-                return frames
-            if p:
-                self.skipped_bytes += p
-                del buf[:p]
-            r = self._check(buf, 0)
-            if r > 0:
-                raw = bytes(buf[:r])
-                del buf[:r]
-                field = unstuff(raw[7:-2])
-                frames.append(Frame(2, raw[4], field[0], field[1:], r))
-                continue
-            if r == -1:
-                self.skipped_bytes += 1
-                del buf[:1]
-                continue
-            if r == -2:
-                self.bad_frames += 1
-                self.skipped_bytes += 1
-                del buf[:1]
-                continue
-            # incomplete: a complete valid frame starting later means this one was truncated
-            q = buf.find(HEADER2, 1)
-            while q > 0:
-                if self._check(buf, q) > 0:
-                    break
-                q = buf.find(HEADER2, q + 1)
-            if q > 0:
-                self.bad_frames += 1
-                self.skipped_bytes += q
-                del buf[:q]
-                continue
-            return frames
+    def _frame(self, raw: bytes) -> Frame:
+        field = unstuff(raw[7:-2])
+        return Frame(2, raw[4], field[0], field[1:], len(raw))
+
+    def _keep(self, buf: bytearray) -> int:
+        for k in (3, 2, 1):  # a possible header prefix at the end
+            if len(buf) >= k and buf[-k:] == HEADER2[:k]:
+                return k
+        return 0
 
 
-class Parser1:
+class Parser1(_StreamParser):
     """Incremental Protocol 1.0 instruction parser, same contract as `Parser2`."""
 
     protocol = 1
+    header = HEADER1
 
-    def __init__(self) -> None:
-        self._buf = bytearray()
-        self.bad_frames = 0
-        self.skipped_bytes = 0
-
-    def expire(self) -> None:
-        self.skipped_bytes += len(self._buf)
-        self._buf.clear()
-
-    @property
-    def pending(self) -> int:
-        return len(self._buf)
-
-    @staticmethod
-    def _check(buf: bytearray, p: int) -> int:
+    def _check(self, buf: bytearray, p: int) -> int:
         n = len(buf)
         if n - p < 4:
             return 0
@@ -267,43 +273,11 @@ class Parser1:
             return -2
         return total
 
-    def feed(self, data: bytes) -> list[Frame]:
-        buf = self._buf
-        buf += data
-        frames: list[Frame] = []
-        while True:
-            p = buf.find(HEADER1)
-            if p < 0:
-                keep = 1 if buf[-1:] == b"\xff" else 0
-                self.skipped_bytes += len(buf) - keep
-                del buf[: len(buf) - keep]
-                return frames
-            if p:
-                self.skipped_bytes += p
-                del buf[:p]
-            r = self._check(buf, 0)
-            if r > 0:
-                raw = bytes(buf[:r])
-                del buf[:r]
-                frames.append(Frame(1, raw[2], raw[4], raw[5:-1], r))
-                continue
-            if r in (-1, -2):
-                if r == -2:
-                    self.bad_frames += 1
-                self.skipped_bytes += 1
-                del buf[:1]
-                continue
-            q = buf.find(HEADER1, 1)
-            while q > 0:
-                if self._check(buf, q) > 0:
-                    break
-                q = buf.find(HEADER1, q + 1)
-            if q > 0:
-                self.bad_frames += 1
-                self.skipped_bytes += q
-                del buf[:q]
-                continue
-            return frames
+    def _frame(self, raw: bytes) -> Frame:
+        return Frame(1, raw[2], raw[4], raw[5:-1], len(raw))
+
+    def _keep(self, buf: bytearray) -> int:
+        return 1 if buf[-1:] == b"\xff" else 0
 
 
 def make_parser(protocol: int) -> Parser1 | Parser2:
