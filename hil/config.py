@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -24,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from hil.errors import ConfigError, UserError
+from hil.errors import ConfigError
 from hil.pendulum import FRICTION_MODES, PendulumParams
-from hil.schema import from_mapping, rng
+from hil.schema import from_mapping, parse_toml, read_toml, rng
 
 DEFAULT_CONFIG_NAME = "pendulum.toml"
 
@@ -270,26 +269,9 @@ def load_config(path: str | Path | None = None) -> AppConfig:
     """Read and validate a config file; None = the packaged default (hil/data/pendulum.toml)."""
     if path is None:
         text = resources.files("hil").joinpath("data", DEFAULT_CONFIG_NAME).read_text(encoding="utf-8")
-        where = f"<default {DEFAULT_CONFIG_NAME}>"
-    else:
-        p = Path(path)
-        where = str(p)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise UserError(
-                f"{p}: no such config file; pass an existing .toml path (e.g. configs/pendulum.toml)"
-            ) from None
-        except OSError as exc:
-            raise UserError(
-                f"{p}: cannot read the config file ({exc.strerror}); check the path and permissions"
-            ) from None
-    return loads_config(text, where)
+        return loads_config(text, f"<default {DEFAULT_CONFIG_NAME}>")
+    return config_from_mapping(read_toml(path, "configs/pendulum.toml"), str(path))
 
 
 def loads_config(text: str, where: str = "<string>") -> AppConfig:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{where}: not valid TOML ({exc}); fix the syntax at that line") from None
-    return config_from_mapping(data, where)
+    return config_from_mapping(parse_toml(text, where), where)

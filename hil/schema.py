@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
 import types
 import typing
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, TypeVar
 
-from hil.errors import ConfigError
+from hil.errors import ConfigError, UserError
 
 T = TypeVar("T")
 
@@ -139,3 +141,26 @@ def from_mapping(cls: type[T], mapping: Mapping[str, Any], where: str, prefix: s
         raise
     except (ValueError, TypeError) as exc:  # __post_init__ cross-field checks
         raise ConfigError(where, prefix.rstrip(".") or "<root>", dict(mapping), str(exc)) from None
+
+
+def parse_toml(text: str, where: str) -> dict[str, Any]:
+    """TOML text -> dict; a syntax error is a `UserError` naming `where` and the line."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{where}: not valid TOML ({exc}); fix the syntax at that line") from None
+
+
+def read_toml(path: str | Path, example: str) -> dict[str, Any]:
+    """Read a TOML config file; a missing or unreadable file or bad syntax is a `UserError` with the fix
+    (`example` names a config that exists, e.g. configs/pendulum.toml)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{p}: no such config file; pass an existing .toml path (e.g. {example})") from None
+    except OSError as exc:
+        raise UserError(
+            f"{p}: cannot read the config file ({exc.strerror}); check the path and permissions"
+        ) from None
+    return parse_toml(text, str(p))

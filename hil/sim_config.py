@@ -17,7 +17,7 @@ import numpy as np
 from hil import disturbance as dist
 from hil.control import Controller, TBGLemma, TBGLinear, TBGSuperTwisting, gains_from_poles
 from hil.errors import ConfigError, UserError
-from hil.schema import from_mapping, rng
+from hil.schema import from_mapping, read_toml, rng
 from hil.tbg import TBG, tbg_optimal, tbg_poly
 
 
@@ -88,14 +88,7 @@ def load_simulation(path: Path | None, overrides: list[str] = ()) -> SimulationC
     where = str(path) if path else "<defaults>"
     data: dict[str, Any] = {}
     if path is not None:
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise UserError(
-                f"{path}: no such file; give a TOML config such as configs/third_order.toml"
-            ) from None
-        except tomllib.TOMLDecodeError as exc:
-            raise UserError(f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path, "configs/third_order.toml")
     for ov in overrides:
         keys, value = parse_override(ov)
         node = data

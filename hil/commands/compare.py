@@ -12,12 +12,11 @@ import csv
 import json
 import math
 import sys
-import tomllib
 from pathlib import Path
 from typing import Any
 
 from hil.errors import UserError
-from hil.schema import from_mapping
+from hil.schema import from_mapping, read_toml
 from hil.telemetry.offline import add_rerun_option
 
 
@@ -38,20 +37,8 @@ def load_compare_config(path: str | None) -> Any:
 
     if path is None:
         return CompareConfig()
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(
-            f"{p}: no such config file; pass an existing .toml (e.g. configs/paper_fig1.toml)"
-        ) from None
-    except OSError as exc:
-        raise UserError(f"{p}: cannot read the config file ({exc.strerror}); check the path") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{p}: not valid TOML ({exc}); fix the syntax at that line") from None
-    return from_mapping(CompareConfig, data, str(p))
+    data = read_toml(path, "configs/paper_fig1.toml")
+    return from_mapping(CompareConfig, data, str(path))
 
 
 def _fmt(x: float) -> str:

@@ -66,7 +66,7 @@ def test_simulate_overrides(capsys) -> None:
         (["design", "--order", "2", "--tau", "1", "--r", "0"], "--r"),
         (["design", "--order", "2", "--tau", "1", "--q", "1,-1"], "--q"),
         (["design", "--order", "2", "--tau", "1", "--e0", "1,x"], "e0"),
-        (["simulate", "nope.toml"], "no such file"),
+        (["simulate", "nope.toml"], "no such config file"),
         (["simulate", str(CONFIGS / "third_order.toml"), "controller.K_fr=[1,-2]"], "controller.K_fr"),
         (["simulate", str(CONFIGS / "third_order.toml"), "tbg.tau_s=-1"], "tbg.tau_s"),
         (["simulate", str(CONFIGS / "third_order.toml"), "tbg.colour=1"], "unknown key"),
