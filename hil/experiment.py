@@ -295,8 +295,16 @@ def build_experiment(
         clock = VirtualClock() if options.virtual_time else RealClock()
     motor = driver_motor_model(cfg)
     emulator = None
+    notes: list[str] = []
     if use_hw:
         port = options.port or exp.port
+        if not _is_pty(port):
+            from drivers.latency import ensure_low_latency
+
+            # an FTDI adapter at its default 16 ms holds every reply that long: 1 kHz needs 1 ms
+            lat = ensure_low_latency(port)
+            if lat.changed or not lat.ok:
+                notes.append(lat.advice)
 
         def connect() -> Servo:
             return _torque_servo(port, cfg, motor, clock)
@@ -320,7 +328,6 @@ def build_experiment(
         return stall_torque(motor, voltage)
 
     realtime = exp.realtime and not options.virtual_time
-    notes: list[str] = []
     if realtime and use_hw and _is_pty(options.port or exp.port):
         # The SDK busy-polls for replies: at SCHED_FIFO it would starve an emulator process serving the
         # pty on the same CPU until every read timed out.
