@@ -22,11 +22,12 @@ class Clock(Protocol):
 class RealClock:
     """perf_counter time; sleeps coarsely, then spins for the last `spin_s` seconds.
 
-    `time.sleep` overshoots by 50-100 us on Linux; spinning the tail keeps the 1 kHz period error
-    well under that at the cost of some CPU.
+    `time.sleep` overshoots: on this project's 2-core VM a 500 us sleep came back 111 us late at the
+    median and 597 us late at p99. Spinning the last 500 us keeps a 1 kHz loop on its deadlines at the
+    cost of about half a core (bench_loop: p99 period 1655 us with 500 us, 2399 us with 200 us).
     """
 
-    def __init__(self, spin_s: float = 200e-6) -> None:
+    def __init__(self, spin_s: float = 500e-6) -> None:
         self._t0 = time.perf_counter()
         self.spin_s = spin_s
 
