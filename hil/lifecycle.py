@@ -593,12 +593,17 @@ class Run:
         }
 
     def _settling(self, seg_rows: np.ndarray, t_i: float, target: float, tau_s: float) -> dict[str, Any]:
-        """Settling time: from t_i until |q - target| < tol and |dq| < tol for the rest of the segment."""
+        """Settling time: from t_i until |q - target| < tol and |dq| < tol for the rest of the segment.
+
+        A cycle whose read failed (NaN state, a missed read within the tolerance) says nothing about
+        the pendulum and does not count against settling; the cycles around it do."""
         col = COLUMN_INDEX
         if seg_rows.shape[0] == 0:
             return {"settling_time": None, "settled_within_tau_s": False}
-        ok = (np.abs(seg_rows[:, col["theta"]] - target) < self.spec.settle_angle_tol) & (
-            np.abs(seg_rows[:, col["dtheta"]]) < self.spec.settle_speed_tol
+        q, dq = seg_rows[:, col["theta"]], seg_rows[:, col["dtheta"]]
+        unknown = np.isnan(q) | np.isnan(dq)
+        ok = unknown | (
+            (np.abs(q - target) < self.spec.settle_angle_tol) & (np.abs(dq) < self.spec.settle_speed_tol)
         )
         bad = np.flatnonzero(~ok)
         first_ok = 0 if bad.size == 0 else int(bad[-1]) + 1

@@ -108,6 +108,18 @@ def test_a_few_lost_replies_are_survived(base_cfg: AppConfig, tmp_path: Path) ->
     assert res.summary["missed_reads"] == 2
 
 
+def test_a_lost_reply_during_the_hold_does_not_count_as_unsettled(
+    base_cfg: AppConfig, tmp_path: Path
+) -> None:
+    """A missed read is no evidence of motion: the settling time stays the move's own."""
+    clean = virtual_experiment(base_cfg).execute().summary["settling_time"]
+    record = tmp_path / "run.parquet"
+    hook = CycleHook(3600, lambda e: e.emulator.faults.drop_next(1))  # 0.6 s into the hold
+    res = virtual_experiment(base_cfg, record=record, hook=hook).execute()
+    assert res.summary["missed_reads"] == 1
+    assert res.summary["settling_time"] == clean <= res.summary["tau_s"]
+
+
 def test_hardware_error(base_cfg: AppConfig, tmp_path: Path) -> None:
     exp, res, record = run_with(base_cfg, tmp_path, lambda e: e.emulator.faults.raise_hardware_error(1, 0x20))
     assert_safe_stop(exp, res, record, ExitReason.HARDWARE_ERROR)
