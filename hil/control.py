@@ -8,6 +8,7 @@ H(t) e_i and the feed-forward K_t(t) e_i are zero (19), so every law regulates t
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -72,13 +73,48 @@ def gains_from_poles(poles: ArrayLike) -> FloatArray:
     return check_hurwitz(coeffs.real[1:][::-1].copy(), "K from poles")
 
 
+@dataclass(frozen=True)
+class Sampling:
+    """How a discrete-time controller meets the plant, for the TBG laws' reference.
+
+    The continuous laws sampled naively (u_k from K_t(t_k) e_i, H(t_k) e_i) lose O(dt ||e_i||): every
+    step's defect scales with the initial condition, so a large e_i misses t_f by more than the
+    tolerance. Evaluating each row of the reference where the discrete plant needs it removes the
+    first-order term:
+
+    - "zoh" (a digital controller, u held over [t_k, t_k + dt]; the hardware): the feed-forward at
+      mid-step, K_t(t_k + dt/2) e_i, whose hold has the mean of the continuous input to O(dt^2);
+    - "euler" (the forward-Euler chain e_{k+1} = e_k + dt (A e_k + B u_k), the paper's simulations):
+      component j of H e_i at t_k + (j-1) dt/2 and the feed-forward at t_k + n dt/2. Euler's left sums
+      then reproduce the TBG to O(dt^2), and the shifted reference is exactly 0 from t_f on.
+    """
+
+    dt: float
+    plant: str = "zoh"
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"sampling dt = {self.dt!r}: the sample time must be > 0 [s]")
+        if self.plant not in ("zoh", "euler"):
+            raise ValueError(f"sampling plant = {self.plant!r}: use 'zoh' or 'euler'")
+
+    def shifts(self, n: int) -> FloatArray:
+        """Time offset of each reference row (derivatives 0..n of the TBG)."""
+        if self.plant == "euler":
+            return np.arange(n + 1) * (self.dt / 2)
+        out = np.zeros(n + 1)
+        out[n] = self.dt / 2
+        return out
+
+
 class _Reference:
     """Precomputed H(t) e_i and K_t(t) e_i for a fixed e_i (shape (n,) or (B, n)).
 
     One evaluation is a (n+1, S+1) table times the powers of s: no per-step polynomial algebra, which
-    keeps a 1 kHz step of Theorem 3.2 at a few microseconds."""
+    keeps a 1 kHz step of Theorem 3.2 at a few microseconds. With a `Sampling`, row j is evaluated at
+    t + shift_j instead (see `Sampling`)."""
 
-    def __init__(self, tbg: TBG, e_i: ArrayLike) -> None:
+    def __init__(self, tbg: TBG, e_i: ArrayLike, sampling: Sampling | None = None) -> None:
         self.tbg = tbg
         self.e_i = np.asarray(e_i, dtype=float)
         if self.e_i.shape[-1] != tbg.n:
@@ -88,9 +124,21 @@ class _Reference:
         self._P0, self._P1 = tbg.profile(self.e_i)  # (..., n+1, S+1) each
         self._m = np.arange(tbg.degree + 1, dtype=float)
         self._zero = np.zeros((*self.e_i.shape[:-1], tbg.n + 1))
+        self.sampling = sampling
+        self._shifts = None if sampling is None else sampling.shifts(tbg.n)
 
     def __call__(self, t: float) -> FloatArray:
         """[e_ref (n entries), u_ff] stacked on the last axis: shape (..., n+1)."""
+        if self._shifts is None:
+            return self._at(t)
+        if self.sampling is not None and self.sampling.plant == "zoh":
+            # two plain evaluations beat one per-row evaluation at 1 kHz
+            r = self._at(t).copy()
+            r[..., -1] = self._at(t + self._shifts[-1])[..., -1]
+            return r
+        return self._shifted(t)
+
+    def _at(self, t: float) -> FloatArray:
         tbg = self.tbg
         if t >= tbg.t_f:
             return self._zero
@@ -99,20 +147,30 @@ class _Reference:
             return self._P0 @ (max(s, 0.0) ** self._m)
         return self._P1 @ ((s - 1.0) ** self._m)
 
+    def _shifted(self, t: float) -> FloatArray:
+        tbg = self.tbg
+        ts = t + self._shifts
+        if ts[0] >= tbg.t_f:
+            return self._zero
+        s = (ts - tbg.t_i) / tbg.tau_s  # one normalized time per row
+        v0 = np.einsum("...jm,jm->...j", self._P0, np.maximum(s, 0.0)[:, None] ** self._m)
+        v1 = np.einsum("...jm,jm->...j", self._P1, (s - 1.0)[:, None] ** self._m)
+        return np.where(ts >= tbg.t_f, 0.0, np.where(s <= 0.5, v0, v1))
+
 
 class _TrackingLaw:
     """What Theorems 3.2 and 3.3 share: the TBG reference H(t) e_i and feed-forward K_t(t) e_i."""
 
-    def __init__(self, tbg: TBG, e_i: ArrayLike) -> None:
+    def __init__(self, tbg: TBG, e_i: ArrayLike, sampling: Sampling | None = None) -> None:
         self.tbg = tbg
-        self._ref = _Reference(tbg, e_i)
+        self._ref = _Reference(tbg, e_i, sampling)
 
     @property
     def t_f(self) -> float:
         return self.tbg.t_f
 
     def reference(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """(H(t) e_i, K_t(t) e_i)."""
+        """(H(t) e_i, K_t(t) e_i), rows shifted as the law's `Sampling` says."""
         r = self._ref(t)
         return r[..., :-1], r[..., -1]
 
@@ -121,13 +179,14 @@ class TBGLinear(_TrackingLaw):
     """Theorem 3.2, (10): u = K_t(t) e_i - K_f (e - H(t) e_i).
 
     The tracking error eps = e - H e_i obeys eps' = (A - B K_f) eps (11), so K_f must make A - B K_f
-    Hurwitz (checked here). For t >= t_f the law is u = -K_f e. e_i may be a batch (B, n)."""
+    Hurwitz (checked here). For t >= t_f the law is u = -K_f e. e_i may be a batch (B, n). `sampling`
+    (optional) evaluates the reference where a discrete-time plant needs it (see `Sampling`)."""
 
-    def __init__(self, tbg: TBG, K_f: ArrayLike, e_i: ArrayLike) -> None:
+    def __init__(self, tbg: TBG, K_f: ArrayLike, e_i: ArrayLike, sampling: Sampling | None = None) -> None:
         self.K_f = check_hurwitz(K_f, "K_f")
         if self.K_f.size != tbg.n:
             raise ValueError(f"K_f has {self.K_f.size} gains, the TBG has order n = {tbg.n}")
-        super().__init__(tbg, e_i)
+        super().__init__(tbg, e_i, sampling)
 
     def step(self, t: float, e: FloatArray) -> FloatArray:
         r = self._ref(t)
@@ -147,7 +206,15 @@ class TBGSuperTwisting(_TrackingLaw):
     dt = t - t_prev, from v = 0 (`reset`). Robust to a matched disturbance rho with bounded derivative
     for suitable k1, k2 (see the paper's (15) and its reference [19])."""
 
-    def __init__(self, tbg: TBG, k1: float, k2: float, K_fr: ArrayLike, e_i: ArrayLike) -> None:
+    def __init__(
+        self,
+        tbg: TBG,
+        k1: float,
+        k2: float,
+        K_fr: ArrayLike,
+        e_i: ArrayLike,
+        sampling: Sampling | None = None,
+    ) -> None:
         if not (k1 > 0 and k2 > 0):
             raise ValueError(f"k1 = {k1!r}, k2 = {k2!r}: the super-twisting gains must both be > 0")
         K_fr = np.atleast_1d(np.asarray(K_fr, dtype=float))
@@ -157,7 +224,7 @@ class TBGSuperTwisting(_TrackingLaw):
             )
         self.K_fr = check_hurwitz(K_fr, "K_fr")
         self.k1, self.k2 = float(k1), float(k2)
-        super().__init__(tbg, e_i)
+        super().__init__(tbg, e_i, sampling)
         self._S = np.append(self.K_fr, 1.0)  # s = [K_fr, 1] eps
         self.reset()
 

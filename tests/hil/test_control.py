@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hil.control import (
+    Sampling,
     TBGLemma,
     TBGLinear,
     TBGSuperTwisting,
@@ -30,28 +31,45 @@ def _random_e_i(n: int, count: int, max_norm: float, seed: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize("n", range(1, 7))
-def test_theorem_3_2_predefined_time_sampled_controller(n: int) -> None:
-    """A sampled (zero-order hold) Theorem 3.2 controller at 0.5 ms on the exact chain: ||e(t_f)|| <= 1e-2 for
-    ||e_i|| up to 1e3. It stays there for n <= 2; for n >= 3 the regulation after t_f has a transient above
-    1e-2 at this ||e_i|| (measured: settled by 6.05 s for n = 4, 6.28 s for n = 6), so there it must settle by
-    t_f + 0.5 s."""
+@pytest.mark.parametrize(("method", "plant"), [("euler", "euler"), ("rk4", "zoh")])
+def test_theorem_3_2_predefined_time(n: int, method: str, plant: str) -> None:
+    """Theorem 3.2 at dt = 0.5 ms, sampled for its plant (`Sampling`): on the forward-Euler chain (the
+    paper's method) and on the exact chain under a zero-order hold, ||e(t_f)|| <= 1e-2 and it stays
+    there, for random e_i with norms up to 1e3 and n = 1..6."""
     e_i = _random_e_i(n, 40, 1e3, seed=n)
-    law = TBGLinear(tbg_poly(n, 6.0), gains_from_poles(np.full(n, -20.0)), e_i)
-    res = simulate_chain(law, e_i, 9.0, dt=5e-4, method="rk4")
+    law = TBGLinear(tbg_poly(n, 6.0), gains_from_poles(np.full(n, -5.0)), e_i, Sampling(5e-4, plant))
+    res = simulate_chain(law, e_i, 9.0, dt=5e-4, method=method)
     assert res.error_at_tf.max() <= 1e-2
-    stay = 6.0 + 5e-4 if n <= 2 else 6.5
-    assert np.nanmax(res.settling_time) <= stay
+    assert np.nanmax(res.settling_time) <= 6.0 + 5e-4  # from t_f on, ||e|| < 1e-2 to the end
 
 
 @pytest.mark.parametrize("n", range(1, 7))
-def test_theorem_3_2_predefined_time_euler(n: int) -> None:
-    """The paper's method, forward Euler at 0.5 ms, for ||e_i|| up to 1. (Euler's own O(dt ||e_i||) error
-    grows past 1e-2 for larger initial conditions when n >= 2; see the sampled test for ||e_i|| up to 1e3.)"""
+def test_theorem_3_2_naively_sampled_on_euler(n: int) -> None:
+    """The continuous law sampled naively (no `Sampling`) on the Euler chain, for ||e_i|| up to 1."""
     e_i = _random_e_i(n, 40, 1.0, seed=10 + n)
     law = TBGLinear(tbg_poly(n, 6.0), gains_from_poles(np.full(n, -20.0)), e_i)
     res = simulate_chain(law, e_i, 9.0, dt=5e-4, method="euler")
     assert res.error_at_tf.max() <= 1e-2
     assert np.nanmax(res.settling_time) <= 6.0 + 5e-4
+
+
+def test_naive_sampling_loses_order_dt_times_e_i() -> None:
+    """Why `Sampling` exists: sampled naively, the Euler chain misses t_f by O(dt ||e_i||)."""
+    e_i = _random_e_i(3, 10, 1e3, seed=3)
+    K_f = gains_from_poles(np.full(3, -5.0))
+    naive = simulate_chain(TBGLinear(tbg_poly(3, 6.0), K_f, e_i), e_i, 6.0, method="euler")
+    sampled = simulate_chain(
+        TBGLinear(tbg_poly(3, 6.0), K_f, e_i, Sampling(5e-4, "euler")), e_i, 6.0, method="euler"
+    )
+    assert naive.error_at_tf.max() > 1e-2 > 100 * sampled.error_at_tf.max()
+
+
+def test_sampling_shifts_and_bad_values() -> None:
+    np.testing.assert_allclose(Sampling(1e-3, "euler").shifts(3), [0, 5e-4, 1e-3, 1.5e-3])
+    np.testing.assert_allclose(Sampling(1e-3, "zoh").shifts(2), [0, 0, 5e-4])
+    for bad in (dict(dt=0.0), dict(dt=1e-3, plant="tustin")):
+        with pytest.raises(ValueError):
+            Sampling(**bad)
 
 
 def test_fig1_setup_settles_between_5_5_and_6_seconds() -> None:
