@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from hil import disturbance as dist
-from hil.control import Controller, TBGLemma, TBGLinear, TBGSuperTwisting, gains_from_poles
+from hil.control import Controller, Sampling, TBGLemma, TBGLinear, TBGSuperTwisting, gains_from_poles
 from hil.errors import ConfigError, UserError
 from hil.schema import from_mapping, read_toml, rng
 from hil.tbg import TBG, tbg_optimal, tbg_poly
@@ -51,6 +51,9 @@ class ControllerSpec:
     k1: float = field(default=5.0, metadata=rng(lo=0, lo_open=True))
     k2: float = field(default=3.0, metadata=rng(lo=0, lo_open=True))
     K_fr: tuple[float, ...] | None = None
+    # "none": the continuous law sampled naively (as the paper did); "auto": sampled for the simulation's
+    # integrator (euler -> "euler", rk4 -> "zoh"); or name one (hil.control.Sampling)
+    sampling: str = field(default="none", metadata=rng(choices=("none", "auto", "zoh", "euler")))
 
 
 @dataclass(frozen=True)
@@ -154,15 +157,19 @@ def build_law(cfg: SimulationConfig) -> Controller:
     n, c = cfg.system.order, cfg.controller
     e_i = np.asarray(cfg.tbg.e_i if cfg.tbg.e_i is not None else cfg.simulation.x0, dtype=float)
     tbg = build_tbg(cfg)
+    plant = c.sampling
+    if plant == "auto":
+        plant = "euler" if cfg.simulation.method == "euler" else "zoh"
+    sampling = None if plant == "none" else Sampling(cfg.simulation.dt, plant)
     if c.law == "super_twisting":
         # default surface: reduced-chain poles -2, -3, ..., -n (the paper's K_fr = (6, 5) for n = 3)
         K_fr = c.K_fr if c.K_fr is not None else gains_from_poles(-np.arange(2.0, n + 1))
-        return TBGSuperTwisting(tbg, c.k1, c.k2, K_fr, e_i)
+        return TBGSuperTwisting(tbg, c.k1, c.k2, K_fr, e_i, sampling)
     # default: poles -1, ..., -n (the paper's K_f = [2, 3] for n = 2)
     K_f = c.K_f if c.K_f is not None else gains_from_poles(-np.arange(1.0, n + 1))
     if c.law == "lemma":
         return TBGLemma(tbg, K_f)
-    return TBGLinear(tbg, K_f, e_i)
+    return TBGLinear(tbg, K_f, e_i, sampling)
 
 
 def with_defaults(cfg: SimulationConfig, **simulation: Any) -> SimulationConfig:

@@ -36,7 +36,11 @@ def _finite(x: float) -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = load_simulation(args.config, args.overrides)
+    config, overrides = args.config, list(args.overrides)
+    if config is not None and "=" in str(config) and not config.exists():
+        # `tbg-hil simulate tbg.tau_s=4`: no config file, only overrides of the defaults
+        config, overrides = None, [str(config), *overrides]
+    cfg = load_simulation(config, overrides)
     law = build_law(cfg)
     sim = cfg.simulation
     rerun = rerun_spec(args.rerun)  # before the run: a typo fails at once

@@ -85,3 +85,13 @@ def test_simulate_without_a_config_runs_the_fig1_like_default(capsys) -> None:
     assert main(["simulate", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["law"] == "linear" and 5.5 <= out["settling_time"] <= 6.0
+
+
+def test_simulate_overrides_without_a_config_and_sampling(capsys) -> None:
+    """Overrides alone apply to the defaults; `controller.sampling=auto` samples the law for the Euler
+    integrator, which brings ||e(t_f)|| from x1(0) = 100 from ~5e-3 down to below 1e-5."""
+    assert main(["simulate", "simulation.x0=[100, 0.5]", "--json"]) == 0
+    naive = json.loads(capsys.readouterr().out)
+    assert main(["simulate", "simulation.x0=[100, 0.5]", "controller.sampling=auto", "--json"]) == 0
+    sampled = json.loads(capsys.readouterr().out)
+    assert naive["error_at_tf"] > 1e-3 > 1e-5 > sampled["error_at_tf"]
