@@ -65,6 +65,8 @@ class ControllerConfig:
     own compensation off), "measured" (the driver's, from the measured velocity) or "off"; see
     hil.pendulum. friction_deadband [rad]: in regulation (t >= t_f, or law "polyakov") no compensation
     once |e1| is below it, so the static friction holds the target without a limit cycle.
+    sampling: "zoh" takes the TBG feed-forward at mid-cycle (the servo holds each command one period,
+    hil.control.Sampling); "none" samples the continuous law naively.
     """
 
     law: str = field(default="super_twisting", metadata=rng(choices=("linear", "super_twisting", "polyakov")))
@@ -78,6 +80,7 @@ class ControllerConfig:
     R: float = field(default=1.0, metadata=rng(lo=0.0, lo_open=True))
     friction_compensation: str = field(default="reference", metadata=rng(choices=FRICTION_MODES))
     friction_deadband: float = field(default=0.003, metadata=rng(lo=0.0, hi=0.5, unit="rad"))
+    sampling: str = field(default="zoh", metadata=rng(choices=("zoh", "none")))
 
 
 @dataclass(frozen=True, slots=True)

@@ -33,7 +33,7 @@ from drivers.state import Servo
 from hil.baselines import PolyakovILF
 from hil.clock import Clock, RealClock, VirtualClock
 from hil.config import AppConfig, ControllerConfig
-from hil.control import TBGLinear, TBGSuperTwisting
+from hil.control import Sampling, TBGLinear, TBGSuperTwisting
 from hil.errors import UserError
 from hil.lifecycle import Law, Run, RunResult, RunSpec, Segment
 from hil.pendulum import FrictionCompensation
@@ -141,11 +141,17 @@ def tune_polyakov(cfg: AppConfig) -> PolyakovTuning:
 
 
 def law_factory(
-    ctrl: ControllerConfig, tbgs: TBGCache, polyakov: PolyakovILF | None = None
+    ctrl: ControllerConfig,
+    tbgs: TBGCache,
+    polyakov: PolyakovILF | None = None,
+    sample_time: float | None = None,
 ) -> Callable[[Segment, float, np.ndarray], Law]:
     """The law armed at time t from the measured e_i: Theorem 3.2 or 3.3 on the TBG shifted to t; with
     law "polyakov", `polyakov` (a fresh copy, so no warm start leaks between segments) on MOVE segments
-    and Theorem 3.2 on the REACH segments that bring the pendulum to each start."""
+    and Theorem 3.2 on the REACH segments that bring the pendulum to each start. With `sample_time` and
+    sampling "zoh" the TBG laws take their feed-forward at mid-cycle (hil.control.Sampling), as the
+    servo holds each PWM command for one period."""
+    sampling = Sampling(sample_time, "zoh") if sample_time and ctrl.sampling == "zoh" else None
 
     def make(seg: Segment, t: float, e_i: np.ndarray) -> Law:
         if ctrl.law == "polyakov" and seg.move_phase == Phase.MOVE:
@@ -153,8 +159,8 @@ def law_factory(
             return RegulationLaw(polyakov.time_scaled(1.0))
         tbg = tbgs(seg.tau_s).shifted(t)
         if ctrl.law == "super_twisting":
-            return TBGSuperTwisting(tbg, ctrl.k1, ctrl.k2, ctrl.K_fr, e_i)
-        return TBGLinear(tbg, ctrl.K_f, e_i)
+            return TBGSuperTwisting(tbg, ctrl.k1, ctrl.k2, ctrl.K_fr, e_i, sampling)
+        return TBGLinear(tbg, ctrl.K_f, e_i, sampling)
 
     return make
 
@@ -354,7 +360,7 @@ def build_experiment(
         connect,
         clock,
         sink,
-        law_factory(cfg.controller, tbgs, polyakov.law if polyakov is not None else None),
+        law_factory(cfg.controller, tbgs, polyakov.law if polyakov is not None else None, 1.0 / exp.rate_hz),
         torque_limit,
         feasibility=feasibility,
         write_summary=recorder.write_summary if recorder is not None else None,
