@@ -67,6 +67,9 @@ class ControllerConfig:
     once |e1| is below it, so the static friction holds the target without a limit cycle.
     sampling: "zoh" takes the TBG feed-forward at mid-cycle (the servo holds each command one period,
     hil.control.Sampling); "none" samples the continuous law naively.
+    velocity_truncated: the servo's Present Velocity truncates toward zero (the emulator's model of the
+    firmware; an assumption to check on a real MX-28), so mode "reference" corrects the back-EMF term for
+    up to one reading step (hil.pendulum.FrictionCompensation); false: no such correction.
     """
 
     law: str = field(default="super_twisting", metadata=rng(choices=("linear", "super_twisting", "polyakov")))
@@ -81,6 +84,7 @@ class ControllerConfig:
     friction_compensation: str = field(default="reference", metadata=rng(choices=FRICTION_MODES))
     friction_deadband: float = field(default=0.003, metadata=rng(lo=0.0, hi=0.5, unit="rad"))
     sampling: str = field(default="zoh", metadata=rng(choices=("zoh", "none")))
+    velocity_truncated: bool = True
 
 
 @dataclass(frozen=True, slots=True)

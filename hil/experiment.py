@@ -206,7 +206,7 @@ def friction_compensation(cfg: AppConfig) -> FrictionCompensation | None:
         motor.friction_viscous,
         ctrl.friction_deadband,
         back_emf=motor.damping,
-        velocity_lsb=RAD_S_PER_P2_VEL,
+        velocity_lsb=RAD_S_PER_P2_VEL if ctrl.velocity_truncated else 0.0,
     )
 
 
