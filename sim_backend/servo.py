@@ -680,6 +680,16 @@ class EmulatedServo:
             return srl >= 1
         return srl >= 2
 
+    def _sync_write(self, addr: int, length: int, p: bytes, first: int) -> None:
+        """SYNC WRITE (both protocols, never answered): apply this servo's block, if the packet is whole."""
+        step = 1 + length
+        if length == 0 or (len(p) - first) % step:
+            return
+        for k in range(first, len(p), step):
+            if p[k] == self.id:
+                self.write(addr, p[k + 1 : k + step])
+                return
+
     def _write_or_register(self, inst: int, addr: int, data: bytes) -> int:
         """WRITE applies at once; REG_WRITE holds the write for ACTION (both protocols). Error code."""
         err, regs = self._check_write(addr, data)
@@ -735,14 +745,7 @@ class EmulatedServo:
         if inst == SYNC_WRITE:
             if f.id != BROADCAST_ID or len(p) < 4:
                 return None
-            addr, length = p[0] | p[1] << 8, p[2] | p[3] << 8
-            step = 1 + length
-            if length == 0 or (len(p) - 4) % step:
-                return None
-            for k in range(4, len(p), step):
-                if p[k] == me:
-                    self.write(addr, p[k + 1 : k + step])
-                    break
+            self._sync_write(p[0] | p[1] << 8, p[2] | p[3] << 8, p, 4)
             return None
         if inst == BULK_WRITE:
             if f.id != BROADCAST_ID:
@@ -824,14 +827,7 @@ class EmulatedServo:
         if inst == SYNC_WRITE:
             if f.id != BROADCAST_ID or len(p) < 2:
                 return None
-            addr, length = p[0], p[1]
-            step = 1 + length
-            if length == 0 or (len(p) - 2) % step:
-                return None
-            for k in range(2, len(p), step):
-                if p[k] == me:
-                    self.write(addr, p[k + 1 : k + step])
-                    break
+            self._sync_write(p[0], p[1], p, 2)
             return None
         if inst == BULK_READ:
             if f.id != BROADCAST_ID or len(p) < 4 or (len(p) - 1) % 3:
