@@ -32,6 +32,7 @@ import numpy as np
 
 from drivers.errors import CommError, DriverError, HardwareError, PortError, ServoNotFound, WatchdogTripped
 from drivers.state import Servo, ServoState
+from hil import run_summary as reports
 from hil.clock import Clock
 from hil.config import LimitsConfig
 from hil.errors import UserError
@@ -542,36 +543,12 @@ class Run:
 
     def _summary(self, reason: ExitReason, detail: str) -> dict[str, Any]:
         rows = self.rows[: self.n]
-        col = COLUMN_INDEX
-        segments = []
-        for k, seg_info in enumerate(self.segment_log):
-            start = seg_info["row_start"]
-            end = self.segment_log[k + 1]["row_start"] if k + 1 < len(self.segment_log) else self.n
-            seg_rows = rows[start:end]
-            segments.append(
-                {
-                    **seg_info,
-                    **self._settling(seg_rows, seg_info["t_i"], seg_info["target"], seg_info["tau_s"]),
-                }
-            )
-        main = next(
-            (s for s in reversed(segments) if s["phase"] == Phase.MOVE.name),
-            segments[-1] if segments else None,
+        spec = self.spec
+        segments = reports.segment_reports(
+            rows, self.segment_log, spec.settle_angle_tol, spec.settle_speed_tol, self.period
         )
-        tau_col = rows[:, col["tau"]] if self.n else np.zeros(0)
-        last = (
-            rows[~np.isnan(rows[:, col["theta"]])][-1]
-            if self.n and np.any(~np.isnan(rows[:, col["theta"]]))
-            else None
-        )
-        target = (
-            main["target"] if main else (self.spec.segments[0].target if self.spec.segments else math.nan)
-        )
-        final_error = (
-            {"angle": float(abs(last[col["theta"]] - target)), "speed": float(abs(last[col["dtheta"]]))}
-            if last is not None
-            else None
-        )
+        main = reports.main_segment(segments)
+        target = main["target"] if main else (spec.segments[0].target if spec.segments else math.nan)
         return {
             "exit_reason": reason.value,
             "detail": detail,
@@ -579,10 +556,10 @@ class Run:
             "tau_s": main["tau_s"] if main else None,
             "settling_time": main["settling_time"] if main else None,
             "settled_within_tau_s": main["settled_within_tau_s"] if main else None,
-            "final_error": final_error,
-            "peak_torque": float(np.nanmax(np.abs(tau_col))) if np.any(np.isfinite(tau_col)) else 0.0,
-            "torque_clamp": self.tau_max if math.isfinite(self.tau_max) else None,
-            "t_arm": self.t_arm if math.isfinite(self.t_arm) else None,
+            "final_error": reports.final_error(rows, target),
+            "peak_torque": reports.peak_torque(rows),
+            "torque_clamp": reports.finite_or_none(self.tau_max),
+            "t_arm": reports.finite_or_none(self.t_arm),
             "cycles": self.n,
             "missed_reads": self.missed_reads,
             "loop": self._stats().as_dict(),
@@ -591,23 +568,3 @@ class Run:
             "notes": self.notes,
             "events": [{"t": t, "text": text, "level": level} for t, text, level in self.events],
         }
-
-    def _settling(self, seg_rows: np.ndarray, t_i: float, target: float, tau_s: float) -> dict[str, Any]:
-        """Settling time: from t_i until |q - target| < tol and |dq| < tol for the rest of the segment.
-
-        A cycle whose read failed (NaN state, a missed read within the tolerance) says nothing about
-        the pendulum and does not count against settling; the cycles around it do."""
-        col = COLUMN_INDEX
-        if seg_rows.shape[0] == 0:
-            return {"settling_time": None, "settled_within_tau_s": False}
-        q, dq = seg_rows[:, col["theta"]], seg_rows[:, col["dtheta"]]
-        unknown = np.isnan(q) | np.isnan(dq)
-        ok = unknown | (
-            (np.abs(q - target) < self.spec.settle_angle_tol) & (np.abs(dq) < self.spec.settle_speed_tol)
-        )
-        bad = np.flatnonzero(~ok)
-        first_ok = 0 if bad.size == 0 else int(bad[-1]) + 1
-        if first_ok >= seg_rows.shape[0]:
-            return {"settling_time": None, "settled_within_tau_s": False}
-        ts = float(seg_rows[first_ok, col["t"]] - t_i)
-        return {"settling_time": ts, "settled_within_tau_s": ts <= tau_s + self.period * 1.5}
