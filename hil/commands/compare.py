@@ -147,9 +147,9 @@ def run(args: argparse.Namespace) -> int:
             f"--out {out}: cannot create the directory ({exc.strerror}); choose another path"
         ) from None
     if not args.no_plot:
-        from hil.figures.fig1 import _pyplot
+        from hil.figures import pyplot
 
-        _pyplot()  # fail before the long run, not after it
+        pyplot()  # fail before the long run, not after it
     bar = _Bar(*sim_seconds(cfg), quiet=args.quiet)
     try:
         comparison = run_comparison(cfg, progress=bar)

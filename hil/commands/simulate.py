@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from hil import disturbance as dist
-from hil.errors import UserError
+from hil.figures.fig3 import plot_fig3
 from hil.sim_config import build_law, load_simulation
 from hil.simulate import simulate_chain
 from hil.telemetry.offline import add_rerun_option, rerun_spec
@@ -73,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
     if args.save:
         _save_csv(args.save, law, res)
     if args.plot:
-        _plot(args.plot, law, res, summary)
+        t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[union-attr]
+        plot_fig3(args.plot, t, e, _references(law, t)[0], u, summary)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -129,32 +130,3 @@ def _save_csv(path: Path, law: object, res: object) -> None:
                     f"{row[4]:.10g}",
                 ]
             )
-
-
-def _plot(path: Path, law: object, res: object, summary: dict) -> None:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise UserError("--plot needs matplotlib: pip install 'tbg-hil[plots]'") from None
-    t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[attr-defined]
-    e_ref, _ = _references(law, t)
-    n = e.shape[1]
-    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    for j in range(n):
-        line = axes[0].plot(t, e[:, j], label=f"$e_{j + 1}$")[0]
-        axes[0].plot(t, e_ref[:, j], "--", color=line.get_color(), label=f"$(H e_i)_{j + 1}$")
-    axes[0].axvline(summary["t_f"], color="k", lw=0.8, ls=":")
-    axes[0].set_ylabel("state")
-    axes[0].legend(ncol=2, fontsize=8)
-    axes[0].set_title(f"TBG {summary['law']} law, $\\tau_s$ = {summary['tau_s']} s")
-    axes[1].plot(t, u, color="C3")
-    axes[1].axvline(summary["t_f"], color="k", lw=0.8, ls=":")
-    axes[1].set_ylabel("u")
-    axes[1].set_xlabel("t [s]")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hil.errors import UserError
+from hil.figures import pyplot
 
 if TYPE_CHECKING:
     from hil.baselines.comparison import Comparison
@@ -23,21 +23,10 @@ _STYLE = {
 }
 
 
-def _pyplot():  # type: ignore[no-untyped-def]
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise UserError("plotting needs matplotlib: pip install 'tbg-hil[plots]'") from None
-    return plt
-
-
 def plot_fig1(comparison: Comparison, path: Path) -> Path:
     """Write the two-panel figure to `path` (PNG). Runs that never settle within t_end are drawn as
     open triangles on the t_end line, not as settling times."""
-    plt = _pyplot()
+    plt = pyplot()
     sw = comparison.config.sweep
     x1 = comparison.x1
     fig, (ax_t, ax_u) = plt.subplots(2, 1, figsize=(7.5, 7.0), sharex=True, constrained_layout=True)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from hil.errors import UserError
+from hil.figures import pyplot
 from hil.lifecycle import RunResult
 from hil.telemetry import COLUMN_INDEX
 
@@ -59,17 +60,6 @@ def moves(result: RunResult) -> Iterator[Move]:
         )
 
 
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise UserError("--plot needs matplotlib: pip install 'tbg-hil[plots]'") from None
-    return plt
-
-
 def _out_dir(out_dir: str | Path) -> Path:
     out = Path(out_dir)
     try:
@@ -108,7 +98,7 @@ def _panel(ax_q: Any, ax_u: Any, result: RunResult, title: str, inputs: str = "a
 def plot_run(result: RunResult, out_dir: str | Path) -> Path:
     """One run: its MOVE segments overlaid (Fig. 4(b) for a [sequence] run, else one move).
     Writes DIR/fig4.png for several moves, DIR/run.png for one."""
-    plt = _pyplot()
+    plt = pyplot()
     out = _out_dir(out_dir)
     n_moves = sum(1 for _ in moves(result))
     fig, (ax_q, ax_u) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.5))
@@ -125,7 +115,7 @@ def plot_fig4(
 ) -> Path:
     """Fig. 4(b) and (c) side by side: the TBG run and each comparison run (input of the first start
     only, as in the paper), on shared axes. Writes DIR/fig4.png."""
-    plt = _pyplot()
+    plt = pyplot()
     out = _out_dir(out_dir)
     cols = 1 + len(comparisons)
     fig, axes = plt.subplots(
