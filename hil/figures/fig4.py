@@ -105,7 +105,7 @@ def plot_run(result: RunResult, out_dir: str | Path) -> Path:
     _panel(ax_q, ax_u, result, f"TBG pendulum: {result.reason.value}")
     fig.tight_layout()
     path = out / ("fig4.png" if n_moves > 1 else "run.png")
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -129,7 +129,7 @@ def plot_fig4(
         fig.suptitle(subtitle, fontsize=9)
     fig.tight_layout()
     path = out / "fig4.png"
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
 
