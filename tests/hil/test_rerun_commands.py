@@ -17,18 +17,9 @@ import pytest
 from hil.cli import main
 from hil.telemetry.offline import SWEEP_SCALE, SWEEP_TIMELINE, default_is_off, rerun_spec
 from hil.telemetry.rerun_sink import default_rerun_mode, read_rrd_scalars
+from tests.hil.test_compare import SMALL as SMALL_COMPARE  # the same reduced sweep
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-SMALL_COMPARE = """
-controllers = ["tbg", "twisting"]
-[sweep]
-x1_min = 0.0
-x1_max = 4.0
-points = 3
-t_end = 9.0
-[tuning]
-candidates = 8
-"""
 
 
 def _csv_columns(path: Path) -> dict[str, np.ndarray]:
