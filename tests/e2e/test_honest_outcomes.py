@@ -20,8 +20,10 @@ from .conftest import ROOT, virtual_experiment
 
 
 def _true_mass(cfg: AppConfig, factor: float) -> AppConfig:
+    """The true bob `factor` times the model's, under the linear law of Theorem 3.2, which has no
+    robustness term (the shipped super-twisting gains reject even a doubled mass: such a run completes)."""
     mass = cfg.raw["emulator"]["plant"]["pendulum"]["mass"] * factor
-    return with_overrides(cfg, emulator={"plant": {"pendulum": {"mass": mass}}})
+    return with_overrides(cfg, emulator={"plant": {"pendulum": {"mass": mass}}}, controller={"law": "linear"})
 
 
 def test_a_plant_twice_as_heavy_as_the_model_is_not_reported_as_completed(base_cfg: AppConfig) -> None:
@@ -30,6 +32,18 @@ def test_a_plant_twice_as_heavy_as_the_model_is_not_reported_as_completed(base_c
     assert res.reason in (ExitReason.LIMIT, ExitReason.MISSED_TARGET)
     assert "tracking error" in res.detail or "tau_s" in res.detail or "off target" in res.detail
     assert res.summary["settled_within_tau_s"] is not True
+
+
+def test_the_super_twisting_law_settles_a_plant_twice_as_heavy_within_tau_s(base_cfg: AppConfig) -> None:
+    """Theorem 3.3's robustness, with the shipped gains: the same doubled bob, on top of the e2e motor
+    mismatch, settles by t_i + tau_s."""
+    mass = base_cfg.raw["emulator"]["plant"]["pendulum"]["mass"] * 2.0
+    res = virtual_experiment(
+        with_overrides(base_cfg, emulator={"plant": {"pendulum": {"mass": mass}}})
+    ).execute()
+    assert res.reason is ExitReason.COMPLETED, res.detail
+    assert res.summary["settled_within_tau_s"] is True
+    assert res.summary["final_error"]["angle"] < 0.01
 
 
 def test_without_the_tracking_limit_the_miss_is_its_own_reason(base_cfg: AppConfig) -> None:
@@ -79,13 +93,6 @@ def test_the_smallest_feasible_tau_s_is_below_tau_s_and_a_run_at_it_completes() 
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 17 finding: on the e2e true plant (k_t, k_e, R 12 % off the model) the move at min_tau_s "
-    "(1.21 s, peak speed ~2.5x the 3 s move's) ends 0.13 rad off target, for k2 = 10..30 alike: the "
-    "feasibility margin is computed on the model, and the k_e error through the driver's back-EMF "
-    "feed-forward is a speed-proportional torque error it does not cover",
-)
 def test_at_min_tau_s_with_the_motor_off_the_model(base_cfg: AppConfig) -> None:
     _at_min_tau_s(base_cfg)
 
