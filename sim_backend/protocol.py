@@ -69,37 +69,16 @@ def stuff(field: bytes) -> bytes:
     """Byte stuffing of the instruction..parameter field: ``FF FF FD`` -> ``FF FF FD FD``.
 
     The pattern may straddle the header (``... LEN_H`` cannot be ``FF FF``-terminated in practice), so
-    only the field itself is scanned, as the e-manual's inspection range says.
+    only the field itself is scanned, as the e-manual's inspection range says. Left to right, without
+    overlap, as the e-manual's "add Byte Stuffing" reads and dynamixel_sdk's addStuffing does: exactly
+    `bytes.replace`.
     """
-    if b"\xff\xff\xfd" not in field:
-        return field
-    out = bytearray()
-    i = 0
-    n = len(field)
-    while i < n:
-        j = field.find(b"\xff\xff\xfd", i)
-        if j < 0:
-            out += field[i:]
-            break
-        out += field[i : j + 3]
-        out.append(0xFD)
-        i = j + 3
-    return bytes(out)
+    return field.replace(b"\xff\xff\xfd", b"\xff\xff\xfd\xfd")
 
 
 def unstuff(field: bytes) -> bytes:
     """Inverse of `stuff`: ``FF FF FD FD`` -> ``FF FF FD``."""
-    if b"\xff\xff\xfd\xfd" not in field:
-        return field
-    out = bytearray()
-    i = 0
-    while True:
-        j = field.find(b"\xff\xff\xfd\xfd", i)
-        if j < 0:
-            out += field[i:]
-            return bytes(out)
-        out += field[i : j + 3]
-        i = j + 4
+    return field.replace(b"\xff\xff\xfd\xfd", b"\xff\xff\xfd")
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,7 +89,6 @@ class Frame:
     id: int
     instruction: int
     params: bytes
-    wire_length: int  # bytes on the wire, header to checksum, for wire timing
 
 
 def encode2(packet_id: int, instruction: int, params: bytes = b"") -> bytes:
@@ -241,11 +219,11 @@ class Parser2(_StreamParser):
 
     def _frame(self, raw: bytes) -> Frame:
         field = unstuff(raw[7:-2])
-        return Frame(2, raw[4], field[0], field[1:], len(raw))
+        return Frame(2, raw[4], field[0], field[1:])
 
     def _keep(self, buf: bytearray) -> int:
-        for k in (3, 2, 1):  # a possible header prefix at the end
-            if len(buf) >= k and buf[-k:] == HEADER2[:k]:
+        for k in (3, 2, 1):  # a possible header prefix at the end (a shorter buffer never equals it)
+            if buf[-k:] == HEADER2[:k]:
                 return k
         return 0
 
@@ -274,14 +252,10 @@ class Parser1(_StreamParser):
         return total
 
     def _frame(self, raw: bytes) -> Frame:
-        return Frame(1, raw[2], raw[4], raw[5:-1], len(raw))
+        return Frame(1, raw[2], raw[4], raw[5:-1])
 
     def _keep(self, buf: bytearray) -> int:
         return 1 if buf[-1:] == b"\xff" else 0
-
-
-def make_parser(protocol: int) -> Parser1 | Parser2:
-    return Parser2() if protocol == 2 else Parser1()
 
 
 def split_status2(data: bytes) -> list[tuple[int, int, bytes]]:

@@ -59,7 +59,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "tbg": ("hil/tbg.py", ["tests/hil/test_tbg.py"]),
     "control": ("hil/control.py", ["tests/hil/test_control.py"]),
-    "protocol": ("sim_backend/protocol.py", ["tests/sim_backend/test_protocol.py"]),
+    "protocol": (
+        "sim_backend/protocol.py",
+        ["tests/sim_backend/test_protocol.py", "tests/sim_backend/test_protocol_framing.py"],
+    ),
 }
 
 
