@@ -90,7 +90,7 @@ def final_error(
 ) -> dict[str, float] | None:
     """|q - target| and |dq| at the last cycle with a valid read (`cols`: the theta and dtheta columns)."""
     i_q, i_dq = cols or (COLUMN_INDEX["theta"], COLUMN_INDEX["dtheta"])
-    valid = ~np.isnan(rows[:, i_q]) if rows.shape[0] else np.zeros(0, dtype=bool)
+    valid = ~np.isnan(rows[:, i_q])  # rows is (N, W), N >= 0: a run with no cycles gives no valid read
     if not np.any(valid):
         return None
     last = rows[valid][-1]
@@ -98,7 +98,8 @@ def final_error(
 
 
 def peak_torque(rows: np.ndarray, col: int | None = None) -> float:
-    tau = rows[:, COLUMN_INDEX["tau"] if col is None else col] if rows.shape[0] else np.zeros(0)
+    """The largest |tau| recorded (0 when no cycle has a torque, e.g. a run with no cycles)."""
+    tau = rows[:, COLUMN_INDEX["tau"] if col is None else col]
     return float(np.nanmax(np.abs(tau))) if np.any(np.isfinite(tau)) else 0.0
 
 
