@@ -181,6 +181,8 @@ def test_a_cut_off_packet_gives_way_to_every_complete_packet_after_it() -> None:
     assert CUT[5] == 0x6B and 0x01 not in CUT
     assert _frames(p, CUT + PING1 + READ2) == [(2, 1, 0x01, b""), (2, 2, 0x02, H("84 00 04 00"))]
     assert (p.bad_frames, p.skipped_bytes, p.pending) == (1, len(CUT), 0)
+    assert _frames(p, CUT + READ1) == [(2, 1, 0x02, H("84 00 04 00"))]  # a second one, counted too
+    assert (p.bad_frames, p.skipped_bytes, p.pending) == (2, 2 * len(CUT), 0)
 
 
 def test_a_false_header_between_a_cut_off_packet_and_a_good_one_is_passed_over() -> None:
@@ -207,11 +209,15 @@ def test_ff_ff_inside_a_protocol_1_packet_does_not_cut_it_short() -> None:
 def test_a_partial_packet_is_dropped_after_an_inter_byte_gap() -> None:
     # the servo's receive timeout: what arrives after the gap does not complete the old packet
     for parser, raw in ((Parser2(), READ1), (Parser1(), P1_PING)):
-        assert _frames(parser, raw[:5]) == []
-        assert parser.pending == 5
+        assert _frames(parser, b"\x00" + raw[:5]) == []  # one byte of noise, then the start of a packet
+        assert (parser.skipped_bytes, parser.pending) == (1, 5)
         parser.expire()
         assert _frames(parser, raw[5:]) == []
-        assert (parser.bad_frames, parser.skipped_bytes + parser.pending, parser.pending) == (0, len(raw), 0)
+        assert (parser.bad_frames, parser.skipped_bytes + parser.pending, parser.pending) == (
+            0,
+            1 + len(raw),
+            0,
+        )
         assert _frames(parser, raw) != []  # and the next whole packet parses
 
 
