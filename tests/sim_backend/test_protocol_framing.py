@@ -165,7 +165,7 @@ def test_each_damaged_packet_is_counted_once_and_the_good_ones_still_parse() -> 
     assert _frames(p, stream) == [(2, 1, 0x01, b""), (2, 1, 0x02, H("84 00 04 00"))]
     assert (p.bad_frames, p.skipped_bytes, p.pending) == (3, len(stream) - len(PING1) - len(READ1), 0)
     p1 = Parser1()
-    write = encode1(1, 0x03, H("1E 00 02"))
+    write = instruction_packet1(1, 0x03, H("1E 00 02"))
     assert _frames(p1, damaged(write), damaged(P1_PING), write) == [(1, 1, 0x03, H("1E 00 02"))]
     assert (p1.bad_frames, p1.skipped_bytes, p1.pending) == (2, len(write) + len(P1_PING), 0)
 
@@ -192,7 +192,7 @@ def test_a_false_header_between_a_cut_off_packet_and_a_good_one_is_passed_over()
     assert (p.bad_frames, p.skipped_bytes + p.pending) == (1, len(stream) - len(PING1) - len(READ2))
     # 1.0: a cut-off READ (LEN 0x40 promised), a stray FF, then two packets
     p1 = Parser1()
-    read = encode1(2, 0x02, H("24 02"))
+    read = instruction_packet1(2, 0x02, H("24 02"))
     stream1 = H("FF FF 07 40 03 1E") + b"\xff" + P1_PING + read
     assert _frames(p1, stream1) == [(1, 1, 0x01, b""), (1, 2, 0x02, H("24 02"))]
     assert (p1.bad_frames, p1.skipped_bytes, p1.pending) == (1, 7, 0)
@@ -200,7 +200,7 @@ def test_a_false_header_between_a_cut_off_packet_and_a_good_one_is_passed_over()
 
 def test_ff_ff_inside_a_protocol_1_packet_does_not_cut_it_short() -> None:
     # Protocol 1.0 has no stuffing: a parameter pair FF FF looks like a header until the packet is whole
-    write = instruction_packet1(1, 0x03, H("06 FF FF FF 0F"))  # CW/CCW Angle Limit, FF FF in the middle
+    write = instruction_packet1(1, 0x03, H("06 FF FF FF 0F"))  # WRITE at 6: FF FF mid-packet
     p = Parser1()
     assert _frames(p, *(bytes((b,)) for b in write)) == [(1, 1, 0x03, H("06 FF FF FF 0F"))]
     assert (p.bad_frames, p.skipped_bytes, p.pending) == (0, 0, 0)
