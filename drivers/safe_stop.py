@@ -41,18 +41,16 @@ def stop_servo(
 ) -> bool:
     """Stop one servo (module docstring); True when Torque Enable read back 0."""
     p2 = table is MX28_P2
-    torque_off = False
     for attempt in range(1, attempts + 1):
         if p2:
             _write(bus, sid, "goal_pwm", 0, failures)
         _write(bus, sid, "torque_enable", 0, failures)
         got = _read(bus, table, sid, "torque_enable", failures)
         if got == 0:
-            torque_off = True
             break
         if got is not None:  # the write was lost on the way (it is never acknowledged): say so, retry
             failures.append(f"servo ID {sid}: attempt {attempt}: torque_enable read back {got}, not 0")
-    if not torque_off:
+    else:  # no attempt read back 0
         failures.append(
             f"servo ID {sid}: torque off NOT confirmed after {attempts} attempts; its Bus Watchdog is left "
             "armed: it stops the motor once the host is silent"

@@ -38,7 +38,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "safe_stop": (
         "drivers/safe_stop.py",
-        ["tests/drivers/test_safe_stop_steps.py", "tests/drivers/test_emulated.py"],
+        [
+            "tests/drivers/test_safe_stop_steps.py",
+            "tests/drivers/test_safe_stop_faults.py",
+            "tests/drivers/test_emulated.py",
+        ],
     ),
     "servo": (
         "drivers/servo.py",
