@@ -29,7 +29,6 @@ from drivers.errors import (
     CommTimeout,
     CorruptReply,
     FirmwareUnsupported,
-    HardwareError,
     PacketError,
     PortError,
     ServoNotFound,
@@ -46,7 +45,6 @@ except ImportError:  # Windows
 
 COMM_SUCCESS = sdk.COMM_SUCCESS
 BROADCAST_ID = sdk.BROADCAST_ID
-P2_ALERT = 0x80
 _SDK_UNCOUNTED_BYTES = 17  # 14 B instruction in flight + 3 B of a PING reply the SDK does not count
 # Protocol 1.0 error-byte bits that are hardware alarms (voltage, overheating, overload); the others
 # (angle limit, range, checksum, instruction) say the instruction was refused.
@@ -72,14 +70,11 @@ class PingResult:
 
 @dataclass(frozen=True, slots=True)
 class Reply:
-    """A decoded status packet: its parameter bytes and the error byte."""
+    """A decoded status packet: its parameter bytes and the error byte (Protocol 2.0: bit 7 is the
+    hardware Alert, the low 7 bits the instruction error; Protocol 1.0: one bit per error)."""
 
     data: bytes
     error: int
-
-    @property
-    def alert(self) -> bool:
-        return bool(self.error & P2_ALERT)
 
 
 class Bus:
@@ -225,10 +220,14 @@ class Bus:
         if result != COMM_SUCCESS:
             raise self._fail(result, servo_id, what)
 
-    def _rx(self, servo_id: int, n_params: int, what: str, skip_stale: bool = False) -> Reply:
+    def _rx(
+        self, servo_id: int, n_params: int, what: str, skip_stale: bool = False, refusal: bool = False
+    ) -> Reply:
         """Receive `servo_id`'s status packet carrying `n_params` parameter bytes (timeout already set).
         skip_stale (Protocol 2.0): pass over packets of another length (a late reply to an earlier
-        instruction) instead of rejecting them, and wait on for the right one."""
+        instruction) instead of rejecting them, and wait on for the right one. refusal: a packet with no
+        parameters and an instruction error is the servo refusing the instruction (PacketError), not a
+        reply of the wrong length (a refused READ may come back without its data; the emulator's does)."""
         pk, port = self.packet, self.port
         try:
             while True:
@@ -248,28 +247,23 @@ class Bus:
             raise PortError(self.name, f"reading failed ({exc})", "check the adapter and cable") from None
         finally:
             port.is_using = False
-        if self.protocol == 2:
-            length = rx[5] | (rx[6] << 8)
-            if length != n_params + 4:
-                raise CorruptReply(servo_id, what, f"{length - 4} parameter bytes, expected {n_params}")
-            return Reply(bytes(rx[9 : 9 + n_params]), rx[8])
-        length = rx[3]
-        if length != n_params + 2:
-            raise CorruptReply(servo_id, what, f"{length - 2} parameter bytes, expected {n_params}")
-        return Reply(bytes(rx[5 : 5 + n_params]), rx[4])
+        # Protocol 2.0: FF FF FD 00 ID LEN_L LEN_H 55 ERR PARAMS CRC_L CRC_H, LEN = params + 4;
+        # Protocol 1.0: FF FF ID LEN ERR PARAMS CHECKSUM, LEN = params + 2 (e-manual Status Packet)
+        p2 = self.protocol == 2
+        n = (rx[5] | (rx[6] << 8)) - 4 if p2 else rx[3] - 2
+        error = rx[8] if p2 else rx[4]
+        if n != n_params:
+            if refusal and n == 0 and self._refused(error):
+                raise PacketError(servo_id, what, self._refused(error))
+            raise CorruptReply(servo_id, what, f"{n} parameter bytes, expected {n_params}")
+        start = 9 if p2 else 5
+        return Reply(bytes(rx[start : start + n_params]), error)
 
-    def _check_error(self, servo_id: int, reply: Reply, what: str) -> None:
-        """Raise for an instruction error; leave the P2 alert bit to the caller (it needs one more read)."""
-        if self.protocol == 2:
-            if reply.error & 0x7F:
-                raise PacketError(servo_id, what, reply.error & 0x7F)
-            if reply.alert:
-                raise HardwareError(servo_id, self.hardware_error_status(servo_id))
-        else:
-            if reply.error & P1_ALARM_BITS:
-                raise HardwareError(servo_id, reply.error, protocol=1)
-            if reply.error:
-                raise PacketError(servo_id, what, reply.error)
+    def _refused(self, error: int) -> int:
+        """The instruction-error part of a status packet's error byte, 0 when the instruction was executed:
+        Protocol 2.0 its low 7 bits (bit 7 is the hardware Alert); Protocol 1.0 every bit but the alarms
+        (voltage, overheating, overload), which report the servo's state, not this instruction."""
+        return error & 0x7F if self.protocol == 2 else error & ~P1_ALARM_BITS
 
     def read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
         """A READ instruction packet ready for `send_read` (build once, reuse every cycle)."""
@@ -278,20 +272,23 @@ class Bus:
                     length >> 8, 0, 0]  # fmt: skip
         return [0, 0, servo_id, 4, sdk.INST_READ, address, length, 0]
 
-    def transact_read(self, template: list[int], servo_id: int, length: int, what: str = "READ") -> Reply:
-        """One READ round trip from a prepared packet; the reply is length-checked, errors are not."""
+    def transact_read(
+        self, template: list[int], servo_id: int, length: int, what: str = "READ", refusal: bool = False
+    ) -> Reply:
+        """One READ round trip from a prepared packet; the reply is length-checked, errors are not (unless
+        `refusal`: see `_rx`)."""
         self._tx(list(template), servo_id, what)
         self._arm_timeout(len(template) + length + (11 if self.protocol == 2 else 6))
-        return self._rx(servo_id, length, what)
+        return self._rx(servo_id, length, what, refusal=refusal)
 
     def read(self, servo_id: int, address: int, length: int, what: str | None = None) -> Reply:
-        """READ `length` bytes at `address`; raises on comm errors and instruction errors."""
+        """READ `length` bytes at `address`; raises on comm errors and instruction errors. A hardware alarm
+        (the P2 Alert bit, the P1 alarm bits) does not raise: the data are valid; `reply.error` has it."""
         what = what or f"READ {address}+{length}"
-        reply = self.transact_read(self.read_packet(servo_id, address, length), servo_id, length, what)
-        if self.protocol == 2 and reply.error & 0x7F:
-            raise PacketError(servo_id, what, reply.error & 0x7F)
-        if self.protocol == 1 and reply.error & ~P1_ALARM_BITS:
-            raise PacketError(servo_id, what, reply.error)
+        pkt = self.read_packet(servo_id, address, length)
+        reply = self.transact_read(pkt, servo_id, length, what, refusal=True)
+        if self._refused(reply.error):
+            raise PacketError(servo_id, what, self._refused(reply.error))
         return reply
 
     def read_register(self, servo_id: int, reg: Register | str, retries: int = 2) -> int:
@@ -325,10 +322,8 @@ class Bus:
             return
         self._arm_timeout(len(tx) + (11 if self.protocol == 2 else 6))
         reply = self._rx(servo_id, 0, what)
-        if self.protocol == 2 and reply.error & 0x7F:
-            raise PacketError(servo_id, what, reply.error & 0x7F)
-        if self.protocol == 1 and reply.error & ~P1_ALARM_BITS:
-            raise PacketError(servo_id, what, reply.error)
+        if self._refused(reply.error):
+            raise PacketError(servo_id, what, self._refused(reply.error))
 
     def write_register(self, servo_id: int, reg: Register | str, value: int, ack: bool = True) -> None:
         r = self.table[reg] if isinstance(reg, str) else reg
@@ -427,8 +422,6 @@ class Bus:
             self.port.is_using = False
         if result != COMM_SUCCESS:
             return
-        with contextlib.suppress(OSError, serial.SerialException, AttributeError):
-            self.port.clearPort()
         if int(model) == MX28_P1.model_number:
             raise FirmwareUnsupported(servo_id, int(model), found_by_probe=True)
         raise UnsupportedServo(servo_id, int(model), model_name(int(model)))

@@ -54,7 +54,12 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "dynamixel": (
         "drivers/dynamixel.py",
-        ["tests/drivers/test_emulated.py", "tests/drivers/test_reply_id.py"],
+        [
+            "tests/drivers/test_bus_replies.py",
+            "tests/drivers/test_bus_framing.py",
+            "tests/drivers/test_bus_ops.py",
+            "tests/drivers/test_reply_id.py",
+        ],
     ),
     "safety": ("hil/safety.py", ["tests/hil/test_loop_safety.py"]),
     "supervisor": (
