@@ -103,7 +103,7 @@ class Bus:
         self.latency_known = True
         self.round_trip_ms: float | None = None
         self._owns_port = owns_port
-        self.name = str(port.getPortName() if hasattr(port, "getPortName") else port)
+        self.name = str(port.getPortName())
         self.table: ControlTable = MX28_P2 if protocol == 2 else MX28_P1
         # The SDK calls port.setPacketTimeout(n_bytes) before each wait; route it through our formula.
         port.setPacketTimeout = self._set_packet_timeout
@@ -125,10 +125,11 @@ class Bus:
         0 for a PortHandler object). Where it cannot be read (macOS, Windows, a non-FTDI adapter) the FTDI
         default of 16 ms is assumed until `require` has measured the round trip. margin_ms: slack added to
         every reply timeout for the servo's return delay and host scheduling."""
+        name = port if isinstance(port, str) else str(port.getPortName())
         if protocol not in (1, 2):
-            raise PortError(str(port), f"protocol {protocol} is not a DYNAMIXEL protocol", "use 1 or 2")
+            raise PortError(name, f"protocol {protocol} is not a DYNAMIXEL protocol", "use 1 or 2")
         if baudrate <= 0:
-            raise PortError(str(port), f"baud rate {baudrate} is not positive", "use e.g. 57600 or 1000000")
+            raise PortError(name, f"baud rate {baudrate} is not positive", "use e.g. 57600 or 1000000")
         if isinstance(port, str):
             handler = SerialPortHandler(port)
             try:
@@ -151,9 +152,9 @@ class Bus:
             try:
                 ok = port.setBaudRate(baudrate)
             except (OSError, serial.SerialException, ValueError) as exc:
-                raise port_error(str(port.getPortName()), exc) from None
+                raise port_error(name, exc) from None
             if not ok:
-                raise PortError(str(port.getPortName()), f"baud rate {baudrate} refused", "use another rate")
+                raise PortError(name, f"baud rate {baudrate} refused", "use another rate")
         elif port.getBaudRate() != baudrate:
             port.setBaudRate(baudrate)
         return cls(port, protocol, baudrate, float(latency_ms or 0.0), margin_ms, owns_port=False)
@@ -185,8 +186,8 @@ class Bus:
         self.baudrate = baudrate
 
     def close(self) -> None:
-        if self._owns_port and getattr(self.port, "is_open", False):
-            with contextlib.suppress(OSError, serial.SerialException, AttributeError):
+        if self._owns_port and self.port.is_open:
+            with contextlib.suppress(OSError):  # a vanished device (serial.SerialException is an OSError)
                 self.port.closePort()
 
     def __enter__(self) -> Bus:
@@ -203,31 +204,41 @@ class Bus:
             return CommTimeout(servo_id, what, f"{self.baudrate} bps, protocol {self.protocol}")
         if result == sdk.COMM_RX_CORRUPT:
             return CorruptReply(servo_id, what)
-        if result == sdk.COMM_TX_FAIL:
-            return PortError(
-                self.name, "writing to the port failed", "check that the adapter is still plugged in"
-            )
         if result == sdk.COMM_PORT_BUSY:
             return PortError(self.name, "the SDK reports the port busy", "do not share a Bus between threads")
         return CommError(f"{what}: {self.packet.getTxRxResult(result)} (code {result})")
 
-    def _tx(self, txpacket: list[int], servo_id: int | None, what: str) -> None:
+    def _tx(self, txpacket: list[int], what: str) -> None:
+        """Send one instruction packet (the SDK frames it: header, byte stuffing, CRC or checksum)."""
         try:
             result = self.packet.txPacket(self.port, txpacket)
         except _PORT_FAILURES as exc:
             self.port.is_using = False
             raise PortError(self.name, f"writing failed ({exc})", "check the adapter and cable") from None
-        if result != COMM_SUCCESS:
-            raise self._fail(result, servo_id, what)
+        if result != COMM_SUCCESS:  # busy, or a packet the SDK cannot frame: no reply is involved
+            raise self._fail(result, None, what)
+
+    def _packet(self, servo_id: int, instruction: int, params: Sequence[int]) -> list[int]:
+        """An instruction packet for the SDK's txPacket, which fills in header, (stuffed) length and CRC
+        or checksum: e-manual Protocol 2.0 [FF FF FD 00] ID LEN_L LEN_H INST PARAMS [CRC_L CRC_H] with
+        LEN = params + 3; Protocol 1.0 [FF FF] ID LEN INST PARAMS [CHECKSUM] with LEN = params + 2."""
+        if self.protocol == 2:
+            n = len(params) + 3
+            return [0, 0, 0, 0, servo_id, n & 0xFF, n >> 8, instruction, *params, 0, 0]
+        return [0, 0, servo_id, len(params) + 2, instruction, *params, 0]
+
+    def _addr(self, value: int) -> list[int]:
+        """An address or a length in an instruction: 2 bytes little-endian (2.0), 1 byte (1.0)."""
+        return [value & 0xFF, value >> 8] if self.protocol == 2 else [value]
 
     def _rx(
         self, servo_id: int, n_params: int, what: str, skip_stale: bool = False, refusal: bool = False
     ) -> Reply:
         """Receive `servo_id`'s status packet carrying `n_params` parameter bytes (timeout already set).
         skip_stale (Protocol 2.0): pass over packets of another length (a late reply to an earlier
-        instruction) instead of rejecting them, and wait on for the right one. refusal: a packet with no
-        parameters and an instruction error is the servo refusing the instruction (PacketError), not a
-        reply of the wrong length (a refused READ may come back without its data; the emulator's does)."""
+        instruction) instead of rejecting them, and wait on for the right one. refusal: an instruction
+        error in the error byte raises PacketError (the servo refused the instruction), before the length
+        is checked: a refused READ may come back without its data (the emulator's does)."""
         pk, port = self.packet, self.port
         try:
             while True:
@@ -243,7 +254,6 @@ class Bus:
                     continue
                 break
         except _PORT_FAILURES as exc:
-            port.is_using = False
             raise PortError(self.name, f"reading failed ({exc})", "check the adapter and cable") from None
         finally:
             port.is_using = False
@@ -252,9 +262,9 @@ class Bus:
         p2 = self.protocol == 2
         n = (rx[5] | (rx[6] << 8)) - 4 if p2 else rx[3] - 2
         error = rx[8] if p2 else rx[4]
+        if refusal and self._refused(error):
+            raise PacketError(servo_id, what, self._refused(error))
         if n != n_params:
-            if refusal and n == 0 and self._refused(error):
-                raise PacketError(servo_id, what, self._refused(error))
             raise CorruptReply(servo_id, what, f"{n} parameter bytes, expected {n_params}")
         start = 9 if p2 else 5
         return Reply(bytes(rx[start : start + n_params]), error)
@@ -266,18 +276,15 @@ class Bus:
         return error & 0x7F if self.protocol == 2 else error & ~P1_ALARM_BITS
 
     def read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
-        """A READ instruction packet ready for `send_read` (build once, reuse every cycle)."""
-        if self.protocol == 2:
-            return [0, 0, 0, 0, servo_id, 7, 0, sdk.INST_READ, address & 0xFF, address >> 8, length & 0xFF,
-                    length >> 8, 0, 0]  # fmt: skip
-        return [0, 0, servo_id, 4, sdk.INST_READ, address, length, 0]
+        """A READ instruction packet ready for `transact_read` (build once, reuse every cycle)."""
+        return self._packet(servo_id, sdk.INST_READ, [*self._addr(address), *self._addr(length)])
 
     def transact_read(
         self, template: list[int], servo_id: int, length: int, what: str = "READ", refusal: bool = False
     ) -> Reply:
         """One READ round trip from a prepared packet; the reply is length-checked, errors are not (unless
         `refusal`: see `_rx`)."""
-        self._tx(list(template), servo_id, what)
+        self._tx(list(template), what)
         self._arm_timeout(len(template) + length + (11 if self.protocol == 2 else 6))
         return self._rx(servo_id, length, what, refusal=refusal)
 
@@ -285,23 +292,19 @@ class Bus:
         """READ `length` bytes at `address`; raises on comm errors and instruction errors. A hardware alarm
         (the P2 Alert bit, the P1 alarm bits) does not raise: the data are valid; `reply.error` has it."""
         what = what or f"READ {address}+{length}"
-        pkt = self.read_packet(servo_id, address, length)
-        reply = self.transact_read(pkt, servo_id, length, what, refusal=True)
-        if self._refused(reply.error):
-            raise PacketError(servo_id, what, self._refused(reply.error))
-        return reply
+        return self.transact_read(self.read_packet(servo_id, address, length), servo_id, length, what, True)
 
     def read_register(self, servo_id: int, reg: Register | str, retries: int = 2) -> int:
         """A register's signed device value. Not for the 1 kHz path: a lost or corrupt reply is retried
         `retries` times (a late reply to the first attempt then answers the retry with the same data)."""
         r = self.table[reg] if isinstance(reg, str) else reg
-        for attempt in range(retries + 1):
-            try:
-                reply = self.read(servo_id, r.address, r.size, f"READ {r.name}")
-                break
-            except (CommTimeout, CorruptReply):
-                if attempt == retries:
-                    raise
+        for _ in range(retries):  # the last attempt's failure is raised
+            with contextlib.suppress(CommTimeout, CorruptReply):
+                return self._value(servo_id, r)
+        return self._value(servo_id, r)
+
+    def _value(self, servo_id: int, r: Register) -> int:
+        reply = self.read(servo_id, r.address, r.size, f"READ {r.name}")
         return r.decode(r.from_bytes(reply.data, r.address))
 
     def write(
@@ -310,20 +313,13 @@ class Bus:
         """WRITE `data` at `address`. ack=False sends it without waiting (the servo must not answer:
         Status Return Level 1, or the broadcast ID), one packet on the wire and no round trip."""
         what = what or f"WRITE {address}"
-        n = len(data)
-        if self.protocol == 2:
-            tx = [0, 0, 0, 0, servo_id, (n + 5) & 0xFF, (n + 5) >> 8, sdk.INST_WRITE, address & 0xFF,
-                  address >> 8, *data, 0, 0]  # fmt: skip
-        else:
-            tx = [0, 0, servo_id, n + 3, sdk.INST_WRITE, address, *data, 0]
-        self._tx(tx, servo_id, what)
+        tx = self._packet(servo_id, sdk.INST_WRITE, [*self._addr(address), *data])
+        self._tx(tx, what)
         if not ack or servo_id == BROADCAST_ID:
             self.port.is_using = False
             return
         self._arm_timeout(len(tx) + (11 if self.protocol == 2 else 6))
-        reply = self._rx(servo_id, 0, what)
-        if self._refused(reply.error):
-            raise PacketError(servo_id, what, self._refused(reply.error))
+        self._rx(servo_id, 0, what, refusal=True)
 
     def write_register(self, servo_id: int, reg: Register | str, value: int, ack: bool = True) -> None:
         r = self.table[reg] if isinstance(reg, str) else reg
@@ -335,22 +331,17 @@ class Bus:
 
     def sync_write(self, address: int, length: int, per_id: Sequence[tuple[int, Sequence[int]]]) -> None:
         """SYNC WRITE (Protocol 2.0, broadcast, never acknowledged): one packet for all servos."""
-        param: list[int] = []
+        param = [*self._addr(address), *self._addr(length)]
         for sid, data in per_id:
             param.append(sid)
             param.extend(data)
-        n = len(param) + 7
-        tx = [0, 0, 0, 0, BROADCAST_ID, n & 0xFF, n >> 8, sdk.INST_SYNC_WRITE, address & 0xFF, address >> 8,
-              length & 0xFF, length >> 8, *param, 0, 0]  # fmt: skip
-        self._tx(tx, None, "SYNC WRITE")
+        self._tx(self._packet(BROADCAST_ID, sdk.INST_SYNC_WRITE, param), "SYNC WRITE")
         self.port.is_using = False
 
     def sync_read_send(self, address: int, length: int, ids: Sequence[int]) -> None:
         """Send a SYNC READ (Protocol 2.0); collect each reply with `sync_read_receive`."""
-        n = len(ids) + 7
-        tx = [0, 0, 0, 0, BROADCAST_ID, n & 0xFF, n >> 8, sdk.INST_SYNC_READ, address & 0xFF, address >> 8,
-              length & 0xFF, length >> 8, *ids, 0, 0]  # fmt: skip
-        self._tx(tx, None, "SYNC READ")
+        tx = self._packet(BROADCAST_ID, sdk.INST_SYNC_READ, [*self._addr(address), *self._addr(length), *ids])
+        self._tx(tx, "SYNC READ")
         self._arm_timeout(len(tx) + (11 + length) * len(ids))
 
     def sync_read_receive(self, servo_id: int, length: int) -> Reply:
@@ -362,7 +353,7 @@ class Bus:
         """Model number of `servo_id`, or None when nothing answers. A corrupt reply raises. On Protocol 2.0
         the reply must carry 3 bytes (model, firmware): the SDK's ping would take a late READ reply for it."""
         if self.protocol == 2:
-            self._tx([0, 0, 0, 0, servo_id, 3, 0, sdk.INST_PING, 0, 0], servo_id, "PING")
+            self._tx(self._packet(servo_id, sdk.INST_PING, []), "PING")
             self._arm_timeout(10 + 14)
             try:
                 reply = self._rx(servo_id, 3, "PING", skip_stale=True)

@@ -135,3 +135,30 @@ def test_the_sdk_hook_times_a_protocol_1_ping_from_its_reply_length() -> None:
     port, bus = _bus(1)
     assert bus.ping(1) == 29
     assert port.packet_timeout == pytest.approx(_timeout_ms(6 + 2 + 14 + 3))
+
+
+def test_packets_longer_than_255_bytes_carry_the_high_byte_of_their_length() -> None:
+    """e-manual Protocol 2.0: LEN, addresses and data lengths are 16-bit little-endian fields."""
+    port, bus = _bus(ids=(1, 2))
+    data = [k % 251 for k in range(300)]  # no FF FF FD inside: no stuffing to account for
+    bus.write(1, 0x0123, data, ack=False)
+    assert port.written[-1] == instruction_packet(1, 0x03, bytes([0x23, 0x01, *data]))
+    per_servo = [k % 7 for k in range(0x0104)]
+    bus.sync_write(0x0123, 0x0104, [(1, per_servo), (2, per_servo)])
+    params = bytes([0x23, 0x01, 0x04, 0x01, 1, *per_servo, 2, *per_servo])
+    assert port.written[-1] == instruction_packet(0xFE, 0x83, params)
+    ids = list(range(1, 253))  # a SYNC READ of every ID: 252 IDs, LEN 259
+    bus.sync_read_send(7, 1, ids)
+    assert port.written[-1] == instruction_packet(0xFE, 0x82, bytes([7, 0, 1, 0, *ids]))
+
+
+def test_the_firmware_and_hardware_error_reads_are_one_byte_reads_of_their_registers() -> None:
+    """Firmware Version (6) and Hardware Error Status (70), 1 byte each (MX-28(2.0) control table)."""
+    port, bus = _bus()
+    bus.ping_info(1)
+    assert port.written == [instruction_packet(1, 0x01), instruction_packet(1, 0x02, bytes([6, 0, 1, 0]))]
+    bus.hardware_error_status(1)
+    assert port.written[-1] == instruction_packet(1, 0x02, bytes([70, 0, 1, 0]))
+    port1, bus1 = _bus(1)
+    bus1.ping_info(1)
+    assert port1.written[-1] == instruction_packet1(1, 0x02, bytes([2, 1]))  # 1.0: Firmware Version at 2

@@ -55,11 +55,18 @@ def test_an_open_port_object_is_moved_to_the_bus_baud_rate() -> None:
 
 @pytest.mark.parametrize(
     ("protocol", "baud", "words"),
-    [(3, 57600, "protocol 3 is not a DYNAMIXEL protocol: use 1 or 2"), (2, 0, "baud rate 0 is not positive")],
+    [
+        (3, 57600, "^port emu://bus0: protocol 3 is not a DYNAMIXEL protocol: use 1 or 2$"),
+        (2, 0, "^port emu://bus0: baud rate 0 is not positive: use e.g. 57600 or 1000000$"),
+    ],
 )
 def test_a_bad_protocol_or_baud_rate_is_refused_with_the_fix(protocol: int, baud: int, words: str) -> None:
+    port = tapped(VirtualClock())
     with pytest.raises(PortError, match=words):
-        Bus.open(tapped(VirtualClock()), baud, protocol)
+        Bus.open(port.getPortName(), baud, protocol)
+    with pytest.raises(PortError, match=words):
+        Bus.open(port, baud, protocol)
+    assert Bus.open(port, 1).baudrate == 1  # any positive rate: pyserial sets custom rates
 
 
 def test_a_baud_rate_the_sdk_port_cannot_set_is_refused() -> None:
@@ -81,6 +88,7 @@ def test_a_device_path_opens_a_port_the_bus_owns_and_closes() -> None:
         path = os.ttyname(slave)
         with Bus.open(path, 57600) as bus:
             assert bus.latency_ms == 1.0 and bus.latency_known  # a pty: the emulator's 1 ms
+            assert bus.baudrate == 57600 and bus.margin_ms == 1.5 and bus.name == path
             assert bus.port.is_open and bus.port.getBaudRate() == 57600
         assert not bus.port.is_open
         bus.close()  # a second close is harmless
@@ -121,7 +129,9 @@ def test_set_baudrate_changes_what_the_host_talks() -> None:
     assert bus.ping(1) is None  # the servo listens at 1 Mbps
     bus.set_baudrate(1_000_000)
     assert bus.ping(1) == 30
-    with pytest.raises(PortError, match="port emu://bus0: baud rate 0 refused by the port"):
+    with pytest.raises(
+        PortError, match=r"^port emu://bus0: baud rate 0 refused by the port: use another rate$"
+    ):
         bus.set_baudrate(0)
     assert bus.baudrate == 1_000_000
 
@@ -148,7 +158,10 @@ def test_no_reply_is_a_timeout_naming_rate_and_protocol() -> None:
 def test_a_port_marked_busy_by_another_user_is_named() -> None:
     _port, bus = _bus()
     bus.port.is_using = True  # the SDK's flag, as a second thread in a transaction leaves it
-    with pytest.raises(PortError, match="the SDK reports the port busy: do not share a Bus between threads"):
+    with pytest.raises(
+        PortError,
+        match=r"^port emu://bus0: the SDK reports the port busy: do not share a Bus between threads$",
+    ):
         bus.read(1, 7, 1)
     assert bus.port.is_using is False and bus.read(1, 7, 1).data == b"\x01"
 
@@ -186,7 +199,9 @@ def test_a_vanished_adapter_is_a_port_error_when_reading() -> None:
 def test_a_vanished_adapter_is_a_port_error_in_a_protocol_1_ping() -> None:
     port, bus = _bus(1)
     port.unplug_before(1)
-    with pytest.raises(PortError, match="port emu://bus0: ping failed"):
+    with pytest.raises(
+        PortError, match=r"^port emu://bus0: ping failed \(.*\): check the adapter and cable$"
+    ):
         bus.ping(1)
     assert bus.port.is_using is False
 
@@ -194,7 +209,7 @@ def test_a_vanished_adapter_is_a_port_error_in_a_protocol_1_ping() -> None:
 def test_a_corrupt_protocol_1_ping_reply_raises() -> None:
     port, bus = _bus(1)
     port.bus.faults.corrupt_next(1)
-    with pytest.raises(CorruptReply, match="to PING"):
+    with pytest.raises(CorruptReply, match=r"^corrupt reply from servo ID 1 to PING"):
         bus.ping(1)
 
 
@@ -223,6 +238,8 @@ def test_require_returns_the_model_without_measuring_a_known_adapter() -> None:
     port, bus = _bus()
     assert bus.require(1) == 30
     assert port.written == [instruction_packet(1, 0x01)] and bus.round_trip_ms is None
+    # the ping waited with the user's margin (1.5 ms), not the long one of a measurement
+    assert port.packet_timeout == pytest.approx(24 * 10 / 1_000_000 * 1e3 + 1.5)
 
 
 def test_require_of_an_absent_servo_probes_protocol_1_then_says_not_found() -> None:
@@ -245,14 +262,15 @@ def test_a_servo_with_the_protocol_1_firmware_is_told_apart_from_an_absent_one()
     bus = Bus.open(port, 1_000_000, 2)
     with pytest.raises(FirmwareUnsupported, match=r"it answers Protocol 1\.0 only") as info:
         bus.require(1)
-    assert info.value.model_number == 29
+    assert info.value.model_number == 29 and info.value.servo_id == 1
 
 
 def test_another_model_answering_protocol_1_is_named() -> None:
     port = tapped(VirtualClock(), protocol=1)
     port.bus.servo(1).poke("Model Number", 12)
-    with pytest.raises(UnsupportedServo, match=r"model number 12 \(AX-12A\)"):
+    with pytest.raises(UnsupportedServo, match=r"^servo ID 1 is model number 12 \(AX-12A\)") as info:
         Bus.open(port, 1_000_000, 2).require(1)
+    assert info.value.servo_id == 1
 
 
 def test_require_with_an_unknown_latency_waits_long_then_measures() -> None:
@@ -294,15 +312,16 @@ def test_calibrate_sets_the_latency_from_the_slowest_ping() -> None:
     """Real time, an adapter holding each reply 5 ms and one reply 30 ms more: the slowest round trip is
     the one measured, and 2 latency = 1.5 (rtt - wire) (the docstring's headroom)."""
     emu = build_bus(
-        EmulatorConfig(ids=(1,), baud=1_000_000, latency_ms=5.0, wire_timing=True),
-        RealClock(),
-        wire_timing=True,
+        EmulatorConfig(ids=(1,), baud=57600, latency_ms=5.0, wire_timing=True), RealClock(), wire_timing=True
     )
-    bus = Bus.open(EmulatedPortHandler(emu), 1_000_000, 2, margin_ms=1.5)
+    bus = Bus.open(EmulatedPortHandler(emu), 57600, 2, margin_ms=1.5)
     emu.faults.delay_next(1, 0.03)
+    t0 = time.perf_counter()
     rtt = bus.calibrate(1)
-    assert rtt == bus.round_trip_ms and rtt >= 35.0  # never sooner than 30 ms + 5 ms
-    assert bus.latency_ms == pytest.approx(1.5 * (rtt - _wire_ping_ms(1_000_000)) / 2)
+    elapsed_ms = (time.perf_counter() - t0) * 1e3
+    assert 35.0 <= rtt <= elapsed_ms  # never sooner than 30 ms + 5 ms, never longer than the 5 pings
+    assert rtt == bus.round_trip_ms
+    assert bus.latency_ms == pytest.approx(1.5 * (rtt - _wire_ping_ms(57600)) / 2, rel=1e-9)
     assert bus.latency_known and bus.margin_ms == 1.5
     assert emu.counters.received["PING"] == 5
 
@@ -325,7 +344,9 @@ def test_calibrate_with_no_reply_raises_and_changes_nothing() -> None:
     port, bus = _bus()
     bus.latency_known = False
     port.bus.faults.mute(1)
-    with pytest.raises(CommTimeout, match=r"to PING \(measuring the round trip\) \(3 tries\)"):
+    with pytest.raises(
+        CommTimeout, match=r"^no reply from servo ID 1 to PING \(measuring the round trip\) \(3 tries\)"
+    ):
         bus.calibrate(1, pings=3)
     assert bus.margin_ms == 1.5 and not bus.latency_known and bus.latency_ms == 0.0
 
@@ -349,7 +370,7 @@ def test_reboot_of_a_silent_servo_gives_up_after_wait_s() -> None:
     port, bus = _bus()
     port.bus.faults.mute(1)
     t0 = time.monotonic()
-    with pytest.raises(CommTimeout, match=r"to PING after REBOOT \(0\.1 s\)"):
+    with pytest.raises(CommTimeout, match=r"^no reply from servo ID 1 to PING after REBOOT \(0\.1 s\)"):
         bus.reboot(1, wait_s=0.1)
     assert time.monotonic() - t0 >= 0.1
     assert port.bus.counters.received["PING"] >= 2  # it kept asking
@@ -369,3 +390,14 @@ def test_reboot_on_protocol_1_says_power_cycle() -> None:
     with pytest.raises(CommError, match=r"REBOOT exists in Protocol 2\.0 only: power-cycle"):
         bus.reboot(1)
     assert port.written == []
+
+
+def test_closing_a_device_that_vanished_does_not_raise() -> None:
+    master, slave = os.openpty()
+    try:
+        bus = Bus.open(os.ttyname(slave), 57600)
+        os.close(bus.port.ser.fd)  # the device is gone under pyserial: its close fails with EBADF
+        bus.close()
+    finally:
+        os.close(master)
+        os.close(slave)

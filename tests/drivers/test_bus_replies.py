@@ -62,7 +62,10 @@ def test_a_late_write_acknowledgement_inside_a_read_is_corrupt_not_data(protocol
     port.bus.faults.delay_next(1, 0.05, late="next_request")
     bus.write(1, LED_ADDR[protocol], [1], ack=False)
     port.bus.clock.advance(0.05)
-    with pytest.raises(CorruptReply, match=r"0 parameter bytes, expected 1"):
+    what = rf"READ {ID_ADDR[protocol]}\+1"
+    with pytest.raises(
+        CorruptReply, match=rf"^corrupt reply from servo ID 1 to {what} \(0 parameter bytes, expected 1\)"
+    ):
         bus.read(1, ID_ADDR[protocol], 1)
     assert bus.port.is_using is False
 
@@ -114,7 +117,7 @@ def test_a_refused_read_is_a_packet_error_naming_the_e_manual_error() -> None:
     _port, bus = _bus()
     with pytest.raises(PacketError, match="servo ID 1 refused READ 1000\\+1: access error") as info:
         bus.read(1, 1000, 1)
-    assert info.value.code == 7
+    assert info.value.code == 7 and info.value.servo_id == 1
     assert bus.port.is_using is False
 
 
@@ -129,8 +132,11 @@ def test_a_refused_read_on_protocol_1_is_a_packet_error_with_its_bit() -> None:
 def test_the_state_read_of_the_loop_takes_a_refusal_as_a_reply_not_an_exception() -> None:
     """transact_read (the 1 kHz path) length-checks only: the caller decides about errors."""
     _port, bus = _bus()
-    with pytest.raises(CorruptReply, match="0 parameter bytes, expected 1"):
+    with pytest.raises(CorruptReply, match=r"servo ID 1 to READ \(0 parameter bytes, expected 1\)"):
         bus.transact_read(bus.read_packet(1, 1000, 1), 1, 1)
+    bus.sync_read_send(1000, 1, [1])
+    with pytest.raises(CorruptReply, match=r"servo ID 1 to SYNC READ \(0 parameter bytes, expected 1\)"):
+        bus.sync_read_receive(1, 1)
 
 
 def test_a_refused_write_is_a_packet_error() -> None:
@@ -197,7 +203,7 @@ def test_a_ping_of_an_absent_servo_is_none_and_a_corrupt_one_raises() -> None:
     port, bus = _bus()
     assert bus.ping(9) is None
     port.bus.faults.corrupt_next(1)
-    with pytest.raises(CorruptReply):
+    with pytest.raises(CorruptReply, match="corrupt reply from servo ID 1 to PING"):
         bus.ping(1)
     assert bus.port.is_using is False
 
@@ -207,3 +213,46 @@ def test_protocol_1_ping_returns_the_model_or_none() -> None:
     assert bus.ping(1) == 29
     assert bus.ping(9) is None
     assert bus.port.is_using is False
+
+
+def test_a_ping_reads_a_model_number_above_255() -> None:
+    port, bus = _bus()
+    port.bus.servo(1).poke("Model Number", 1020)  # XM430-W350: 0x03FC
+    assert bus.ping(1) == 1020
+
+
+def test_a_reply_longer_than_255_bytes_is_read_whole() -> None:
+    """300 bytes from address 0: LEN 304 = 0x0130 needs its high byte (Model Number first, then ID at 7)."""
+    _port, bus = _bus(ids=(4,))
+    data = bus.read(4, 0, 300).data
+    assert len(data) == 300 and data[0:2] == b"\x1e\x00" and data[7] == 4
+
+
+def test_a_ping_skips_a_late_long_read_reply() -> None:
+    """The late reply of a 259-byte READ has LEN 263 = 0x0107: its low byte alone would pass for a
+    PING reply's 7 (3 parameters + 4)."""
+    port, bus = _bus()
+    port.bus.faults.delay_next(1, 0.05, late="next_request")
+    with pytest.raises(CommTimeout):
+        bus.read(1, 7, 259)
+    port.bus.clock.advance(0.05)
+    assert bus.ping(1) == 30
+
+
+def test_a_write_that_gets_no_acknowledgement_names_the_register() -> None:
+    port, bus = _bus()
+    port.bus.faults.mute(1)
+    with pytest.raises(CommTimeout, match=r"^no reply from servo ID 1 to WRITE led = 1 \("):
+        bus.write_register(1, "led", 1)  # acknowledged by default (Status Return Level 2)
+    with pytest.raises(CommTimeout, match=r"^no reply from servo ID 1 to WRITE 65 \("):
+        bus.write(1, 65, [1])
+    port.bus.faults.mute(1, on=False)
+    bus.write_register(1, bus.table["led"], 0)  # a Register object works as a name
+    assert port.bus.servo(1).register("LED") == 0
+
+
+def test_a_lost_hardware_error_status_reply_names_the_register() -> None:
+    port, bus = _bus()
+    port.bus.faults.drop_next(1)
+    with pytest.raises(CommTimeout, match=r"^no reply from servo ID 1 to READ hardware_error_status \("):
+        bus.hardware_error_status(1)
