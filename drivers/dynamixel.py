@@ -379,8 +379,8 @@ class Bus:
         firmware: int | None
         address = 6 if self.protocol == 2 else 2
         try:
-            firmware = self.read(servo_id, address, 1, "READ firmware version").data[0]
-        except CommError:
+            firmware = self.read(servo_id, address, 1).data[0]  # Firmware Version
+        except CommError:  # optional: the servo was found
             firmware = None
         return PingResult(servo_id, model, firmware, self.protocol, self.baudrate)
 
@@ -414,7 +414,7 @@ class Bus:
         if result != COMM_SUCCESS:
             return
         if int(model) == MX28_P1.model_number:
-            raise FirmwareUnsupported(servo_id, int(model), found_by_probe=True)
+            raise FirmwareUnsupported(servo_id, found_by_probe=True)  # model 29
         raise UnsupportedServo(servo_id, int(model), model_name(int(model)))
 
     def calibrate(self, servo_id: int, pings: int = CALIBRATION_PINGS) -> float:

@@ -387,7 +387,9 @@ def test_reboot_through_a_busy_port_is_a_port_error() -> None:
 
 def test_reboot_on_protocol_1_says_power_cycle() -> None:
     port, bus = _bus(1)
-    with pytest.raises(CommError, match=r"REBOOT exists in Protocol 2\.0 only: power-cycle"):
+    with pytest.raises(
+        CommError, match=r"^REBOOT exists in Protocol 2\.0 only: power-cycle a Protocol 1\.0 servo instead$"
+    ):
         bus.reboot(1)
     assert port.written == []
 
@@ -401,3 +403,11 @@ def test_closing_a_device_that_vanished_does_not_raise() -> None:
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_a_corrupt_reply_to_reboot_is_reported_not_taken_for_success() -> None:
+    port, bus = _bus()
+    port.bus.faults.corrupt_next(1)
+    with pytest.raises(CorruptReply, match=r"^corrupt reply from servo ID 1 to REBOOT"):
+        bus.reboot(1, wait_s=0.1)
+    assert bus.port.is_using is False

@@ -256,3 +256,14 @@ def test_a_lost_hardware_error_status_reply_names_the_register() -> None:
     port.bus.faults.drop_next(1)
     with pytest.raises(CommTimeout, match=r"^no reply from servo ID 1 to READ hardware_error_status \("):
         bus.hardware_error_status(1)
+
+
+def test_by_default_a_register_read_survives_two_lost_replies_not_three() -> None:
+    port, bus = _bus()
+    port.bus.faults.drop_next(2)
+    assert bus.read_register(1, "id") == 1
+    port.bus.faults.drop_next(3)
+    port.bus.counters.reset()
+    with pytest.raises(CommTimeout):
+        bus.read_register(1, "id")
+    assert port.bus.counters.received["READ"] == 3
