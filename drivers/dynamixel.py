@@ -292,7 +292,8 @@ class Bus:
         """READ `length` bytes at `address`; raises on comm errors and instruction errors. A hardware alarm
         (the P2 Alert bit, the P1 alarm bits) does not raise: the data are valid; `reply.error` has it."""
         what = what or f"READ {address}+{length}"
-        return self.transact_read(self.read_packet(servo_id, address, length), servo_id, length, what, True)
+        pkt = self.read_packet(servo_id, address, length)
+        return self.transact_read(pkt, servo_id, length, what, refusal=True)
 
     def read_register(self, servo_id: int, reg: Register | str, retries: int = 2) -> int:
         """A register's signed device value. Not for the 1 kHz path: a lost or corrupt reply is retried
