@@ -29,7 +29,6 @@ from drivers.errors import (
     CommTimeout,
     CorruptReply,
     FirmwareUnsupported,
-    HardwareError,
     PacketError,
     PortError,
     ServoNotFound,
@@ -46,7 +45,6 @@ except ImportError:  # Windows
 
 COMM_SUCCESS = sdk.COMM_SUCCESS
 BROADCAST_ID = sdk.BROADCAST_ID
-P2_ALERT = 0x80
 _SDK_UNCOUNTED_BYTES = 17  # 14 B instruction in flight + 3 B of a PING reply the SDK does not count
 # Protocol 1.0 error-byte bits that are hardware alarms (voltage, overheating, overload); the others
 # (angle limit, range, checksum, instruction) say the instruction was refused.
@@ -72,14 +70,11 @@ class PingResult:
 
 @dataclass(frozen=True, slots=True)
 class Reply:
-    """A decoded status packet: its parameter bytes and the error byte."""
+    """A decoded status packet: its parameter bytes and the error byte (Protocol 2.0: bit 7 is the
+    hardware Alert, the low 7 bits the instruction error; Protocol 1.0: one bit per error)."""
 
     data: bytes
     error: int
-
-    @property
-    def alert(self) -> bool:
-        return bool(self.error & P2_ALERT)
 
 
 class Bus:
@@ -108,7 +103,7 @@ class Bus:
         self.latency_known = True
         self.round_trip_ms: float | None = None
         self._owns_port = owns_port
-        self.name = str(port.getPortName() if hasattr(port, "getPortName") else port)
+        self.name = str(port.getPortName())
         self.table: ControlTable = MX28_P2 if protocol == 2 else MX28_P1
         # The SDK calls port.setPacketTimeout(n_bytes) before each wait; route it through our formula.
         port.setPacketTimeout = self._set_packet_timeout
@@ -130,10 +125,11 @@ class Bus:
         0 for a PortHandler object). Where it cannot be read (macOS, Windows, a non-FTDI adapter) the FTDI
         default of 16 ms is assumed until `require` has measured the round trip. margin_ms: slack added to
         every reply timeout for the servo's return delay and host scheduling."""
+        name = port if isinstance(port, str) else str(port.getPortName())
         if protocol not in (1, 2):
-            raise PortError(str(port), f"protocol {protocol} is not a DYNAMIXEL protocol", "use 1 or 2")
+            raise PortError(name, f"protocol {protocol} is not a DYNAMIXEL protocol", "use 1 or 2")
         if baudrate <= 0:
-            raise PortError(str(port), f"baud rate {baudrate} is not positive", "use e.g. 57600 or 1000000")
+            raise PortError(name, f"baud rate {baudrate} is not positive", "use e.g. 57600 or 1000000")
         if isinstance(port, str):
             handler = SerialPortHandler(port)
             try:
@@ -156,9 +152,9 @@ class Bus:
             try:
                 ok = port.setBaudRate(baudrate)
             except (OSError, serial.SerialException, ValueError) as exc:
-                raise port_error(str(port.getPortName()), exc) from None
+                raise port_error(name, exc) from None
             if not ok:
-                raise PortError(str(port.getPortName()), f"baud rate {baudrate} refused", "use another rate")
+                raise PortError(name, f"baud rate {baudrate} refused", "use another rate")
         elif port.getBaudRate() != baudrate:
             port.setBaudRate(baudrate)
         return cls(port, protocol, baudrate, float(latency_ms or 0.0), margin_ms, owns_port=False)
@@ -190,8 +186,8 @@ class Bus:
         self.baudrate = baudrate
 
     def close(self) -> None:
-        if self._owns_port and getattr(self.port, "is_open", False):
-            with contextlib.suppress(OSError, serial.SerialException, AttributeError):
+        if self._owns_port and self.port.is_open:
+            with contextlib.suppress(OSError):  # a vanished device (serial.SerialException is an OSError)
                 self.port.closePort()
 
     def __enter__(self) -> Bus:
@@ -208,27 +204,41 @@ class Bus:
             return CommTimeout(servo_id, what, f"{self.baudrate} bps, protocol {self.protocol}")
         if result == sdk.COMM_RX_CORRUPT:
             return CorruptReply(servo_id, what)
-        if result == sdk.COMM_TX_FAIL:
-            return PortError(
-                self.name, "writing to the port failed", "check that the adapter is still plugged in"
-            )
         if result == sdk.COMM_PORT_BUSY:
             return PortError(self.name, "the SDK reports the port busy", "do not share a Bus between threads")
         return CommError(f"{what}: {self.packet.getTxRxResult(result)} (code {result})")
 
-    def _tx(self, txpacket: list[int], servo_id: int | None, what: str) -> None:
+    def _tx(self, txpacket: list[int], what: str) -> None:
+        """Send one instruction packet (the SDK frames it: header, byte stuffing, CRC or checksum)."""
         try:
             result = self.packet.txPacket(self.port, txpacket)
         except _PORT_FAILURES as exc:
             self.port.is_using = False
             raise PortError(self.name, f"writing failed ({exc})", "check the adapter and cable") from None
-        if result != COMM_SUCCESS:
-            raise self._fail(result, servo_id, what)
+        if result != COMM_SUCCESS:  # busy, or a packet the SDK cannot frame: no reply is involved
+            raise self._fail(result, None, what)
 
-    def _rx(self, servo_id: int, n_params: int, what: str, skip_stale: bool = False) -> Reply:
+    def _packet(self, servo_id: int, instruction: int, params: Sequence[int]) -> list[int]:
+        """An instruction packet for the SDK's txPacket, which fills in header, (stuffed) length and CRC
+        or checksum: e-manual Protocol 2.0 [FF FF FD 00] ID LEN_L LEN_H INST PARAMS [CRC_L CRC_H] with
+        LEN = params + 3; Protocol 1.0 [FF FF] ID LEN INST PARAMS [CHECKSUM] with LEN = params + 2."""
+        if self.protocol == 2:
+            n = len(params) + 3
+            return [0, 0, 0, 0, servo_id, n & 0xFF, n >> 8, instruction, *params, 0, 0]
+        return [0, 0, servo_id, len(params) + 2, instruction, *params, 0]
+
+    def _addr(self, value: int) -> list[int]:
+        """An address or a length in an instruction: 2 bytes little-endian (2.0), 1 byte (1.0)."""
+        return [value & 0xFF, value >> 8] if self.protocol == 2 else [value]
+
+    def _rx(
+        self, servo_id: int, n_params: int, what: str, skip_stale: bool = False, refusal: bool = False
+    ) -> Reply:
         """Receive `servo_id`'s status packet carrying `n_params` parameter bytes (timeout already set).
         skip_stale (Protocol 2.0): pass over packets of another length (a late reply to an earlier
-        instruction) instead of rejecting them, and wait on for the right one."""
+        instruction) instead of rejecting them, and wait on for the right one. refusal: an instruction
+        error in the error byte raises PacketError (the servo refused the instruction), before the length
+        is checked: a refused READ may come back without its data (the emulator's does)."""
         pk, port = self.packet, self.port
         try:
             while True:
@@ -244,67 +254,58 @@ class Bus:
                     continue
                 break
         except _PORT_FAILURES as exc:
-            port.is_using = False
             raise PortError(self.name, f"reading failed ({exc})", "check the adapter and cable") from None
         finally:
             port.is_using = False
-        if self.protocol == 2:
-            length = rx[5] | (rx[6] << 8)
-            if length != n_params + 4:
-                raise CorruptReply(servo_id, what, f"{length - 4} parameter bytes, expected {n_params}")
-            return Reply(bytes(rx[9 : 9 + n_params]), rx[8])
-        length = rx[3]
-        if length != n_params + 2:
-            raise CorruptReply(servo_id, what, f"{length - 2} parameter bytes, expected {n_params}")
-        return Reply(bytes(rx[5 : 5 + n_params]), rx[4])
+        # Protocol 2.0: FF FF FD 00 ID LEN_L LEN_H 55 ERR PARAMS CRC_L CRC_H, LEN = params + 4;
+        # Protocol 1.0: FF FF ID LEN ERR PARAMS CHECKSUM, LEN = params + 2 (e-manual Status Packet)
+        p2 = self.protocol == 2
+        n = (rx[5] | (rx[6] << 8)) - 4 if p2 else rx[3] - 2
+        error = rx[8] if p2 else rx[4]
+        if refusal and self._refused(error):
+            raise PacketError(servo_id, what, self._refused(error))
+        if n != n_params:
+            raise CorruptReply(servo_id, what, f"{n} parameter bytes, expected {n_params}")
+        start = 9 if p2 else 5
+        return Reply(bytes(rx[start : start + n_params]), error)
 
-    def _check_error(self, servo_id: int, reply: Reply, what: str) -> None:
-        """Raise for an instruction error; leave the P2 alert bit to the caller (it needs one more read)."""
-        if self.protocol == 2:
-            if reply.error & 0x7F:
-                raise PacketError(servo_id, what, reply.error & 0x7F)
-            if reply.alert:
-                raise HardwareError(servo_id, self.hardware_error_status(servo_id))
-        else:
-            if reply.error & P1_ALARM_BITS:
-                raise HardwareError(servo_id, reply.error, protocol=1)
-            if reply.error:
-                raise PacketError(servo_id, what, reply.error)
+    def _refused(self, error: int) -> int:
+        """The instruction-error part of a status packet's error byte, 0 when the instruction was executed:
+        Protocol 2.0 its low 7 bits (bit 7 is the hardware Alert); Protocol 1.0 every bit but the alarms
+        (voltage, overheating, overload), which report the servo's state, not this instruction."""
+        return error & 0x7F if self.protocol == 2 else error & ~P1_ALARM_BITS
 
     def read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
-        """A READ instruction packet ready for `send_read` (build once, reuse every cycle)."""
-        if self.protocol == 2:
-            return [0, 0, 0, 0, servo_id, 7, 0, sdk.INST_READ, address & 0xFF, address >> 8, length & 0xFF,
-                    length >> 8, 0, 0]  # fmt: skip
-        return [0, 0, servo_id, 4, sdk.INST_READ, address, length, 0]
+        """A READ instruction packet ready for `transact_read` (build once, reuse every cycle)."""
+        return self._packet(servo_id, sdk.INST_READ, [*self._addr(address), *self._addr(length)])
 
-    def transact_read(self, template: list[int], servo_id: int, length: int, what: str = "READ") -> Reply:
-        """One READ round trip from a prepared packet; the reply is length-checked, errors are not."""
-        self._tx(list(template), servo_id, what)
+    def transact_read(
+        self, template: list[int], servo_id: int, length: int, what: str = "READ", refusal: bool = False
+    ) -> Reply:
+        """One READ round trip from a prepared packet; the reply is length-checked, errors are not (unless
+        `refusal`: see `_rx`)."""
+        self._tx(list(template), what)
         self._arm_timeout(len(template) + length + (11 if self.protocol == 2 else 6))
-        return self._rx(servo_id, length, what)
+        return self._rx(servo_id, length, what, refusal=refusal)
 
     def read(self, servo_id: int, address: int, length: int, what: str | None = None) -> Reply:
-        """READ `length` bytes at `address`; raises on comm errors and instruction errors."""
+        """READ `length` bytes at `address`; raises on comm errors and instruction errors. A hardware alarm
+        (the P2 Alert bit, the P1 alarm bits) does not raise: the data are valid; `reply.error` has it."""
         what = what or f"READ {address}+{length}"
-        reply = self.transact_read(self.read_packet(servo_id, address, length), servo_id, length, what)
-        if self.protocol == 2 and reply.error & 0x7F:
-            raise PacketError(servo_id, what, reply.error & 0x7F)
-        if self.protocol == 1 and reply.error & ~P1_ALARM_BITS:
-            raise PacketError(servo_id, what, reply.error)
-        return reply
+        pkt = self.read_packet(servo_id, address, length)
+        return self.transact_read(pkt, servo_id, length, what, refusal=True)
 
     def read_register(self, servo_id: int, reg: Register | str, retries: int = 2) -> int:
         """A register's signed device value. Not for the 1 kHz path: a lost or corrupt reply is retried
         `retries` times (a late reply to the first attempt then answers the retry with the same data)."""
         r = self.table[reg] if isinstance(reg, str) else reg
-        for attempt in range(retries + 1):
-            try:
-                reply = self.read(servo_id, r.address, r.size, f"READ {r.name}")
-                break
-            except (CommTimeout, CorruptReply):
-                if attempt == retries:
-                    raise
+        for _ in range(retries):  # the last attempt's failure is raised
+            with contextlib.suppress(CommTimeout, CorruptReply):
+                return self._value(servo_id, r)
+        return self._value(servo_id, r)
+
+    def _value(self, servo_id: int, r: Register) -> int:
+        reply = self.read(servo_id, r.address, r.size, f"READ {r.name}")
         return r.decode(r.from_bytes(reply.data, r.address))
 
     def write(
@@ -313,22 +314,13 @@ class Bus:
         """WRITE `data` at `address`. ack=False sends it without waiting (the servo must not answer:
         Status Return Level 1, or the broadcast ID), one packet on the wire and no round trip."""
         what = what or f"WRITE {address}"
-        n = len(data)
-        if self.protocol == 2:
-            tx = [0, 0, 0, 0, servo_id, (n + 5) & 0xFF, (n + 5) >> 8, sdk.INST_WRITE, address & 0xFF,
-                  address >> 8, *data, 0, 0]  # fmt: skip
-        else:
-            tx = [0, 0, servo_id, n + 3, sdk.INST_WRITE, address, *data, 0]
-        self._tx(tx, servo_id, what)
+        tx = self._packet(servo_id, sdk.INST_WRITE, [*self._addr(address), *data])
+        self._tx(tx, what)
         if not ack or servo_id == BROADCAST_ID:
             self.port.is_using = False
             return
         self._arm_timeout(len(tx) + (11 if self.protocol == 2 else 6))
-        reply = self._rx(servo_id, 0, what)
-        if self.protocol == 2 and reply.error & 0x7F:
-            raise PacketError(servo_id, what, reply.error & 0x7F)
-        if self.protocol == 1 and reply.error & ~P1_ALARM_BITS:
-            raise PacketError(servo_id, what, reply.error)
+        self._rx(servo_id, 0, what, refusal=True)
 
     def write_register(self, servo_id: int, reg: Register | str, value: int, ack: bool = True) -> None:
         r = self.table[reg] if isinstance(reg, str) else reg
@@ -340,22 +332,17 @@ class Bus:
 
     def sync_write(self, address: int, length: int, per_id: Sequence[tuple[int, Sequence[int]]]) -> None:
         """SYNC WRITE (Protocol 2.0, broadcast, never acknowledged): one packet for all servos."""
-        param: list[int] = []
+        param = [*self._addr(address), *self._addr(length)]
         for sid, data in per_id:
             param.append(sid)
             param.extend(data)
-        n = len(param) + 7
-        tx = [0, 0, 0, 0, BROADCAST_ID, n & 0xFF, n >> 8, sdk.INST_SYNC_WRITE, address & 0xFF, address >> 8,
-              length & 0xFF, length >> 8, *param, 0, 0]  # fmt: skip
-        self._tx(tx, None, "SYNC WRITE")
+        self._tx(self._packet(BROADCAST_ID, sdk.INST_SYNC_WRITE, param), "SYNC WRITE")
         self.port.is_using = False
 
     def sync_read_send(self, address: int, length: int, ids: Sequence[int]) -> None:
         """Send a SYNC READ (Protocol 2.0); collect each reply with `sync_read_receive`."""
-        n = len(ids) + 7
-        tx = [0, 0, 0, 0, BROADCAST_ID, n & 0xFF, n >> 8, sdk.INST_SYNC_READ, address & 0xFF, address >> 8,
-              length & 0xFF, length >> 8, *ids, 0, 0]  # fmt: skip
-        self._tx(tx, None, "SYNC READ")
+        tx = self._packet(BROADCAST_ID, sdk.INST_SYNC_READ, [*self._addr(address), *self._addr(length), *ids])
+        self._tx(tx, "SYNC READ")
         self._arm_timeout(len(tx) + (11 + length) * len(ids))
 
     def sync_read_receive(self, servo_id: int, length: int) -> Reply:
@@ -367,7 +354,7 @@ class Bus:
         """Model number of `servo_id`, or None when nothing answers. A corrupt reply raises. On Protocol 2.0
         the reply must carry 3 bytes (model, firmware): the SDK's ping would take a late READ reply for it."""
         if self.protocol == 2:
-            self._tx([0, 0, 0, 0, servo_id, 3, 0, sdk.INST_PING, 0, 0], servo_id, "PING")
+            self._tx(self._packet(servo_id, sdk.INST_PING, []), "PING")
             self._arm_timeout(10 + 14)
             try:
                 reply = self._rx(servo_id, 3, "PING", skip_stale=True)
@@ -393,8 +380,8 @@ class Bus:
         firmware: int | None
         address = 6 if self.protocol == 2 else 2
         try:
-            firmware = self.read(servo_id, address, 1, "READ firmware version").data[0]
-        except CommError:
+            firmware = self.read(servo_id, address, 1).data[0]  # Firmware Version
+        except CommError:  # optional: the servo was found
             firmware = None
         return PingResult(servo_id, model, firmware, self.protocol, self.baudrate)
 
@@ -427,10 +414,8 @@ class Bus:
             self.port.is_using = False
         if result != COMM_SUCCESS:
             return
-        with contextlib.suppress(OSError, serial.SerialException, AttributeError):
-            self.port.clearPort()
         if int(model) == MX28_P1.model_number:
-            raise FirmwareUnsupported(servo_id, int(model), found_by_probe=True)
+            raise FirmwareUnsupported(servo_id, found_by_probe=True)  # model 29
         raise UnsupportedServo(servo_id, int(model), model_name(int(model)))
 
     def calibrate(self, servo_id: int, pings: int = CALIBRATION_PINGS) -> float:
