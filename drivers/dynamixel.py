@@ -263,7 +263,7 @@ class Bus:
         n = (rx[5] | (rx[6] << 8)) - 4 if p2 else rx[3] - 2
         error = rx[8] if p2 else rx[4]
         if refusal and self._refused(error):
-            raise PacketError(servo_id, what, self._refused(error))
+            raise PacketError(servo_id, what, self._refused(error), self.protocol)
         if n != n_params:
             raise CorruptReply(servo_id, what, f"{n} parameter bytes, expected {n_params}")
         start = 9 if p2 else 5

@@ -114,12 +114,18 @@ class CorruptReply(CommError):
 class PacketError(CommError):
     """The servo answered with an error in its status packet (instruction refused)."""
 
-    def __init__(self, servo_id: int, what: str, code: int) -> None:
+    def __init__(self, servo_id: int, what: str, code: int, protocol: int = 2) -> None:
         self.servo_id = servo_id
         self.code = code
-        name = P2_PACKET_ERRORS.get(code & 0x7F, f"error 0x{code:02X}")
+        # the two protocols' error bytes mean different things: 2.0 a number (low 7 bits), 1.0 one bit each
+        if protocol == 1:
+            name = ", ".join(decode_p1_error(code)) or f"error 0x{code:02X}"
+            table = "MX-28 (1.0)"
+        else:
+            name = P2_PACKET_ERRORS.get(code & 0x7F, f"error 0x{code:02X}")
+            table = "MX-28(2.0)"
         super().__init__(
-            f"servo ID {servo_id} refused {what}: {name}; check the value against the MX-28(2.0) "
+            f"servo ID {servo_id} refused {what}: {name}; check the value against the {table} "
             f"control table (EEPROM registers need torque off)"
         )
 

@@ -154,6 +154,30 @@ def test_a_refused_write_on_protocol_1_is_a_packet_error() -> None:
     assert info.value.code == 0x08  # Range Error: 1.0 has no access-error bit
 
 
+def test_a_protocol_1_refusal_is_named_from_the_1_0_error_bits() -> None:
+    """1.0's error byte is one bit per cause (bit 3 range error), not 2.0's numbered list, where 8 is
+    nothing and 2 would read "instruction error"; the advice names the 1.0 control table."""
+    _port, bus = _bus(1)
+    with pytest.raises(
+        PacketError,
+        match=r"refused WRITE 0: range error; check the value against the "
+        r"MX-28 \(1\.0\) control table",
+    ) as info:
+        bus.write(1, 0, [1, 0])
+    assert "0x08" not in str(info.value) and "2.0" not in str(info.value)
+
+
+def test_a_protocol_1_angle_limit_error_is_named_so() -> None:
+    """e-manual MX-28 (1.0) Status Packet, bit 1 "Angle Limit Error": a Goal Position (30) outside
+    CW Angle Limit (6) .. CCW Angle Limit (8)."""
+    _port, bus = _bus(1)
+    bus.write(1, 6, [0xE8, 0x03])  # CW limit 1000
+    bus.write(1, 8, [0xB8, 0x0B])  # CCW limit 3000
+    with pytest.raises(PacketError, match=r"refused WRITE 30: angle limit error") as info:
+        bus.write(1, 30, [0xAC, 0x0D])  # 3500
+    assert info.value.code == 0x02
+
+
 @pytest.mark.parametrize("protocol", [2, 1])
 def test_a_hardware_alarm_alone_does_not_refuse_the_instruction(protocol: int) -> None:
     """Overload latched: 2.0 sets the Alert bit (0x80), 1.0 the overload bit (0x20). The READ's data are
