@@ -30,6 +30,7 @@ FloatArray = NDArray[np.float64]
 
 
 def _validate(n: int, tau_s: float) -> None:
+    """n a whole number >= 1; tau_s finite, > 0 and with tau_s^n, tau_s^-n within 1e+-300."""
     if int(n) != n or n < 1:
         raise ValueError(f"order n = {n!r}: the chain order must be a whole number >= 1")
     if not (np.isfinite(tau_s) and tau_s > 0):
@@ -72,8 +73,8 @@ def prop34_normalized(n: int) -> list[list[Fraction]]:
 
 
 def _solve_exact(a: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
-    m = [[*row[:], bi] for row, bi in zip(a, b, strict=True)]
-    size = len(m)
+    size = len(a)
+    m = [[*a[r], b[r]] for r in range(size)]  # the augmented matrix [a | b], copied
     for col in range(size):
         pivot = next(r for r in range(col, size) if m[r][col] != 0)
         m[col], m[pivot] = m[pivot], m[col]
@@ -82,7 +83,7 @@ def _solve_exact(a: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
         for r in range(size):
             if r != col and m[r][col] != 0:
                 f = m[r][col]
-                m[r] = [vr - f * vc for vr, vc in zip(m[r], m[col], strict=True)]
+                m[r] = [m[r][c] - f * m[col][c] for c in range(size + 1)]
     return [m[r][size] for r in range(size)]
 
 
@@ -223,11 +224,19 @@ class TBG:
         v1 = self.coeffs_end @ ((s - 1.0)[None, :] ** m[:, None])
         return float(np.abs(v0 - v1).max() / max(np.abs(v0).max(), 1e-300))
 
-    def peak_u(self, e_i: ArrayLike, samples: int = 4001) -> float:
-        """max |K_t(t) e_i| over [t_i, t_f]: the peak of the nominal input (9)."""
-        t = self.t_i + np.linspace(0.0, 1.0, samples) * self.tau_s
-        t[-1] = np.nextafter(self.t_f, -np.inf)
-        return float(np.abs(self.reference(t, e_i)[1]).max())
+    def peak_u(self, e_i: ArrayLike) -> float:
+        """max |K_t(t) e_i| over [t_i, t_f], the peak of the nominal input (9), exactly (not on a grid):
+        u is the polynomial row n of `profile`, 0 at both ends by (20), so its peak lies where du/ds = 0.
+        Each half of [0, 1] takes those points from the expansion used there (about s = 0 up to 1/2, about
+        s = 1 beyond): the real parts of all roots, clipped to the half, include them, and any other point
+        of the half cannot raise the maximum."""
+        P = np.polynomial.polynomial
+        about_0, about_1 = self.profile(np.asarray(e_i, dtype=float))
+        peak = 0.0
+        for u, lo, hi in ((about_0[self.n], 0.0, 0.5), (about_1[self.n], -0.5, 0.0)):
+            x = np.clip(P.polyroots(P.polyder(u)).real, lo, hi)
+            peak = max(peak, float(np.abs(P.polyval(x, u)).max(initial=0.0)))
+        return peak
 
 
 def _weights(n: int, Q: ArrayLike | None, R: float | None) -> tuple[FloatArray, float]:

@@ -238,3 +238,197 @@ def test_the_default_cost_is_that_of_the_first_unit_initial_condition() -> None:
     tbg = tbg_optimal(3, 2.0, 9)
     assert tbg.cost() == pytest.approx(tbg.cost(np.array([1.0, 0.0, 0.0])), rel=1e-12)
     assert tbg.cost() != pytest.approx(tbg.cost(np.array([0.0, 1.0, 0.0])), rel=1e-3)
+
+
+# -- added in session num (issue 17): survivors of mutation testing, each against an independent value ---
+
+
+def _prop34_n2_near_t_f(u: float, tau: float) -> np.ndarray:
+    """H(t) of Prop. 3.4 for n = 2 written in u = (t_f - t)/tau_s, where no terms cancel:
+    h_1 = u^3 (10 - 15 u + 6 u^2), h_2 = tau u^3 (1 - u)(4 - 3 u), and d/dt = -(1/tau) d/du."""
+    return np.array(
+        [
+            [10 * u**3 - 15 * u**4 + 6 * u**5, tau * (4 * u**3 - 7 * u**4 + 3 * u**5)],
+            [-(30 * u**2 - 60 * u**3 + 30 * u**4) / tau, -(12 * u**2 - 28 * u**3 + 15 * u**4)],
+        ]
+    )
+
+
+def test_close_to_t_f_the_reference_keeps_its_relative_accuracy() -> None:
+    """H(t_f - delta) ~ delta^3 is evaluated about s = 1 (the expansion in s - 1), so its relative error
+    stays at rounding level; the monomial sum in s would cancel O(1) terms and lose ~1e-4 at u = 1e-4."""
+    tau = 3.0
+    tbg = tbg_poly(2, tau, t_i=2.0)
+    for u in (0.3, 1e-2, 1e-4):
+        t = tbg.t_f - u * tau
+        np.testing.assert_allclose(tbg.H(t), _prop34_n2_near_t_f((tbg.t_f - t) / tau, tau), rtol=1e-9)
+        np.testing.assert_allclose(tbg.H(np.array([t, t]))[1], tbg.H(t), rtol=0)
+
+
+def test_the_normalized_time_is_clipped_to_the_unit_interval() -> None:
+    tbg = tbg_poly(1, 4.0, t_i=1.0)
+    np.testing.assert_array_equal(tbg.normalized_time([-3.0, 1.0, 2.0, 5.0, 9.0]), [0.0, 0.0, 0.25, 1.0, 1.0])
+    assert tbg.normalized_time(3) == 0.5
+
+
+def test_a_batch_of_initial_errors_gives_one_reference_per_time_and_system() -> None:
+    """reference(t (T,), e_i (B, n)) -> ((T, B, n), (T, B)), each entry the single evaluation."""
+    tbg = tbg_optimal(2, 3.0, 8)
+    t = np.array([0.0, 0.7, 1.6, 2.9])
+    e_i = np.array([[1.0, 0.0], [-2.0, 0.5], [0.3, -4.0]])
+    ref, ff = tbg.reference(t, e_i)
+    assert ref.shape == (4, 3, 2) and ff.shape == (4, 3)
+    for a, ta in enumerate(t):
+        for b in range(3):
+            r1, f1 = tbg.reference(float(ta), e_i[b])
+            np.testing.assert_allclose(ref[a, b], r1, rtol=1e-14, atol=1e-14)
+            assert ff[a, b] == pytest.approx(float(f1), rel=1e-14, abs=1e-14)
+    ref_b, _ = tbg.reference(1.6, e_i)  # one time, a batch: (B, n)
+    np.testing.assert_allclose(ref_b, ref[2], rtol=1e-14)
+
+
+def test_the_default_cost_weights_are_Q_identity_and_R_one() -> None:
+    """J of (21) for Prop. 3.4, n = 2, e_i = (1, 0) with Q = I, R = 1, by scipy's quad on the closed form
+    h_1 = 1 - 10 s^3 + 15 s^4 - 6 s^5: J = int h_1^2 + h_1'^2 + h_1''^2 dt."""
+    from numpy.polynomial import Polynomial
+    from scipy.integrate import quad
+
+    tau = 2.0
+    h = Polynomial([1.0, 0, 0, -10, 15, -6])
+    d1, d2 = h.deriv(1), h.deriv(2)
+    j, _ = quad(lambda t: h(t / tau) ** 2 + (d1(t / tau) / tau) ** 2 + (d2(t / tau) / tau**2) ** 2, 0, tau)
+    assert tbg_poly(2, tau).cost() == pytest.approx(j, rel=1e-10)
+    assert tbg_poly(2, tau).cost([1.0, 0.0], R=3.0) == pytest.approx(
+        j + 2 * quad(lambda t: (d2(t / tau) / tau**2) ** 2, 0, tau)[0], rel=1e-10
+    )
+    opt = tbg_optimal(2, tau, 8)
+    assert opt.R == 1.0 and opt.Q is not None and np.array_equal(opt.Q, np.eye(2))
+    np.testing.assert_array_equal(opt.coeffs, tbg_optimal(2, tau, 8, Q=np.eye(2), R=1.0).coeffs)
+
+
+def test_a_diagonal_Q_may_be_given_as_its_diagonal() -> None:
+    tau, diag = 2.0, [2.0, 0.3]
+    full = tbg_optimal(2, tau, 8, Q=np.diag(diag), R=0.5)
+    for q in (diag, [[2.0], [0.3]], [[2, 0], [0, 0.3]]):
+        tbg = tbg_optimal(2, tau, 8, Q=q, R=0.5)
+        np.testing.assert_allclose(tbg.coeffs, full.coeffs, rtol=1e-12, atol=1e-12)
+        assert tbg.Q is not None and tbg.Q.dtype == np.float64
+    ints = tbg_optimal(2, tau, 8, Q=[[1, 0], [0, 1]], R=1)
+    assert ints.Q is not None and ints.Q.dtype == np.float64
+
+
+def test_a_semi_definite_Q_is_accepted_up_to_rounding_relative_to_its_size() -> None:
+    """Only the input weight must be > 0; a zero eigenvalue of Q, or a rounding-level negative one of a
+    large Q (1e-8 against 1e6), is positive semi-definite."""
+    for q in (np.diag([1.0, 0.0]), np.diag([1e6, -1e-8]), np.zeros((2, 2))):
+        assert tbg_optimal(2, 2.0, 8, Q=q).boundary_residual() <= 1e-9
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (dict(Q=np.eye(3)), "Q must be 2x2 (or its diagonal of length 2), got shape (3, 3)"),
+        (dict(Q=[[1.0, 0.5], [0.0, 1.0]]), "Q must be symmetric"),
+        (dict(Q=np.diag([1.0, -1.0])), "Q must be positive semi-definite; its eigenvalues are [-1.  1.]"),
+        (dict(R=0.0), "R = 0.0: the input weight must be > 0"),
+        (dict(R=np.nan), "R = nan: the input weight must be > 0"),
+    ],
+)
+def test_bad_weights_are_refused_with_what_is_wrong(kwargs: dict, message: str) -> None:  # type: ignore[type-arg]
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+        tbg_optimal(2, 1.0, 8, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("degree", "message"),
+    [
+        (4, "degree S = 4: Prop. 3.5 needs a whole number S >= 2n+1 = 5"),
+        (3, "degree S = 3: Prop. 3.5 needs a whole number S >= 2n+1 = 5"),
+        (7.5, "degree S = 7.5: Prop. 3.5 needs a whole number S >= 2n+1 = 5"),
+    ],
+)
+def test_a_bad_degree_is_refused_with_the_smallest_allowed(degree: float, message: str) -> None:
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+        tbg_optimal(2, 1.0, degree)  # type: ignore[arg-type]
+
+
+def test_the_tbg_says_which_proposition_built_it_and_starts_at_0_by_default() -> None:
+    assert tbg_poly(2, 3.0).kind == "prop3.4" and tbg_poly(2, 3.0).t_i == 0.0
+    assert tbg_optimal(2, 3.0, 5).kind == "prop3.5" and tbg_optimal(2, 3.0, 8).kind == "prop3.5"
+    np.testing.assert_array_equal(tbg_poly(3, 3.0).H(0.0), np.eye(3))
+
+
+def test_a_shifted_tbg_keeps_its_cost_weights() -> None:
+    Q, R = np.diag([5.0, 0.1]), 0.02
+    tbg = tbg_optimal(2, 3.0, 8, Q=Q, R=R)
+    later = tbg.shifted(7.0)
+    e_i = np.array([1.0, -0.5])
+    assert later.cost(e_i) == pytest.approx(tbg.cost(e_i, Q, R), rel=1e-12)
+    assert later.cost(e_i) != pytest.approx(tbg.cost(e_i, np.eye(2), 1.0), rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("shape", "n"),
+    [((4,), 4), ((2, 4), 1), ((1, 2, 4), 1)],
+)
+def test_coefficients_of_the_wrong_shape_are_refused(shape: tuple[int, ...], n: int) -> None:
+    from hil.tbg import TBG
+
+    c = np.zeros(shape)
+    with pytest.raises(
+        ValueError, match=re.escape(f"coeffs must have shape (n, degree+1) = ({n}, ...), got {shape}")
+    ):
+        TBG(n, 1.0, 0.0, c, c)
+
+
+def test_integer_coefficients_are_stored_as_floats() -> None:
+    from hil.tbg import TBG
+
+    tbg = TBG(1, 2.0, 0.0, [[1, 0, -3, 2]], [[0, 0, 3, 2]])  # h_1 = 1 - 3 s^2 + 2 s^3 about 0 and 1
+    assert tbg.coeffs.dtype == np.float64 and tbg.coeffs_end.dtype == np.float64
+    assert tbg.boundary_residual() == 0.0 and tbg.expansion_mismatch() == 0.0
+
+
+def test_the_boundary_residual_is_the_largest_normalized_miss_of_condition_5() -> None:
+    """A Prop. 3.4 TBG with one coefficient moved: h_2 += d s^2 makes hhat_2''(0) = tau^(2-2+1) h_2''(t_i)
+    = tau * 2 d / tau^2 = 2 d / tau; h_1 about s = 1 += d (s - 1) makes hhat_1'(1) = tau * d / tau = d."""
+    from hil.tbg import TBG
+
+    tau, d = 4.0, 1e-3
+    base = tbg_poly(2, tau)
+    c = base.coeffs.copy()
+    c[1, 2] += d
+    assert TBG(2, tau, 0.0, c, base.coeffs_end).boundary_residual() == pytest.approx(2 * d / tau, rel=1e-9)
+    c_end = base.coeffs_end.copy()
+    c_end[0, 1] += d
+    assert TBG(2, tau, 0.0, base.coeffs, c_end).boundary_residual() == pytest.approx(d, rel=1e-9)
+
+
+def test_the_expansion_mismatch_is_relative_to_the_largest_value() -> None:
+    """p(s) = 0.5 (1 - 3 s^2 + 2 s^3) (max 0.5 at s = 0) stored about s = 1 with d (s - 1)^3 added: the
+    two differ by at most d (at s = 0), i.e. 2 d relative to the largest value 0.5."""
+    from hil.tbg import TBG
+
+    d = 1e-4
+    about_0 = [[0.5, 0.0, -1.5, 1.0]]
+    about_1 = [[0.0, 0.0, 1.5, 1.0 + d]]  # 0.5 (3 u^2 + 2 u^3), u = s - 1
+    assert TBG(1, 2.0, 0.0, about_0, about_1).expansion_mismatch() == pytest.approx(2 * d, rel=1e-9)
+
+
+def test_the_peak_input_is_the_exact_maximum() -> None:
+    """n = 1, Prop. 3.4: u = e_i h_1' = e_i (6 s^2 - 6 s)/tau, peak 1.5 |e_i| / tau at s = 1/2; n = 2: the
+    extremes of h_1'' = (-60 s + 180 s^2 - 120 s^3)/tau^2 are at s = 1/2 +- 1/sqrt(12), where
+    |h_1''| = 10 sqrt(3) / (3 tau^2)."""
+    assert tbg_poly(1, 2.0, t_i=5.0).peak_u([-0.3]) == pytest.approx(1.5 * 0.3 / 2.0, rel=1e-13)
+    assert tbg_poly(2, 3.0).peak_u([0.2, 0.0]) == pytest.approx(0.2 * 10 * math.sqrt(3) / 27, rel=1e-12)
+    assert tbg_poly(2, 3.0).peak_u([0.0, 0.0]) == 0.0
+
+
+def test_settling_times_up_to_tau_s_to_the_n_of_1e300_build() -> None:
+    """The documented range: |n log10 tau_s| <= 300, i.e. tau_s^n and tau_s^-n within 1e+-300."""
+    assert tbg_poly(2, 1e150).tau_s == 1e150 and tbg_poly(2, 1e-150).tau_s == 1e-150
+    for tau in (10**150.5, 10**-150.5):
+        with pytest.raises(
+            ValueError, match=r"^tau_s = .*: out of floating-point range for order 2 .*hours$"
+        ):
+            tbg_poly(2, tau)
