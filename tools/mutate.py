@@ -58,7 +58,21 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ["tests/hil/test_loop_safety.py", "tests/e2e/test_exit_paths.py"],
     ),
     "tbg": ("hil/tbg.py", ["tests/hil/test_tbg.py"]),
-    "control": ("hil/control.py", ["tests/hil/test_control.py"]),
+    "control": (
+        "hil/control.py",
+        [
+            "tests/hil/test_control_equations.py",
+            "tests/hil/test_control.py::test_gains_from_poles",
+            "tests/hil/test_control.py::test_gains_from_poles_are_the_characteristic_polynomial",
+            "tests/hil/test_control.py::test_non_hurwitz_gains_are_refused_with_the_fix",
+            "tests/hil/test_control.py::test_super_twisting_gains_must_both_be_positive",
+            "tests/hil/test_control.py::test_super_twisting_needs_n_minus_1_surface_gains",
+            "tests/hil/test_control.py::test_sampling_shifts_and_bad_values",
+            "tests/hil/test_control.py::test_one_step_accepts_single_and_batch_shapes",
+        ],
+    ),
+    "laws": ("hil/laws.py", ["tests/hil/test_laws_registry.py"]),
+    "polyakov_law": ("hil/polyakov_law.py", ["tests/hil/test_laws_registry.py"]),
     "protocol": ("sim_backend/protocol.py", ["tests/sim_backend/test_protocol.py"]),
 }
 
