@@ -10,6 +10,7 @@ discretization built here from scipy.linalg.expm.
 
 from __future__ import annotations
 
+import re
 from math import comb, factorial
 
 import numpy as np
@@ -383,3 +384,36 @@ def test_the_lemma_law_drives_the_chain_along_h_1() -> None:
     sol = solve_ivp(_chain_rhs(law, 1), (0.0, 1.9), [-1.5], t_eval=t_eval, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(sol.y[0], [-1.5 * ref.H(t)[0, 0] for t in t_eval], atol=1e-8)
     law.reset()  # stateless
+
+
+def _h_near_t_f(u: float, tau: float) -> np.ndarray:
+    """Rows 0, 1 of Prop. 3.4's H for n = 2 in u = (t_f - t)/tau, where no terms cancel (see test_tbg)."""
+    return np.array(
+        [
+            [10 * u**3 - 15 * u**4 + 6 * u**5, tau * (4 * u**3 - 7 * u**4 + 3 * u**5)],
+            [-(30 * u**2 - 60 * u**3 + 30 * u**4) / tau, -(12 * u**2 - 28 * u**3 + 15 * u**4)],
+        ]
+    )
+
+
+@pytest.mark.parametrize("sampling", [None, Sampling(1e-5, "euler")])
+def test_close_to_t_f_the_laws_reference_keeps_its_relative_accuracy(sampling: Sampling | None) -> None:
+    """H(t) e_i ~ (t_f - t)^3 near t_f: evaluated about s = 1, it stays accurate relative to its size
+    (the sum in powers of s would cancel O(1) terms and lose ~1e-4 at 1e-4 tau_s before t_f)."""
+    tau, t_i = 3.0, 1.0
+    e_i = np.array([1.0, 0.0])
+    law = TBGLinear(tbg_poly(2, tau, t_i), [2.0, 3.0], e_i, sampling)
+    half = 0.0 if sampling is None else sampling.dt / 2
+    for u in (0.2, 1e-3, 1e-4):
+        t = t_i + tau * (1 - u) - 2 * half
+        h, _ = law.reference(t)
+        rows = [_h_near_t_f((t_i + tau - (t + j * half)) / tau, tau)[j] @ e_i for j in range(2)]
+        np.testing.assert_allclose(h, rows, rtol=1e-9)
+
+
+def test_a_refused_gains_eigenvalues_are_shown_to_4_decimals() -> None:
+    """K = [-1, 1]: s^2 + s - 1 has the roots (-1 +- sqrt 5)/2 = 0.6180..., -1.6180..."""
+    with pytest.raises(ValueError) as info:
+        check_hurwitz([-1.0, 1.0])
+    shown = sorted(float(v) for v in re.findall(r"-?\d+\.\d+", str(info.value).split("eigenvalues")[1])[:2])
+    assert shown == [-1.618, 0.618]
