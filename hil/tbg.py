@@ -231,7 +231,7 @@ class TBG:
         s = 1 beyond): the real parts of all roots, clipped to the half, include them, and any other point
         of the half cannot raise the maximum."""
         P = np.polynomial.polynomial
-        about_0, about_1 = self.profile(np.asarray(e_i, dtype=float))
+        about_0, about_1 = self.profile(e_i)
         peak = 0.0
         for u, lo, hi in ((about_0[self.n], 0.0, 0.5), (about_1[self.n], -0.5, 0.0)):
             x = np.clip(P.polyroots(P.polyder(u)).real, lo, hi)

@@ -432,3 +432,24 @@ def test_settling_times_up_to_tau_s_to_the_n_of_1e300_build() -> None:
             ValueError, match=r"^tau_s = .*: out of floating-point range for order 2 .*hours$"
         ):
             tbg_poly(2, tau)
+
+
+def test_the_peak_input_of_a_prop35_tbg_is_the_refined_maximum_of_the_feed_forward() -> None:
+    """Prop. 3.5, n = 2, S = 8, e_i = (1, -1): the peak of |K_t(t) e_i| lies in the second half of the
+    move. The maximum of the feed-forward on a dense grid, refined by scipy's bounded search around the
+    best grid point, is the peak; nothing outside [t_i, t_f] counts (there the polynomial is larger)."""
+    from scipy.optimize import minimize_scalar
+
+    tbg = tbg_optimal(2, 1.0, 8)
+    e_i = np.array([1.0, -1.0])
+    t = np.linspace(0.0, 1.0 - 1e-12, 20001)
+    ff = np.abs(np.asarray(tbg.reference(t, e_i)[1]))
+    best = t[ff.argmax()]
+    assert best > 0.5
+    res = minimize_scalar(
+        lambda x: -abs(float(tbg.reference(x, e_i)[1])),
+        bounds=(best - 1e-4, min(best + 1e-4, 1.0 - 1e-12)),
+        method="bounded",
+        options={"xatol": 1e-12},
+    )
+    assert tbg.peak_u(e_i) == pytest.approx(-res.fun, rel=1e-10)
