@@ -27,6 +27,7 @@ from hil.control import (
     chain_matrices,
     check_hurwitz,
     closed_loop_poles,
+    gains_from_poles,
 )
 from hil.tbg import tbg_optimal, tbg_poly
 
@@ -151,6 +152,8 @@ def test_the_linear_law_takes_a_batch_of_initial_errors() -> None:
         for b in range(3):
             expected = ref.K_t(t) @ e_i[b] - np.array([2.0, 3.0]) @ (e[b] - ref.H(t) @ e_i[b])
             assert u[b] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    h, ff = law.reference(5.0)  # past t_f: still one (zero) reference row per system
+    assert h.shape == (3, 2) and ff.shape == (3,) and not h.any() and not ff.any()
 
 
 def test_the_tracking_error_obeys_equation_11() -> None:
@@ -203,7 +206,8 @@ def test_euler_sampling_takes_row_j_at_j_half_steps() -> None:
     ref = Hermite(n, tau, t_i)
     e_i = np.array([1.0, -0.5, 2.0])
     law = TBGLinear(tbg_poly(n, tau, t_i), [6.0, 11.0, 6.0], e_i, Sampling(dt, "euler"))
-    for t in (0.0, 0.22, 0.5, 1.0, 1.13, 1.2, 1.25, 2.0):  # 1.13: rows 3 at t_f; 1.2: rows 2, 3 past it
+    # 1.13: row 3 at t_f; 1.2: rows 2, 3 past it; 1.22: only row 0 (H e_i itself) still before t_f
+    for t in (0.0, 0.22, 0.5, 1.0, 1.13, 1.2, 1.22, 1.25, 2.0):
         h, ff = law.reference(t)
         rows = [ref.table(t + j * dt / 2)[j] @ e_i for j in range(n + 1)]
         np.testing.assert_allclose(np.append(h, ff), rows, atol=1e-9, err_msg=str(t))
@@ -417,3 +421,30 @@ def test_a_refused_gains_eigenvalues_are_shown_to_4_decimals() -> None:
         check_hurwitz([-1.0, 1.0])
     shown = sorted(float(v) for v in re.findall(r"-?\d+\.\d+", str(info.value).split("eigenvalues")[1])[:2])
     assert shown == [-1.618, 0.618]
+
+
+def test_the_laws_name_K_f_when_they_refuse_it() -> None:
+    for make in (
+        lambda K: TBGLinear(tbg_poly(2, 1.0), K, [1.0, 0.0]),
+        lambda K: TBGLemma(tbg_poly(2, 1.0), K),
+    ):
+        with pytest.raises(ValueError, match=r"^K_f = \[-1\.0, 3\.0\] is not stabilizing: A - B K_f has"):
+            make([-1.0, 3.0])
+
+
+def test_the_super_twisting_law_follows_its_sampling() -> None:
+    """Theorem 3.3's law on a zero-order-hold plant takes the feed-forward at mid-step, as (10) does."""
+    n, tau, dt = 2, 1.0, 0.1
+    ref = Hermite(n, tau)
+    e_i = np.array([1.0, 0.5])
+    law = TBGSuperTwisting(tbg_poly(n, tau), 5.0, 3.0, [2.0], e_i, Sampling(dt, "zoh"))
+    h, ff = law.reference(0.3)
+    np.testing.assert_allclose(h, ref.H(0.3) @ e_i, atol=1e-10)
+    assert float(ff) == pytest.approx(ref.K_t(0.3 + dt / 2) @ e_i, abs=1e-9)
+
+
+def test_conjugate_poles_rounded_to_12_digits_are_still_conjugates() -> None:
+    """The conjugate check is relative to the polynomial's size: (s + 30 -+ 40 j)(s + 50) has
+    coefficients up to 1.25e5, and an imaginary part 1e-10 off leaves only ~1e-7 of imaginary residue."""
+    K = gains_from_poles([-30 + 40j, -30 - 40.0000000001j, -50.0])
+    np.testing.assert_allclose(K, [125000.0, 5500.0, 110.0], rtol=1e-9)  # (s^2 + 60 s + 2500)(s + 50)
