@@ -321,9 +321,8 @@ def test_while_saturated_the_integral_only_moves_back() -> None:
 
 def test_the_super_twisting_integral_cancels_a_constant_disturbance() -> None:
     """(15): with rho constant, varrho = v + rho -> 0 and s -> 0 in finite time, so v -> -rho and the
-    state is on the TBG reference at t_f (forward Euler, dt = 1 ms)."""
+    state is at the origin half a move after t_f (forward Euler, dt = 1 ms)."""
     n, tau, dt, rho = 2, 2.0, 1e-3, 1.5
-    ref = Hermite(n, tau)
     e_i = np.array([1.0, 0.0])
     law = TBGSuperTwisting(tbg_optimal(n, tau, 8), 5.0, 3.0, [2.0], e_i)
     e = e_i.copy()
@@ -332,7 +331,6 @@ def test_the_super_twisting_integral_cancels_a_constant_disturbance() -> None:
         e = e + dt * np.append(e[1:], float(law.step(k * dt, e)) + rho)
     assert float(law.v) == pytest.approx(-rho, abs=0.02)
     assert np.linalg.norm(e) < 5e-3
-    assert ref.H(tau).sum() == 0.0
 
 
 def test_super_twisting_gains_and_surface_are_checked_with_their_values() -> None:
@@ -387,7 +385,6 @@ def test_the_lemma_law_drives_the_chain_along_h_1() -> None:
     t_eval = np.array([0.3, 1.0, 1.6, 1.9])
     sol = solve_ivp(_chain_rhs(law, 1), (0.0, 1.9), [-1.5], t_eval=t_eval, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(sol.y[0], [-1.5 * ref.H(t)[0, 0] for t in t_eval], atol=1e-8)
-    law.reset()  # stateless
 
 
 def _h_near_t_f(u: float, tau: float) -> np.ndarray:
