@@ -30,8 +30,8 @@ class Law(Protocol):
 class LawContext:
     """What a builder gets besides its parameters: the chain order n, the TBG already placed at t_i
     (None for a law that uses none), the initial error e_i (n,) it starts from, the sampling of the
-    discrete-time plant (hil.control.Sampling, or None: the continuous law sampled naively) and, from
-    `LawEntry.prepare`, whatever was computed once before the loop."""
+    discrete-time plant (hil.control.Sampling, or None: the continuous law sampled naively) and
+    whatever the experiment computed once before the loop (Polyakov's tuned law, hil.experiment)."""
 
     n: int
     tbg: TBG | None
@@ -43,8 +43,7 @@ class LawContext:
 @dataclass(frozen=True, slots=True)
 class LawEntry:
     """One law: its name, parameter dataclass, builder, whether it follows a TBG reference, and where
-    its parameters live in a config (`section`: "controller" = keys of [controller], else a table).
-    `prepare(params, **context)`, if given, runs once before the loop (e.g. tuning a time scale)."""
+    its parameters live in a config (`section`: "controller" = keys of [controller], else a table)."""
 
     name: str
     params: type
@@ -52,7 +51,6 @@ class LawEntry:
     uses_tbg: bool = True
     section: str = "controller"
     description: str = ""
-    prepare: Callable[..., Any] | None = None
 
 
 LAWS: dict[str, LawEntry] = {}

@@ -1,6 +1,6 @@
 """Polyakov's fixed-time ILF law (hil.baselines.PolyakovILF) as a registered law for `run`: the paper's
 Fig. 4(c) comparison. Its parameters live in `[polyakov]`; its time scale is tuned once, before the loop
-(`prepare`), and it has no reference trajectory: the loop's friction compensation sees e_ref = 0.
+(by hil.experiment), and it has no reference trajectory: the loop's friction compensation sees e_ref = 0.
 """
 
 from __future__ import annotations
