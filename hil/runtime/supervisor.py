@@ -61,7 +61,6 @@ class Supervisor:
         joint_limits: tuple[LimitsConfig, ...] = (),
     ) -> None:
         self.limits = limits
-        self.period = period
         self.m = m
         self.force = force
         self.duration = duration
