@@ -120,9 +120,7 @@ def reference_demand(
     (hil.pendulum.FrictionCompensation, evaluated on the reference: dq = dq_ref, e1 = e1_ref), then the
     motor model's duty with the back-EMF at the reference speed."""
     t = np.linspace(tbg.t_i, tbg.t_f, samples)
-    e_ref, u_ff = tbg.reference(t, e_i)
-    e_ref = np.asarray(e_ref, dtype=float).reshape(samples, -1)
-    u_ff = np.asarray(u_ff, dtype=float).reshape(samples)
+    e_ref, u_ff = tbg.reference(t, e_i)  # float arrays (samples, n) and (samples,): hil.tbg.TBG.reference
     q, dq = theta_d + e_ref[:, 0], e_ref[:, 1]
     tau = computed_torque(model, q, dq, u_ff)
     if friction is not None:

@@ -32,10 +32,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ["tests/drivers/test_units.py", "tests/hil/test_friction_compensation.py"],
     ),
     "run_summary": ("hil/run_summary.py", ["tests/hil/test_run_summary.py"]),
-    "runtime_summary": (
-        "hil/runtime/summary.py",
-        ["tests/e2e/test_exit_paths.py", "tests/e2e/test_two_servos.py"],
-    ),
+    "runtime_summary": ("hil/runtime/summary.py", ["tests/hil/test_runtime_summary.py"]),
     "safe_stop": (
         "drivers/safe_stop.py",
         ["tests/drivers/test_safe_stop_steps.py", "tests/drivers/test_emulated.py"],
@@ -52,11 +49,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "drivers/dynamixel.py",
         ["tests/drivers/test_emulated.py", "tests/drivers/test_reply_id.py"],
     ),
-    "safety": ("hil/safety.py", ["tests/hil/test_loop_safety.py"]),
-    "supervisor": (
-        "hil/runtime/supervisor.py",
-        ["tests/hil/test_loop_safety.py", "tests/e2e/test_exit_paths.py"],
-    ),
+    "safety": ("hil/safety.py", ["tests/hil/test_loop_safety.py", "tests/hil/test_safety.py"]),
+    "supervisor": ("hil/runtime/supervisor.py", ["tests/hil/test_supervisor.py"]),
     "tbg": ("hil/tbg.py", ["tests/hil/test_tbg.py"]),
     "control": ("hil/control.py", ["tests/hil/test_control.py"]),
     "protocol": ("sim_backend/protocol.py", ["tests/sim_backend/test_protocol.py"]),
