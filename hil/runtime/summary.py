@@ -43,7 +43,8 @@ def _joint_report(run: Run, rows: Any, j: int) -> dict[str, Any]:
 
 
 def _worst(joints: list[dict[str, Any]]) -> dict[str, Any]:
-    """The top-level figures of several joints: the latest settling, the largest errors."""
+    """The top-level figures: the latest settling, the largest errors (for one joint, its own figures:
+    the keys and values of v1)."""
     times = [j["settling_time"] for j in joints]
     settled = [j["settled_within_tau_s"] for j in joints]
     errors = [j["final_error"] for j in joints]
@@ -62,8 +63,7 @@ def _worst(joints: list[dict[str, Any]]) -> dict[str, Any]:
 def run_summary(run: Run, reason: ExitReason, detail: str) -> dict[str, Any]:
     rows = run.cycles.rows()
     joints = [_joint_report(run, rows, j) for j in range(run.layout.m)]
-    top = dict(joints[0]) if len(joints) == 1 else _worst(joints)
-    top.pop("name", None)
+    top = _worst(joints)
     sup = run.supervisor
     stop = run.outcome.stop if run.outcome is not None else None
     tau_max = [reports.finite_or_none(float(x)) for x in sup.tau_max]
@@ -91,7 +91,7 @@ def missed_target(summary: dict[str, Any], angle_tol: float, speed_tol: float) -
     """Why a run that completed its plan did not meet it, or None: every MOVE segment of every joint must
     have settled within tau_s (one and a half periods of grace for the sample grid), and every joint must
     end within the settling tolerances of its target."""
-    joints = summary.get("joints") or [{"name": "", **summary}]
+    joints = summary.get("joints") or [summary]  # one joint: the top level, which has no name
     misses = []
     for j in joints:
         who = f"joint {j['name']}: " if j.get("name") else ""
