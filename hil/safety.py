@@ -139,6 +139,24 @@ def reference_demand(
 MIN_TAU_S = 0.05  # [s] the smallest tau_s a config accepts (experiment.tau_s)
 
 
+def grid_minimum(ok: Callable[[float], bool], lo: float, hi: float) -> float:
+    """The smallest k / 100 [s] with ok(k / 100), given ok(hi), not ok(lo) and ok monotone (false below
+    some tau_s, true above): a bisection over the 0.01 s grid points themselves, so the grid point below
+    the answer is infeasible (a bisection in seconds stopped at a tolerance can end one point too high).
+    A float a hair above a grid point (0.05 * 100 = 5.000000000000001) counts as on it."""
+    k_hi = math.ceil(hi * 100.0 - 1e-9)
+    if not ok(k_hi / 100.0):  # hi was that hair above an infeasible grid point
+        k_hi += 1
+    k_lo = math.floor(lo * 100.0)  # k_lo / 100 <= lo: infeasible
+    while k_hi - k_lo > 1:
+        mid = (k_lo + k_hi) // 2
+        if ok(mid / 100.0):
+            k_hi = mid
+        else:
+            k_lo = mid
+    return k_hi / 100.0
+
+
 def check_feasibility(
     make_tbg: Callable[[float], Any],
     tau_s: float,
@@ -152,9 +170,9 @@ def check_feasibility(
     friction: Any = None,
 ) -> Feasibility:
     """Feasibility of the move from e_i in tau_s (make_tbg(tau_s) -> a TBG starting at 0), and the smallest
-    feasible tau_s (to 0.01 s, rounded up) whether or not tau_s itself is: found by bisection between a
-    feasible and an infeasible settling time (the demand falls as tau_s grows: every derivative of the
-    reference scales with a negative power of tau_s)."""
+    feasible tau_s on the 0.01 s grid whether or not tau_s itself is: a feasible and an infeasible settling
+    time are bracketed (doubling from tau_s, up to 600 s), then `grid_minimum` (the demand falls as tau_s
+    grows: every derivative of the reference scales with a negative power of tau_s)."""
     allowed = margin * duty_limit
 
     def ok(ts: float) -> bool:
@@ -179,18 +197,10 @@ def check_feasibility(
                 break
             lo = probe
     min_tau: float | None = None
-    if math.isfinite(hi):
-        for _ in range(40):
-            if hi - lo < 0.005:
-                break
-            mid = 0.5 * (lo + hi)
-            if ok(mid):
-                hi = mid
-            else:
-                lo = mid
-        min_tau = max(MIN_TAU_S, math.ceil(hi * 100.0 - 1e-9) / 100.0)
-        if not ok(min_tau):  # rounding up to the 0.01 s grid must stay feasible
-            min_tau = round(min_tau + 0.01, 2)
+    if hi == MIN_TAU_S:
+        min_tau = MIN_TAU_S
+    elif math.isfinite(hi):
+        min_tau = grid_minimum(ok, lo, hi)
     return Feasibility(
         tau_s=tau_s,
         peak_torque=peak_tau,

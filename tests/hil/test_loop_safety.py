@@ -107,12 +107,12 @@ def _independent_demand(tau_s: float, voltage: float = 12.0) -> tuple[float, flo
 @pytest.mark.parametrize("voltage", [12.0, 10.5])
 def test_the_smallest_feasible_tau_s_is_where_the_duty_reaches_the_margin(voltage: float) -> None:
     """Issue 17 survivor (margin raised by 0.05): against the independent demand, min_tau_s needs at most
-    0.8 of the PWM range and 0.02 s less (the bisection's 0.01 s, rounded up) needs more."""
+    0.8 of the PWM range and 0.01 s less (the grid step) needs more."""
     f = feas(0.3, voltage=voltage)
     assert f.peak_duty == pytest.approx(_independent_peak_duty(0.3, voltage), rel=1e-6)
     assert f.min_tau_s is not None
     assert _independent_peak_duty(f.min_tau_s, voltage) <= 0.8
-    assert _independent_peak_duty(f.min_tau_s - 0.02, voltage) > 0.8
+    assert _independent_peak_duty(f.min_tau_s - 0.01, voltage) > 0.8
     assert f.voltage == voltage and f.margin == 0.8
 
 
@@ -184,14 +184,14 @@ def test_the_friction_feed_forward_is_part_of_the_demand_and_of_min_tau_s() -> N
     assert f.peak_duty > feas(3.0).peak_duty  # the push costs duty
     assert f.min_tau_s is not None
     assert _independent_demand_with_friction(f.min_tau_s)[1] <= 0.8
-    assert _independent_demand_with_friction(f.min_tau_s - 0.02)[1] > 0.8
+    assert _independent_demand_with_friction(f.min_tau_s - 0.01)[1] > 0.8
 
 
 def test_the_margin_applies_to_the_pwm_limit() -> None:
     """With the PWM limit at 90 %, the plan may use 0.8 * 0.9 of the full duty range."""
     f = check_feasibility(TBGS, 0.3, HANGING, math.pi, MODEL, MOTOR, 12.0, 0.8, duty_limit=0.9)
     assert not f.feasible and f.min_tau_s is not None and f.tau_s == 0.3
-    assert _independent_peak_duty(f.min_tau_s) <= 0.72 < _independent_peak_duty(f.min_tau_s - 0.02)
+    assert _independent_peak_duty(f.min_tau_s) <= 0.72 < _independent_peak_duty(f.min_tau_s - 0.01)
     assert f.capability == pytest.approx(0.9 * 1.79 * 12.0 / 8.6, rel=1e-9)
     assert f.as_dict() == {name: getattr(f, name) for name in Feasibility.__slots__}
     assert set(f.as_dict()) >= {"tau_s", "peak_torque", "peak_duty", "capability", "voltage", "margin"}

@@ -21,16 +21,16 @@ from tests.hil.test_loop_safety import HANGING, MODEL, MOTOR, TBGS
 POLY = TBGCache(with_overrides(load_config(None), tbg={"kind": "poly"}))
 
 
-def _independent_peak_duty(tau_s: float, tbgs: TBGCache = TBGS) -> float:
-    """Peak |duty| of the move hanging -> upright in tau_s at 12 V: d = (tau + k_t k_e / R dq) / (k_t / R V)
-    with tau = J v + b dq + m g l sin q along the reference, k_t 1.79, k_e 2.08, R 8.6."""
+def _independent_peak_duty(tau_s: float, tbgs: TBGCache = TBGS, voltage: float = 12.0) -> float:
+    """Peak |duty| of the move hanging -> upright in tau_s: d = (tau + k_t k_e / R dq) / (k_t / R V) with
+    tau = J v + b dq + m g l sin q along the reference, k_t 1.79, k_e 2.08, R 8.6."""
     tbg = tbgs(tau_s)
     t = np.linspace(tbg.t_i, tbg.t_f, 801)
     e, v = tbg.reference(t, HANGING)
     q, dq = math.pi + e[:, 0], e[:, 1]
     m, l = MODEL, MODEL.length
     tau = (m.mass * l**2 + m.rotor_inertia) * v + m.damping * l**2 * dq + m.mass * m.gravity * l * np.sin(q)
-    return float(np.max(np.abs((tau + 1.79 * 2.08 / 8.6 * dq) / (1.79 / 8.6 * 12.0))))
+    return float(np.max(np.abs((tau + 1.79 * 2.08 / 8.6 * dq) / (1.79 / 8.6 * voltage))))
 
 
 def _check(tau_s: float, margin: float, tbgs: TBGCache = TBGS) -> Feasibility:
@@ -61,14 +61,30 @@ def test_the_search_for_a_slower_move_gives_up_at_600_s() -> None:
 
 
 def test_the_smallest_feasible_tau_s_stays_feasible_when_the_minimum_is_a_hair_above_the_grid() -> None:
-    """The true minimum 2 s + 5 ps: rounding it to the grid (with its 1e-11 s slack for floats that land
-    just above a grid point) gives 2.00 s, which is infeasible; the answer is the next grid point."""
+    """The true minimum 2 s + 5 ps: rounding it to the grid (with the 1e-11 s slack for floats that land
+    just above a grid point) gives 2.00 s, which is infeasible: the answer is the next grid point."""
     tau0 = 2.0 + 5e-12
     margin = reference_demand(POLY(tau0), HANGING, math.pi, MODEL, MOTOR, 12.0)[1]
     assert margin == pytest.approx(_independent_peak_duty(tau0, POLY), rel=1e-12)
     assert _independent_peak_duty(2.0, POLY) > margin >= _independent_peak_duty(2.01, POLY)
     f = _check(tau0, margin, POLY)
     assert f.feasible and f.min_tau_s == 2.01
+
+
+@pytest.mark.parametrize(
+    ("voltage", "margin"), [(9.0, 0.8), (9.2, 0.7), (9.7, 0.8), (12.0, 0.8), (11.1, 0.9)]
+)
+@pytest.mark.parametrize("tau_s", [0.3, 3.0])
+def test_the_smallest_feasible_tau_s_is_the_smallest_feasible_grid_point(
+    voltage: float, margin: float, tau_s: float
+) -> None:
+    """min_tau_s fits the margin and 0.01 s less does not, from an infeasible and a feasible tau_s alike.
+    (A bug found by mutation testing: the bisection in seconds, stopped at 5 ms and rounded up, reported
+    e.g. 1.63 s at 9 V and margin 0.8, where 1.62 s needs 79.9 % duty: in 34 of 148 such cases.)"""
+    f = check_feasibility(TBGS, tau_s, HANGING, math.pi, MODEL, MOTOR, voltage, margin)
+    assert f.min_tau_s is not None
+    fits = _independent_peak_duty(f.min_tau_s, voltage=voltage)
+    assert fits <= margin < _independent_peak_duty(round(f.min_tau_s - 0.01, 2), voltage=voltage)
 
 
 def _feasibility(min_tau_s: float | None) -> Feasibility:
