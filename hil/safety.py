@@ -142,12 +142,9 @@ MIN_TAU_S = 0.05  # [s] the smallest tau_s a config accepts (experiment.tau_s)
 def grid_minimum(ok: Callable[[float], bool], lo: float, hi: float) -> float:
     """The smallest k / 100 [s] with ok(k / 100), given ok(hi), not ok(lo) and ok monotone (false below
     some tau_s, true above): a bisection over the 0.01 s grid points themselves, so the grid point below
-    the answer is infeasible (a bisection in seconds stopped at a tolerance can end one point too high).
-    A float a hair above a grid point (0.05 * 100 = 5.000000000000001) counts as on it."""
-    k_hi = math.ceil(hi * 100.0 - 1e-9)
-    if not ok(k_hi / 100.0):  # hi was that hair above an infeasible grid point
-        k_hi += 1
-    k_lo = math.floor(lo * 100.0)  # k_lo / 100 <= lo: infeasible
+    the answer is infeasible (a bisection in seconds stopped at a tolerance can end one point too high)."""
+    # k_lo / 100 <= lo: infeasible; k_hi / 100 > hi, past any float rounding of hi * 100: feasible
+    k_lo, k_hi = math.floor(lo * 100.0), math.ceil(hi * 100.0) + 1
     while k_hi - k_lo > 1:
         mid = (k_lo + k_hi) // 2
         if ok(mid / 100.0):

@@ -61,8 +61,8 @@ def test_the_search_for_a_slower_move_gives_up_at_600_s() -> None:
 
 
 def test_the_smallest_feasible_tau_s_stays_feasible_when_the_minimum_is_a_hair_above_the_grid() -> None:
-    """The true minimum 2 s + 5 ps: rounding it to the grid (with the 1e-11 s slack for floats that land
-    just above a grid point) gives 2.00 s, which is infeasible: the answer is the next grid point."""
+    """The true minimum 2 s + 5 ps: the grid point below it, 2.00 s, is infeasible (by 1e-12 of duty), so
+    the answer is 2.01 s, not the 2.00 s that rounding 2 s + 5 ps to the nearest grid point would give."""
     tau0 = 2.0 + 5e-12
     margin = reference_demand(POLY(tau0), HANGING, math.pi, MODEL, MOTOR, 12.0)[1]
     assert margin == pytest.approx(_independent_peak_duty(tau0, POLY), rel=1e-12)
@@ -74,11 +74,12 @@ def test_the_smallest_feasible_tau_s_stays_feasible_when_the_minimum_is_a_hair_a
 @pytest.mark.parametrize(
     ("voltage", "margin"), [(9.0, 0.8), (9.2, 0.7), (9.7, 0.8), (12.0, 0.8), (11.1, 0.9)]
 )
-@pytest.mark.parametrize("tau_s", [0.3, 3.0])
+@pytest.mark.parametrize("tau_s", [0.3, 1.205, 3.0])
 def test_the_smallest_feasible_tau_s_is_the_smallest_feasible_grid_point(
     voltage: float, margin: float, tau_s: float
 ) -> None:
-    """min_tau_s fits the margin and 0.01 s less does not, from an infeasible and a feasible tau_s alike.
+    """min_tau_s fits the margin and 0.01 s less does not, from a much too short tau_s, from a feasible one,
+    and from one just short of the minimum (1.205 s at 12 V, where the minimum is 1.21 s).
     (A bug found by mutation testing: the bisection in seconds, stopped at 5 ms and rounded up, reported
     e.g. 1.63 s at 9 V and margin 0.8, where 1.62 s needs 79.9 % duty: in 34 of 148 such cases.)"""
     f = check_feasibility(TBGS, tau_s, HANGING, math.pi, MODEL, MOTOR, voltage, margin)
