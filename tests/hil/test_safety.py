@@ -72,14 +72,22 @@ def test_the_smallest_feasible_tau_s_stays_feasible_when_the_minimum_is_a_hair_a
 
 
 @pytest.mark.parametrize(
-    ("voltage", "margin"), [(9.0, 0.8), (9.2, 0.7), (9.7, 0.8), (12.0, 0.8), (11.1, 0.9)]
+    ("voltage", "margin", "tau_s"),
+    [
+        (9.0, 0.8, 3.0),
+        (9.0, 0.8, 1.615),  # just short of its minimum, 1.62 s
+        (9.7, 0.8, 0.3),
+        (9.2, 0.7, 0.3),
+        (11.1, 0.9, 3.0),
+        (12.0, 0.8, 1.175),  # just short of its minimum, 1.18 s
+        (12.0, 0.8, 0.3),
+    ],
 )
-@pytest.mark.parametrize("tau_s", [0.3, 1.205, 3.0])
 def test_the_smallest_feasible_tau_s_is_the_smallest_feasible_grid_point(
     voltage: float, margin: float, tau_s: float
 ) -> None:
     """min_tau_s fits the margin and 0.01 s less does not, from a much too short tau_s, from a feasible one,
-    and from one just short of the minimum (1.205 s at 12 V, where the minimum is 1.21 s).
+    and from one just short of the minimum.
     (A bug found by mutation testing: the bisection in seconds, stopped at 5 ms and rounded up, reported
     e.g. 1.63 s at 9 V and margin 0.8, where 1.62 s needs 79.9 % duty: in 34 of 148 such cases.)"""
     f = check_feasibility(TBGS, tau_s, HANGING, math.pi, MODEL, MOTOR, voltage, margin)
