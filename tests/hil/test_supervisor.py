@@ -450,8 +450,8 @@ def test_hardware_error_bits_in_the_state_name_the_servo(bits: list[int], text: 
 def test_a_clean_state_is_admitted_and_resets_the_missed_run() -> None:
     group = ReportingGroup((3, 7), _states([0, 0]))
     sup = armed(m=2, limits=LimitsConfig(max_missed_reads=2))
-    stale = ReportingGroup((3, 7), _states([0, 0]))
-    stale.states = JointStates(0.0, np.array([1.0, math.nan]), *[np.zeros(2)] * 5, np.zeros(2, dtype=int))
+    nan_angle = JointStates(0.0, np.array([1.0, math.nan]), *[np.zeros(2)] * 5, np.zeros(2, dtype=int))
+    stale = ReportingGroup((3, 7), nan_angle)  # a non-finite state is a missed read, not a fault
     for _ in range(3):
         assert sup.admit(stale) is None  # type: ignore[arg-type]
         assert sup.admit(group) is group.states  # type: ignore[arg-type]
