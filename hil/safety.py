@@ -120,9 +120,7 @@ def reference_demand(
     (hil.pendulum.FrictionCompensation, evaluated on the reference: dq = dq_ref, e1 = e1_ref), then the
     motor model's duty with the back-EMF at the reference speed."""
     t = np.linspace(tbg.t_i, tbg.t_f, samples)
-    e_ref, u_ff = tbg.reference(t, e_i)
-    e_ref = np.asarray(e_ref, dtype=float).reshape(samples, -1)
-    u_ff = np.asarray(u_ff, dtype=float).reshape(samples)
+    e_ref, u_ff = tbg.reference(t, e_i)  # float arrays (samples, n) and (samples,): hil.tbg.TBG.reference
     q, dq = theta_d + e_ref[:, 0], e_ref[:, 1]
     tau = computed_torque(model, q, dq, u_ff)
     if friction is not None:
@@ -141,6 +139,21 @@ def reference_demand(
 MIN_TAU_S = 0.05  # [s] the smallest tau_s a config accepts (experiment.tau_s)
 
 
+def grid_minimum(ok: Callable[[float], bool], lo: float, hi: float) -> float:
+    """The smallest k / 100 [s] with ok(k / 100), given ok(hi), not ok(lo) and ok monotone (false below
+    some tau_s, true above): a bisection over the 0.01 s grid points themselves, so the grid point below
+    the answer is infeasible (a bisection in seconds stopped at a tolerance can end one point too high)."""
+    # k_lo / 100 <= lo: infeasible; k_hi / 100 > hi, past any float rounding of hi * 100: feasible
+    k_lo, k_hi = math.floor(lo * 100.0), math.ceil(hi * 100.0) + 1
+    while k_hi - k_lo > 1:
+        mid = (k_lo + k_hi) // 2
+        if ok(mid / 100.0):
+            k_hi = mid
+        else:
+            k_lo = mid
+    return k_hi / 100.0
+
+
 def check_feasibility(
     make_tbg: Callable[[float], Any],
     tau_s: float,
@@ -154,9 +167,9 @@ def check_feasibility(
     friction: Any = None,
 ) -> Feasibility:
     """Feasibility of the move from e_i in tau_s (make_tbg(tau_s) -> a TBG starting at 0), and the smallest
-    feasible tau_s (to 0.01 s, rounded up) whether or not tau_s itself is: found by bisection between a
-    feasible and an infeasible settling time (the demand falls as tau_s grows: every derivative of the
-    reference scales with a negative power of tau_s)."""
+    feasible tau_s on the 0.01 s grid whether or not tau_s itself is: a feasible and an infeasible settling
+    time are bracketed (doubling from tau_s, up to 600 s), then `grid_minimum` (the demand falls as tau_s
+    grows: every derivative of the reference scales with a negative power of tau_s)."""
     allowed = margin * duty_limit
 
     def ok(ts: float) -> bool:
@@ -181,18 +194,10 @@ def check_feasibility(
                 break
             lo = probe
     min_tau: float | None = None
-    if math.isfinite(hi):
-        for _ in range(40):
-            if hi - lo < 0.005:
-                break
-            mid = 0.5 * (lo + hi)
-            if ok(mid):
-                hi = mid
-            else:
-                lo = mid
-        min_tau = max(MIN_TAU_S, math.ceil(hi * 100.0 - 1e-9) / 100.0)
-        if not ok(min_tau):  # rounding up to the 0.01 s grid must stay feasible
-            min_tau = round(min_tau + 0.01, 2)
+    if hi == MIN_TAU_S:
+        min_tau = MIN_TAU_S
+    elif math.isfinite(hi):
+        min_tau = grid_minimum(ok, lo, hi)
     return Feasibility(
         tau_s=tau_s,
         peak_torque=peak_tau,
