@@ -154,6 +154,24 @@ def grid_minimum(ok: Callable[[float], bool], lo: float, hi: float) -> float:
     return k_hi / 100.0
 
 
+def smallest_feasible_tau_s(ok: Callable[[float], bool], tau_s: float, feasible: bool) -> float | None:
+    """The smallest feasible tau_s on the 0.01 s grid (None: none up to 600 s), given whether tau_s itself
+    is: a feasible and an infeasible settling time are bracketed (doubling from tau_s, up to 600 s), then
+    `grid_minimum`. `ok` must be monotone in tau_s (the demand falls as tau_s grows)."""
+    lo, hi = (MIN_TAU_S, tau_s) if feasible else (tau_s, math.inf)
+    if feasible and ok(MIN_TAU_S):
+        return MIN_TAU_S
+    if not feasible:
+        probe = tau_s
+        while probe < 600.0:
+            probe *= 2.0
+            if ok(probe):
+                hi = probe
+                break
+            lo = probe
+    return grid_minimum(ok, lo, hi) if math.isfinite(hi) else None
+
+
 def check_feasibility(
     make_tbg: Callable[[float], Any],
     tau_s: float,
@@ -167,9 +185,8 @@ def check_feasibility(
     friction: Any = None,
 ) -> Feasibility:
     """Feasibility of the move from e_i in tau_s (make_tbg(tau_s) -> a TBG starting at 0), and the smallest
-    feasible tau_s on the 0.01 s grid whether or not tau_s itself is: a feasible and an infeasible settling
-    time are bracketed (doubling from tau_s, up to 600 s), then `grid_minimum` (the demand falls as tau_s
-    grows: every derivative of the reference scales with a negative power of tau_s)."""
+    feasible tau_s on the 0.01 s grid whether or not tau_s itself is (`smallest_feasible_tau_s`: the demand
+    falls as tau_s grows, every derivative of the reference scaling with a negative power of tau_s)."""
     allowed = margin * duty_limit
 
     def ok(ts: float) -> bool:
@@ -182,22 +199,6 @@ def check_feasibility(
         make_tbg(tau_s), e_i, theta_d, model, motor, voltage, friction=friction
     )
     feasible = peak_duty <= allowed
-    lo, hi = (MIN_TAU_S, tau_s) if feasible else (tau_s, math.inf)
-    if feasible and ok(MIN_TAU_S):
-        hi = MIN_TAU_S
-    elif not feasible:
-        probe = tau_s
-        while probe < 600.0:
-            probe *= 2.0
-            if ok(probe):
-                hi = probe
-                break
-            lo = probe
-    min_tau: float | None = None
-    if hi == MIN_TAU_S:
-        min_tau = MIN_TAU_S
-    elif math.isfinite(hi):
-        min_tau = grid_minimum(ok, lo, hi)
     return Feasibility(
         tau_s=tau_s,
         peak_torque=peak_tau,
@@ -206,7 +207,7 @@ def check_feasibility(
         voltage=voltage,
         margin=margin,
         feasible=feasible,
-        min_tau_s=min_tau,
+        min_tau_s=smallest_feasible_tau_s(ok, tau_s, feasible),
     )
 
 

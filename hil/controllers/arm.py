@@ -13,7 +13,6 @@ the peak duty of each joint must stay within the feasibility margin.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +28,7 @@ from hil.errors import ConfigError
 from hil.laws import Law, LawContext
 from hil.models.rigid_body import RigidBodyModel
 from hil.pendulum import FrictionCompensation
-from hil.safety import Feasibility, TorqueModel, infeasible_text, stall_torque
+from hil.safety import Feasibility, TorqueModel, infeasible_text, smallest_feasible_tau_s, stall_torque
 from hil.schema import from_mapping, rng
 from hil.tbg import TBG
 
@@ -89,9 +88,7 @@ def check_coupled(
 
     peak_tau, peak_duty = peaks(tau_s)
     ok = bool(np.all(peak_duty <= margin))
-    min_tau: float | None = (
-        tau_s if ok else _smallest_tau_s(lambda ts: bool(np.all(peaks(ts)[1] <= margin)), tau_s)
-    )
+    min_tau = smallest_feasible_tau_s(lambda ts: bool(np.all(peaks(ts)[1] <= margin)), tau_s, ok)
     return [
         Feasibility(
             tau_s,
@@ -105,22 +102,6 @@ def check_coupled(
         )
         for j in range(len(q_d))
     ]
-
-
-def _smallest_tau_s(ok: Callable[[float], bool], tau_s: float) -> float | None:
-    """Doubling, then bisection to 10 ms (hil.safety.check_feasibility's search); None: none up to 600 s."""
-    lo, hi = tau_s, tau_s
-    while True:
-        hi *= 2.0
-        if hi > 600.0:
-            return None
-        if ok(hi):
-            break
-        lo = hi
-    while hi - lo >= 0.01:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-    return math.ceil(hi * 100.0) / 100.0
 
 
 class ArmController:

@@ -182,11 +182,12 @@ def test_infeasible_plan_is_refused_before_torque_goes_on(base_cfg: AppConfig, t
     feas = res.summary["feasibility"][0]
     assert feas["voltage"] == pytest.approx(12.0, abs=0.05)  # the emulated supply, as Present Input Voltage
     # The reported smallest feasible tau_s is where the demand, computed apart from hil.safety, reaches the
-    # margin: at min_tau_s the duty fits, 0.02 s sooner (the bisection's 0.01 s grid, rounded up) it does not.
+    # margin: at min_tau_s the duty fits, one 0.01 s grid point sooner it does not.
     min_tau = feas["min_tau_s"]
     assert _independent_peak_duty(base_cfg, min_tau, feas["voltage"]) <= base_cfg.limits.feasibility_margin
     assert (
-        _independent_peak_duty(base_cfg, min_tau - 0.02, feas["voltage"]) > base_cfg.limits.feasibility_margin
+        _independent_peak_duty(base_cfg, round(min_tau - 0.01, 2), feas["voltage"])
+        > base_cfg.limits.feasibility_margin
     )
 
 

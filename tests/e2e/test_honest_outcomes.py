@@ -79,7 +79,7 @@ def _at_min_tau_s(cfg: AppConfig) -> None:
     assert at_min.reason is ExitReason.COMPLETED, at_min.detail
     assert at_min.summary["settled_within_tau_s"] is True
     assert at_min.summary["feasibility"][0]["peak_duty"] <= feas["margin"]
-    below = virtual_experiment(with_overrides(cfg, experiment={"tau_s": round(min_tau - 0.02, 2)}))
+    below = virtual_experiment(with_overrides(cfg, experiment={"tau_s": round(min_tau - 0.01, 2)}))
     assert below.execute().reason is ExitReason.INFEASIBLE  # the minimum is tight, not merely safe
 
 

@@ -70,4 +70,7 @@ def test_the_smallest_feasible_tau_s_is_feasible_and_10_ms_less_is_not() -> None
     best = first[0].min_tau_s
     assert best is not None and best > 0.2
     assert all(f.feasible for f in check(best))
-    assert not all(f.feasible for f in check(best - 0.011))
+    assert not all(f.feasible for f in check(round(best - 0.01, 2)))  # the grid point below
+    # a feasible plan reports the same smallest tau_s, not its own (as the pendulum's check does)
+    slow = check(3.0)
+    assert all(f.feasible for f in slow) and all(f.min_tau_s == best for f in slow)
