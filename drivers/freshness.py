@@ -9,7 +9,6 @@ it, and a reply whose tick is behind the last accepted one is older than a state
 
 from __future__ import annotations
 
-import contextlib
 from typing import Any
 
 from drivers.control_table import ControlTable
@@ -38,9 +37,8 @@ class TickCheck:
 def stale_watchdog(bus: Any, table: ControlTable, sid: int, seen: int) -> CommError | None:
     """A watchdog trip or a reset (Bus Watchdog -1 or 0 while armed) ends the run, so it is confirmed
     by a fresh READ of Bus Watchdog first: a late reply may carry a value from before. None when the
-    fresh read confirms `seen`; otherwise the error to count as a missed read."""
-    with contextlib.suppress(Exception):
-        bus.port.clearPort()
+    fresh read confirms `seen`; otherwise the error to count as a missed read. (A late reply already in
+    the input buffer is no risk: dynamixel_sdk's txPacket clears the port before it sends the READ.)"""
     try:
         now = bus.read_register(sid, table["bus_watchdog"], retries=0)
     except (CommTimeout, CorruptReply) as exc:

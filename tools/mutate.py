@@ -48,6 +48,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/drivers/test_measured_supply.py",
         ],
     ),
+    "freshness": (
+        "drivers/freshness.py",
+        ["tests/drivers/test_freshness.py", "tests/drivers/test_freshness_watchdog.py"],
+    ),
     "dynamixel": (
         "drivers/dynamixel.py",
         ["tests/drivers/test_emulated.py", "tests/drivers/test_reply_id.py"],
