@@ -73,6 +73,7 @@ P1_START, P1_LEN = 36, 8  # Present Position .. Present Temperature (Protocol 1.
 GOAL_PWM = 100
 
 _NARROW = struct.Struct("<H2xhhii")  # tick, (Moving, Moving Status), PWM, load, velocity, position
+_SUPPLY = struct.Struct("<HB")  # Present Input Voltage (144), Present Temperature (146)
 _P1 = struct.Struct("<HHHBB")
 
 
@@ -81,14 +82,12 @@ class _Slot:
 
     __slots__ = (
         "duty_limit",
-        "goal_pwm",
         "id",
         "model",
         "motor",
         "narrow_pkt",
         "p1_pkt",
         "pwm_limit_raw",
-        "settings",
         "state",
         "temperature",
         "ticks",
@@ -97,7 +96,6 @@ class _Slot:
     )
 
     def __init__(self, settings: ServoSettings, bus: Bus) -> None:
-        self.settings = settings
         self.id = settings.id
         self.motor = settings.motor
         self.pwm_limit_raw = round(settings.pwm_limit * PWM_FULL_SCALE)
@@ -105,15 +103,12 @@ class _Slot:
         self.model = 0
         self.voltage = 0.0
         self.temperature = 0.0
-        self.goal_pwm = 0
         self.state: ServoState | None = None
         self.ticks = TickCheck()  # Realtime Tick: tells a late reply from this cycle's
         if bus.protocol == 2:
             self.narrow_pkt = bus.read_packet(self.id, NARROW_START, NARROW_LEN)
             self.wide_pkt = bus.read_packet(self.id, WIDE_START, WIDE_LEN)
-            self.p1_pkt: list[int] = []
-        else:
-            self.narrow_pkt = self.wide_pkt = []
+        else:  # the packets of the other protocol stay unset: never read
             self.p1_pkt = bus.read_packet(self.id, P1_START, P1_LEN)
 
 
@@ -167,10 +162,9 @@ class TorqueServo:
         return self._failures
 
     def _drain(self) -> None:
-        """Wait out and discard the reply a servo at Status Return Level 2 sends to an un-acked write."""
+        """Wait out the reply a servo at Status Return Level 2 sends to an un-acked write. Every caller
+        sends next, and dynamixel_sdk's txPacket clears the input buffer before it sends: that discards it."""
         time.sleep(self.bus.reply_timeout_ms(12) / 1000.0)
-        with contextlib.suppress(Exception):
-            self.bus.port.clearPort()
 
     def _read_back(self, sid: int, reg: Register, expect: int | None = None) -> int:
         """`reg`, retried; a value other than `expect` is read again (a late reply may have stood in)."""
@@ -188,18 +182,16 @@ class TorqueServo:
         assert last is not None
         raise last
 
-    def _set(self, sid: int, name: str, value: int, *, skip_if_equal: bool = False) -> bool:
-        """Write `name` := value without waiting for an acknowledgement, then verify by reading back.
-        Returns whether a write was sent."""
+    def _set(self, sid: int, name: str, value: int, *, skip_if_equal: bool = False) -> None:
+        """Write `name` := value without waiting for an acknowledgement, then verify by reading back."""
         reg = self._table[name]
         if skip_if_equal and self._read_back(sid, reg) == value:
-            return False
+            return
         self.bus.write_register(sid, reg, value, ack=False)
         self._drain()
         got = self._read_back(sid, reg, value)
         if got != value:
             raise ConfigMismatch(sid, name, value, got)
-        return True
 
     def identify(self) -> None:
         """Ping every servo and check its model (29 is recognized, other models refused)."""
@@ -216,9 +208,8 @@ class TorqueServo:
     def configure(self) -> None:
         """Prepare every servo for torque control (module docstring), each write verified by reading back."""
         self.identify()
-        for s in self._slots:
-            if s.model == MX28_P1.model_number or self.bus.protocol == 1:
-                raise FirmwareUnsupported(s.id, s.model)
+        if self.bus.protocol == 1:  # a Protocol 1.0 bus: the 1.0 firmware (model 29) has no PWM mode
+            raise FirmwareUnsupported(self._slots[0].id, self._slots[0].model)
         for s in self._slots:
             sid = s.id
             try:
@@ -236,10 +227,9 @@ class TorqueServo:
             self._set(sid, "pwm_limit", s.pwm_limit_raw, skip_if_equal=True)
             self._set(sid, "status_return_level", 1)
             self._set(sid, "goal_pwm", 0)
-            s.goal_pwm = 0
             self._set(sid, "bus_watchdog", self._watchdog_raw)
+            # for a command before the first read; temperature waits for that read (always widened)
             s.voltage = self.bus.read_register(sid, "present_input_voltage") * 0.1
-            s.temperature = float(self.bus.read_register(sid, "present_temperature"))
         self._configured = True
 
     def enable(self) -> None:
@@ -251,7 +241,6 @@ class TorqueServo:
                 self._set(s.id, "bus_watchdog", 0)  # 0 first: that also clears a trip (e-manual)
                 self._set(s.id, "bus_watchdog", self._watchdog_raw)
             self._set(s.id, "goal_pwm", 0)
-            s.goal_pwm = 0
             self.bus.write_register(s.id, "torque_enable", 1, ack=False)
             self._drain()
             if self._read_back(s.id, self._table["torque_enable"], 1) != 1:
@@ -268,7 +257,6 @@ class TorqueServo:
         for s in self._slots:
             if self._table is MX28_P2:
                 self.bus.write_register(s.id, "goal_pwm", 0, ack=False)
-                s.goal_pwm = 0
             self.bus.write_register(s.id, "torque_enable", 0, ack=False)
             self._drain()
             got = self._read_back(s.id, self._table["torque_enable"], 0)
@@ -292,7 +280,6 @@ class TorqueServo:
                 self.bus, self._table, s.id, self.settings.stop_attempts, self._watchdog_raw > 0, failures
             )
             confirmed = confirmed and ok
-            s.goal_pwm = 0
         with contextlib.suppress(Exception):
             self.bus.port.is_using = False
         self.stop_log.extend(failures)
@@ -373,7 +360,7 @@ class TorqueServo:
                 return self._failed(CorruptReply(s.id, "READ state", f"instruction error {err & 0x7F}"))
             data = reply.data
             if wide:  # a trip or reset first (a reset restarts the tick), confirmed by a fresh read
-                watchdog = struct.unpack_from("<b", data, 0)[0]
+                watchdog = struct.unpack_from("<b", data)[0]  # Bus Watchdog (98), signed
                 if self._enabled and (watchdog == -1 or (watchdog == 0 and self._watchdog_raw > 0)):
                     stale = stale_watchdog(bus, self._table, s.id, watchdog)
                     if stale is not None:
@@ -386,8 +373,8 @@ class TorqueServo:
                 self._next_wide = float("-inf")
                 return self._failed(CorruptReply(s.id, "READ state", f"late reply (Realtime Tick {tick})"))
             if wide:
-                s.voltage = (data[46] | (data[47] << 8)) * 0.1
-                s.temperature = float(data[48])
+                volts, temp = _SUPPLY.unpack_from(data, 144 - WIDE_START)
+                s.voltage, s.temperature = volts * 0.1, float(temp)
             st = ServoState(
                 t,
                 pos * RAD_PER_TICK,
@@ -443,7 +430,6 @@ class TorqueServo:
         elif duty < -lim:
             duty = -lim
         goal = round(duty * PWM_FULL_SCALE)
-        s.goal_pwm = goal
         return TorqueCommand(tau, goal / PWM_FULL_SCALE, goal, saturated)
 
     def write(self, tau: np.ndarray | Sequence[float]) -> JointCommand:
@@ -454,26 +440,24 @@ class TorqueServo:
     def command_torques(self, taus: Sequence[float]) -> tuple[TorqueCommand, ...]:
         """One torque per servo (in `ids` order) -> one un-acknowledged write (WRITE or SYNC WRITE)."""
         if not self._configured:
-            for s in self._slots:
-                if s.model == MX28_P1.model_number or self.bus.protocol == 1:
-                    raise FirmwareUnsupported(s.id, s.model or 29)
+            if self.bus.protocol == 1:  # not configurable at all (configure() says why): say so here too
+                raise FirmwareUnsupported(self.ids[0], self._slots[0].model or MX28_P1.model_number)
             raise DriverError("command_torque() before configure(): call configure() and enable() first")
         if len(taus) != len(self._slots):
             raise ValueError(f"expected {len(self._slots)} torques (servos {self.ids}), got {len(taus)}")
         cmds = tuple(self._command(s, float(tau)) for s, tau in zip(self._slots, taus, strict=True))
-        self._send_goal_pwm()
+        self._send_goal_pwm(cmds)
         return cmds
 
-    def _send_goal_pwm(self) -> None:
-        """Every slot's Goal PWM in one un-acknowledged transaction: WRITE (one servo) or SYNC WRITE."""
+    def _send_goal_pwm(self, cmds: Sequence[TorqueCommand]) -> None:
+        """Every servo's Goal PWM (in `ids` order) in one un-acknowledged WRITE (one servo) or SYNC WRITE;
+        2 bytes, little-endian, two's complement."""
         self._last_tx_t = self.clock.now()
+        data = [[c.goal_pwm & 0xFF, (c.goal_pwm >> 8) & 0xFF] for c in cmds]
         if self._sync:
-            self.bus.sync_write(
-                GOAL_PWM, 2, [(s.id, [s.goal_pwm & 0xFF, (s.goal_pwm >> 8) & 0xFF]) for s in self._slots]
-            )
+            self.bus.sync_write(GOAL_PWM, 2, list(zip(self.ids, data, strict=True)))
         else:
-            s = self._slots[0]
-            self.bus.write(s.id, GOAL_PWM, [s.goal_pwm & 0xFF, (s.goal_pwm >> 8) & 0xFF], ack=False)
+            self.bus.write(self.ids[0], GOAL_PWM, data[0], ack=False)
 
     def write_duty(self, duty: np.ndarray | Sequence[float]) -> JointCommand:
         """Raw PWM duties [-1, 1], shape (m,) in `ids` order, clamped to the PWM limit, without the motor
@@ -488,9 +472,9 @@ class TorqueServo:
             d, lim = float(d), s.duty_limit
             if not math.isfinite(d):
                 raise ValueError(f"servo ID {s.id}: duty {d} is not finite")
-            s.goal_pwm = round(max(-lim, min(lim, d)) * PWM_FULL_SCALE)
-            cmds.append(TorqueCommand(math.nan, s.goal_pwm / PWM_FULL_SCALE, s.goal_pwm, abs(d) > lim))
-        self._send_goal_pwm()
+            goal = round(max(-lim, min(lim, d)) * PWM_FULL_SCALE)
+            cmds.append(TorqueCommand(math.nan, goal / PWM_FULL_SCALE, goal, abs(d) > lim))
+        self._send_goal_pwm(cmds)
         return JointCommand.stack(tuple(cmds))
 
 
