@@ -46,6 +46,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/drivers/test_emulated.py",
             "tests/drivers/test_write_duty.py",
             "tests/drivers/test_measured_supply.py",
+            "tests/drivers/test_servo_lifecycle.py",
+            "tests/drivers/test_servo_cycle.py",
+            "tests/drivers/test_servo_commands.py",
+            "tests/drivers/test_servo_p1.py",
         ],
     ),
     "freshness": (
