@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from drivers.control_table import ControlTable
-from drivers.errors import CommError, CommTimeout, CorruptReply
+from drivers.errors import CommTimeout, CorruptReply
 
 TICK_MODULUS = 32768  # Realtime Tick counts 0..32767 and wraps
 _BEHIND = TICK_MODULUS // 2  # a step of more than 16.4 s forward is read as a step back
@@ -34,7 +34,7 @@ class TickCheck:
         return True
 
 
-def stale_watchdog(bus: Any, table: ControlTable, sid: int, seen: int) -> CommError | None:
+def stale_watchdog(bus: Any, table: ControlTable, sid: int, seen: int) -> CommTimeout | CorruptReply | None:
     """A watchdog trip or a reset (Bus Watchdog -1 or 0 while armed) ends the run, so it is confirmed
     by a fresh READ of Bus Watchdog first: a late reply may carry a value from before. None when the
     fresh read confirms `seen`; otherwise the error to count as a missed read. (A late reply already in

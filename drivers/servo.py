@@ -43,6 +43,7 @@ from drivers.control_table import (
 )
 from drivers.dynamixel import Bus
 from drivers.errors import (
+    BenchError,
     CommError,
     CommTimeout,
     ConfigMismatch,
@@ -101,8 +102,7 @@ class _Slot:
         self.pwm_limit_raw = round(settings.pwm_limit * PWM_FULL_SCALE)
         self.duty_limit = self.pwm_limit_raw / PWM_FULL_SCALE
         self.model = 0
-        self.voltage = 0.0
-        self.temperature = 0.0
+        self.voltage = self.temperature = math.nan  # not measured yet
         self.state: ServoState | None = None
         self.ticks = TickCheck()  # Realtime Tick: tells a late reply from this cycle's
         if bus.protocol == 2:
@@ -167,20 +167,18 @@ class TorqueServo:
         time.sleep(self.bus.reply_timeout_ms(12) / 1000.0)
 
     def _read_back(self, sid: int, reg: Register, expect: int | None = None) -> int:
-        """`reg`, retried; a value other than `expect` is read again (a late reply may have stood in)."""
-        last: Exception | None = None
-        for attempt in range(3):
+        """`reg`, tried 3 times; a failed read or a value other than `expect` is read again (a late reply
+        may have stood in); the third read's value or error is the answer."""
+        for _ in range(2):
             try:
                 got = self.bus.read_register(sid, reg)
-            except (CorruptReply, CommTimeout) as exc:  # e.g. a late acknowledgement in the way
-                last = exc
+            except (CorruptReply, CommTimeout):  # e.g. a late acknowledgement in the way
                 self._drain()
                 continue
-            if expect is None or got == expect or attempt == 2:
+            if expect is None or got == expect:
                 return got
             self._drain()
-        assert last is not None
-        raise last
+        return self.bus.read_register(sid, reg)
 
     def _set(self, sid: int, name: str, value: int, *, skip_if_equal: bool = False) -> None:
         """Write `name` := value without waiting for an acknowledgement, then verify by reading back."""
@@ -194,22 +192,31 @@ class TorqueServo:
             raise ConfigMismatch(sid, name, value, got)
 
     def identify(self) -> None:
-        """Ping every servo and check its model (29 is recognized, other models refused)."""
+        """Ping every servo and check its model (30, and 29 on a Protocol 1.0 bus; others refused)."""
         for s in self._slots:
-            for attempt in range(3):  # a single lost reply is not "not found"
+            for _ in range(2):  # a lost reply is not "not found": 2 tries, then a third whose error stands
                 try:
                     s.model = self.bus.require(s.id)
                     break
                 except (ServoNotFound, CorruptReply):
-                    if attempt == 2:
-                        raise
+                    pass
+            else:
+                s.model = self.bus.require(s.id)
             table_for_model(s.model, s.id)
+            if self.bus.protocol == 1 and s.model != MX28_P1.model_number:
+                # the 2.0 firmware answers Protocol 1.0 once Protocol Type (13) is 1, but keeps its own
+                # control table: the 1.0 addresses read here (36.. Present Position) would be PWM Limit ..
+                raise BenchError(
+                    f"servo ID {s.id} is an MX-28(2.0) (model {s.model}) set to Protocol 1.0 (Protocol "
+                    f"Type (13) = 1): its 2.0 control table cannot be read as a 1.0 one; set Protocol "
+                    f"Type to 2 with DYNAMIXEL Wizard 2.0 and use protocol 2"
+                )
 
     def configure(self) -> None:
         """Prepare every servo for torque control (module docstring), each write verified by reading back."""
         self.identify()
         if self.bus.protocol == 1:  # a Protocol 1.0 bus: the 1.0 firmware (model 29) has no PWM mode
-            raise FirmwareUnsupported(self._slots[0].id, self._slots[0].model)
+            raise FirmwareUnsupported(self._slots[0].id)  # identify(): model 29
         for s in self._slots:
             sid = s.id
             try:
@@ -299,14 +306,14 @@ class TorqueServo:
 
     # ---------------------------------------------------------------- the cycle
 
-    def _failed(self, exc: CommError) -> tuple[ServoState, ...]:
+    def _failed(self, exc: CommTimeout | CorruptReply) -> tuple[ServoState, ...]:
         self._failures += 1
         last = [s.state for s in self._slots]
         if self._failures > self.settings.failure_tolerance or any(st is None for st in last):
             self.safe_stop()
             n = self._failures
             raise type(exc)(
-                getattr(exc, "servo_id", None),
+                exc.servo_id,
                 "READ state",
                 f"{n} consecutive failed cycle{'s' if n != 1 else ''}, tolerance "
                 f"{self.settings.failure_tolerance}; torque stopped",
@@ -441,7 +448,9 @@ class TorqueServo:
         """One torque per servo (in `ids` order) -> one un-acknowledged write (WRITE or SYNC WRITE)."""
         if not self._configured:
             if self.bus.protocol == 1:  # not configurable at all (configure() says why): say so here too
-                raise FirmwareUnsupported(self.ids[0], self._slots[0].model or MX28_P1.model_number)
+                raise FirmwareUnsupported(
+                    self.ids[0]
+                )  # model 29: the one Protocol 1.0 model identify() takes
             raise DriverError("command_torque() before configure(): call configure() and enable() first")
         if len(taus) != len(self._slots):
             raise ValueError(f"expected {len(self._slots)} torques (servos {self.ids}), got {len(taus)}")

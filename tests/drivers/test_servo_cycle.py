@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from drivers.errors import CommTimeout, CorruptReply, HardwareError, ServoReset
+from drivers.errors import CommTimeout, CorruptReply, HardwareError, ServoReset, WatchdogTripped
 from drivers.servo import DriverSettings
 from tests.drivers.conftest import Rig, RigFactory
 from tests.sim_backend.emanual_client import crc_16
@@ -125,6 +125,7 @@ def test_the_first_failed_read_stops_at_once_and_says_one_cycle(rig: RigFactory)
     assert "servo ID 1 to READ state (1 consecutive failed cycle, tolerance 3; torque stopped)" in str(
         info.value
     )
+    assert "no reply from servo ID 1 to READ state (" in str(info.value.__cause__)
     assert not r.emu.servo(1).true_state().torque_enable
 
 
@@ -181,22 +182,23 @@ def _flag_next_status(r: Rig, error: int) -> None:
     faults.on_reply = flag
 
 
+@pytest.mark.parametrize("error", [0x01, 0x04])  # Result Fail, Data Range Error; the alert bit 0x80 clear
 def test_an_instruction_error_in_the_state_reply_is_a_missed_read_not_a_hardware_error(
-    rig: RigFactory,
+    rig: RigFactory, error: int
 ) -> None:
     r = armed(rig, failure_tolerance=1)
     good = cycle(r)
-    _flag_next_status(r, 0x04)  # Data Range Error, alert bit clear
+    _flag_next_status(r, error)
     held = cycle(r)
     assert held.stale and held.theta == good.theta and r.emu.servo(1).true_state().torque_enable
     assert not cycle(r).stale
     r.servo.safe_stop()
     r2 = armed(rig, failure_tolerance=0)
     cycle(r2)
-    _flag_next_status(r2, 0x04)
+    _flag_next_status(r2, error)
     with pytest.raises(CorruptReply) as info:
         cycle(r2)
-    assert "servo ID 1 to READ state (instruction error 4)" in str(info.value.__cause__)
+    assert f"servo ID 1 to READ state (instruction error {error})" in str(info.value.__cause__)
 
 
 def test_an_alert_whose_error_status_cannot_be_read_is_still_a_hardware_error(rig: RigFactory) -> None:
@@ -229,3 +231,50 @@ def test_read_and_write_are_the_joint_group_seam_of_read_all_and_command_torques
     assert js.t == r.clock.now() and js.m == 1
     cmd = r.servo.write(np.array([0.5]))
     assert cmd.goal_pwm.tolist() == [emu.register("Goal PWM")] and emu.register("Goal PWM") > 0
+
+
+def _late_widened_reply_saying(r: Rig, watchdog: int) -> None:
+    """The test's own READ of 98..146 is answered with Bus Watchdog `watchdog` in it (poked for that one
+    reply, as after a trip or a reset) and held until the driver's next widened read, 64 cycles on."""
+    emu = r.emu.servo(1)
+    keep = emu.register("Bus Watchdog")
+    emu.poke("Bus Watchdog", watchdog)
+    r.emu.faults.delay_next(1, 63.5 * DT, late="next_request")
+    with pytest.raises(CommTimeout):
+        r.bus.read(1, *WIDE)
+    emu.poke("Bus Watchdog", keep)  # the servo itself never tripped nor reset
+
+
+@pytest.mark.parametrize("watchdog", [-1, 0])
+def test_a_late_widened_reply_saying_trip_or_reset_is_a_missed_read(rig: RigFactory, watchdog: int) -> None:
+    r = armed(rig, slow_period_s=64 * DT, failure_tolerance=3)
+    heard = reads_heard(r)
+    cycle(r)
+    _late_widened_reply_saying(r, watchdog)
+    states = [cycle(r) for _ in range(70)]
+    assert [k for k, st in enumerate(states) if st.stale] == [63]  # the widened read at 64 cycles
+    fresh = [k for k, rd in enumerate(heard) if rd == (98, 1)]  # a READ of Bus Watchdog alone
+    assert len(fresh) == 1 and heard[fresh[0] - 1] == WIDE  # right after the widened read, once
+    assert r.servo.enabled and r.emu.servo(1).true_state().torque_enable
+
+
+def test_beyond_tolerance_a_late_widened_reply_says_what_the_fresh_read_found(rig: RigFactory) -> None:
+    r = armed(rig, slow_period_s=64 * DT, failure_tolerance=0)
+    cycle(r)
+    _late_widened_reply_saying(r, 0)
+    with pytest.raises(CorruptReply) as info:
+        for _ in range(70):
+            cycle(r)
+    assert "stale reply: Bus Watchdog 0, a fresh read says 5" in str(info.value.__cause__)
+
+
+def test_a_watchdog_trip_names_the_servo_the_silence_and_the_period(rig: RigFactory) -> None:
+    r = armed(rig, watchdog_s=0.1)
+    cycle(r)
+    r.clock.advance(0.25)
+    with pytest.raises(WatchdogTripped) as info:
+        cycle(r)
+    err = info.value
+    assert (err.servo_id, err.watchdog_s) == (1, 0.1)
+    assert err.gap_s == pytest.approx(0.25 + DT, abs=1e-12)
+    assert "servo ID 1 bus watchdog tripped (host silent for 251 ms" in str(err)

@@ -6,11 +6,14 @@ Error Status 70, Bus Watchdog 98 (20 ms/LSB, -1 after a trip, cleared by writing
 
 from __future__ import annotations
 
+import math
 import time
 
 import pytest
 
+from drivers.dynamixel import Bus
 from drivers.errors import (
+    BenchError,
     CommTimeout,
     ConfigMismatch,
     DriverError,
@@ -20,6 +23,8 @@ from drivers.errors import (
     UnsupportedServo,
 )
 from drivers.servo import DriverSettings, ServoSettings, TorqueServo
+from hil.clock import VirtualClock
+from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
 from tests.drivers.conftest import Rig, RigFactory
 
 K_T, K_E, R = 1.79, 2.08, 8.6  # the datasheet-derived defaults (facts file), no friction configured
@@ -49,6 +54,30 @@ def test_without_a_clock_the_driver_stamps_states_with_perf_counter(rig: RigFact
     st = servo.read_all()[0]
     after = time.perf_counter()
     assert before <= st.t <= after  # the same time base, not a timing assertion
+
+
+def test_a_new_driver_is_disarmed_and_has_measured_nothing(rig: RigFactory) -> None:
+    r = rig()
+    assert r.servo.enabled is False and r.servo.consecutive_failures == 0
+    assert all(math.isnan(v) for v in r.servo.supply_voltages)  # unknown, not 0 V
+    r.servo.configure()
+    assert r.servo.supply_voltages == pytest.approx((12.0,), abs=1e-9)
+
+
+def test_an_mx28_2_0_set_to_protocol_1_is_refused_not_misread(rig: RigFactory) -> None:
+    # the 2.0 firmware answers Protocol 1.0 once Protocol Type (13) is 1, with its 2.0 control table:
+    # read as a 1.0 table, PWM Limit (36) would pass for Present Position
+    clock = VirtualClock()
+    emu = build_bus(EmulatorConfig(ids=(6,), baud=1_000_000, protocol=2), clock, wire_timing=False)
+    emu.servo(6).poke("Protocol Type", 1)
+    bus = Bus.open(EmulatedPortHandler(emu), 1_000_000, 1)
+    servo = TorqueServo(bus, [6], clock)
+    with pytest.raises(
+        BenchError, match=r"^servo ID 6 is an MX-28\(2\.0\) \(model 30\) set to Protocol 1\.0"
+    ):
+        servo.identify()
+    with pytest.raises(BenchError, match="set Protocol Type to 2"):
+        servo.configure()
 
 
 def test_two_lost_pings_are_not_not_found_three_are(rig: RigFactory) -> None:
@@ -203,29 +232,62 @@ def test_a_lost_torque_on_write_is_a_config_mismatch(rig: RigFactory) -> None:
         r.servo.enable()
 
 
-def test_a_late_reply_standing_in_for_the_torque_on_read_back_is_read_again(rig: RigFactory) -> None:
-    """The reply to enable's Bus Watchdog check (1 byte: 5) is held until the READ of Torque Enable (1 byte)
-    goes out, and lands ahead of that one's own reply: the read-back sees 5, not 1, and must ask again."""
-    r = _configured(rig)
+def _hold_reply(r: Rig, held: int, release: int, nth: int) -> dict[str, int]:
+    """The reply to the first READ of address `held` is held back (the host times out and reads again)
+    and lands ahead of the reply to the `nth` READ of address `release`, as a late reply does on a real
+    bus: the same ID, length and instruction, only the data tell it apart. Returns the progress."""
     receive = r.emu.receive
-    step = {"n": 0}
+    step = {"held": 0, "release": 0}
 
     def tap(data: bytes, baud: int, t: float | None = None) -> None:
         b = bytes(data)
-        reading = len(b) == 14 and b[7] == 0x02
-        addr = b[8] | b[9] << 8 if reading else -1
-        if addr == 98 and step["n"] == 0:
-            step["n"] = 1
+        addr = b[8] | b[9] << 8 if len(b) == 14 and b[7] == 0x02 else -1
+        if addr == held and not step["held"]:
+            step["held"] = 1
             r.emu.faults.delay_next(1, 1e-4, late="next_request")
-        elif addr == 64 and step["n"] == 1:
-            step["n"] = 2
-            r.clock.advance(1e-3)  # the held reply is due now
+        elif addr == release and step["held"]:
+            step["release"] += 1
+            if step["release"] == nth:
+                r.clock.advance(1e-3)  # the held reply is due now
         receive(data, baud, t)
 
     r.emu.receive = tap
+    return step
+
+
+def test_a_late_reply_standing_in_for_the_torque_on_read_back_is_read_again(rig: RigFactory) -> None:
+    # the Bus Watchdog check's reply (1 byte: 5) lands in the read-back of Torque Enable (1 byte): 5, not 1
+    r = _configured(rig)
+    step = _hold_reply(r, held=98, release=64, nth=1)
     r.servo.enable()
-    assert step["n"] == 2 and r.servo.enabled
+    assert step["release"] == 2 and r.servo.enabled  # read again, and then 1
     assert r.emu.servo(1).register("Torque Enable") == 1
+
+
+def test_a_late_reply_standing_in_for_a_configure_read_back_is_read_again(rig: RigFactory) -> None:
+    # Return Delay Time (9) is read first (250, the factory value), then written 0 and read back; the
+    # first read's late reply (250) lands in the read-back
+    r = rig()
+    step = _hold_reply(r, held=9, release=9, nth=2)
+    r.servo.configure()
+    assert step["release"] == 3  # the retry of the held read, the read-back that met 250, its re-read
+    assert r.emu.servo(1).register("Return Delay Time") == 0
+
+
+def test_a_write_that_does_not_stick_is_a_config_mismatch_naming_the_register(rig: RigFactory) -> None:
+    r = rig()
+    r.emu.faults.drop_instructions(1, instruction="WRITE", address=11)  # Operating Mode 16 never arrives
+    with pytest.raises(
+        ConfigMismatch, match=r"^servo ID 1: operating_mode read back 3 after writing 16:"
+    ) as info:
+        r.servo.configure()
+    assert (info.value.servo_id, info.value.register, info.value.wanted, info.value.read_back) == (
+        1,
+        "operating_mode",
+        16,
+        3,
+    )
+    assert r.emu.servo(1).register("Operating Mode") == 3  # position mode, as it was
 
 
 # ---------------------------------------------------------------- disable and safe_stop

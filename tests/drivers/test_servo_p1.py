@@ -59,6 +59,27 @@ def test_a_protocol_1_alarm_bit_is_a_hardware_error(rig: RigFactory, bits: int, 
     with pytest.raises(HardwareError, match=rf"^servo ID 1 hardware error: [^:]*{reason}") as info:
         r.servo.read_all()
     assert info.value.bits & bits
+    # Protocol 1.0 has no REBOOT instruction: the fix offered is a power cycle
+    assert "power-cycle" in str(info.value) and "reboot" not in str(info.value)
+
+
+def test_a_protocol_1_status_bit_that_is_no_alarm_is_reported_in_the_state(rig: RigFactory) -> None:
+    r = _spinning(rig)
+    faults = r.emu.faults
+    on_reply = faults.on_reply
+
+    def flag(servo_id: int, data: bytes) -> object:
+        # e-manual 1.0 Status Packet: FF FF ID LEN ERROR PARAMS CHECKSUM, checksum = ~(ID + .. + last)
+        faults.on_reply = on_reply
+        body = bytearray(data[:-1])
+        body[4] |= 0x02  # bit 1: Angle Limit Error
+        return on_reply(servo_id, bytes(body) + bytes([~sum(body[2:]) & 0xFF]))
+
+    faults.on_reply = flag
+    r.clock.advance(1e-3)
+    st = r.servo.read_all()[0]
+    assert st.hardware_error == 0x02 and not st.stale
+    assert r.emu.servo(1).register("Torque Enable") == 1  # not an alarm: nothing stopped
 
 
 def test_protocol_1_lost_replies_are_stale_reads_counted_consecutively(rig: RigFactory) -> None:
