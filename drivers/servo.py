@@ -84,7 +84,6 @@ class _Slot:
     __slots__ = (
         "duty_limit",
         "id",
-        "model",
         "motor",
         "narrow_pkt",
         "p1_pkt",
@@ -101,7 +100,6 @@ class _Slot:
         self.motor = settings.motor
         self.pwm_limit_raw = round(settings.pwm_limit * PWM_FULL_SCALE)
         self.duty_limit = self.pwm_limit_raw / PWM_FULL_SCALE
-        self.model = 0
         self.voltage = self.temperature = math.nan  # not measured yet
         self.state: ServoState | None = None
         self.ticks = TickCheck()  # Realtime Tick: tells a late reply from this cycle's
@@ -196,18 +194,18 @@ class TorqueServo:
         for s in self._slots:
             for _ in range(2):  # a lost reply is not "not found": 2 tries, then a third whose error stands
                 try:
-                    s.model = self.bus.require(s.id)
+                    model = self.bus.require(s.id)
                     break
                 except (ServoNotFound, CorruptReply):
                     pass
             else:
-                s.model = self.bus.require(s.id)
-            table_for_model(s.model, s.id)
-            if self.bus.protocol == 1 and s.model != MX28_P1.model_number:
+                model = self.bus.require(s.id)
+            table_for_model(model, s.id)
+            if self.bus.protocol == 1 and model != MX28_P1.model_number:
                 # the 2.0 firmware answers Protocol 1.0 once Protocol Type (13) is 1, but keeps its own
                 # control table: the 1.0 addresses read here (36.. Present Position) would be PWM Limit ..
                 raise BenchError(
-                    f"servo ID {s.id} is an MX-28(2.0) (model {s.model}) set to Protocol 1.0 (Protocol "
+                    f"servo ID {s.id} is an MX-28(2.0) (model {model}) set to Protocol 1.0 (Protocol "
                     f"Type (13) = 1): its 2.0 control table cannot be read as a 1.0 one; set Protocol "
                     f"Type to 2 with DYNAMIXEL Wizard 2.0 and use protocol 2"
                 )
@@ -447,10 +445,10 @@ class TorqueServo:
     def command_torques(self, taus: Sequence[float]) -> tuple[TorqueCommand, ...]:
         """One torque per servo (in `ids` order) -> one un-acknowledged write (WRITE or SYNC WRITE)."""
         if not self._configured:
-            if self.bus.protocol == 1:  # not configurable at all (configure() says why): say so here too
-                raise FirmwareUnsupported(
-                    self.ids[0]
-                )  # model 29: the one Protocol 1.0 model identify() takes
+            # not configurable at all on a Protocol 1.0 bus (configure() says why): say so here too;
+            # model 29, the only one identify() takes there
+            if self.bus.protocol == 1:
+                raise FirmwareUnsupported(self.ids[0])
             raise DriverError("command_torque() before configure(): call configure() and enable() first")
         if len(taus) != len(self._slots):
             raise ValueError(f"expected {len(self._slots)} torques (servos {self.ids}), got {len(taus)}")

@@ -274,6 +274,16 @@ def test_a_late_reply_standing_in_for_a_configure_read_back_is_read_again(rig: R
     assert r.emu.servo(1).register("Return Delay Time") == 0
 
 
+def test_a_late_reply_standing_in_for_the_torque_off_read_back_is_read_again(rig: RigFactory) -> None:
+    # enable's read-back of Torque Enable (1) answers late, in disable's read-back of the same register
+    r = _configured(rig)
+    step = _hold_reply(r, held=64, release=64, nth=2)
+    r.servo.enable()
+    r.servo.disable()
+    assert step["release"] == 3  # enable's retry, disable's read-back that met the 1, its re-read
+    assert r.emu.servo(1).register("Torque Enable") == 0 and r.servo.enabled is False
+
+
 def test_a_write_that_does_not_stick_is_a_config_mismatch_naming_the_register(rig: RigFactory) -> None:
     r = rig()
     r.emu.faults.drop_instructions(1, instruction="WRITE", address=11)  # Operating Mode 16 never arrives
