@@ -31,6 +31,7 @@ from drivers.errors import (
     FirmwareUnsupported,
     PacketError,
     PortError,
+    ProtocolTypeOne,
     ServoNotFound,
     UnsupportedServo,
 )
@@ -416,6 +417,8 @@ class Bus:
             return
         if int(model) == MX28_P1.model_number:
             raise FirmwareUnsupported(servo_id, found_by_probe=True)  # model 29
+        if int(model) == MX28_P2.model_number:
+            raise ProtocolTypeOne(servo_id, int(model), on_2_0_bus=True)
         raise UnsupportedServo(servo_id, int(model), model_name(int(model)))
 
     def calibrate(self, servo_id: int, pings: int = CALIBRATION_PINGS) -> float:

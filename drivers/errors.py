@@ -197,6 +197,24 @@ class UnsupportedServo(BenchError):
         )
 
 
+class ProtocolTypeOne(BenchError):
+    """An MX-28(2.0) whose Protocol Type (13) is 1: it answers Protocol 1.0 but keeps its 2.0 control
+    table, so it can be driven neither as a 1.0 servo (other addresses) nor on a 2.0 bus (it is silent)."""
+
+    def __init__(self, servo_id: int, model_number: int, on_2_0_bus: bool) -> None:
+        self.servo_id = servo_id
+        self.model_number = model_number
+        where = (
+            ": it is silent to Protocol 2.0 and answered a Protocol 1.0 ping"
+            if on_2_0_bus
+            else ": its 2.0 control table cannot be read as a 1.0 one"
+        )
+        super().__init__(
+            f"servo ID {servo_id} is an MX-28(2.0) (model {model_number}) set to Protocol 1.0 (Protocol "
+            f"Type (13) = 1){where}; set Protocol Type to 2 with DYNAMIXEL Wizard 2.0 and use protocol 2"
+        )
+
+
 class FirmwareUnsupported(BenchError):
     """An MX-28 with the Protocol 1.0 firmware: it has no PWM mode, so no torque control."""
 

@@ -43,7 +43,6 @@ from drivers.control_table import (
 )
 from drivers.dynamixel import Bus
 from drivers.errors import (
-    BenchError,
     CommError,
     CommTimeout,
     ConfigMismatch,
@@ -51,6 +50,7 @@ from drivers.errors import (
     DriverError,
     FirmwareUnsupported,
     HardwareError,
+    ProtocolTypeOne,
     ServoNotFound,
     ServoReset,
     WatchdogTripped,
@@ -204,11 +204,7 @@ class TorqueServo:
             if self.bus.protocol == 1 and model != MX28_P1.model_number:
                 # the 2.0 firmware answers Protocol 1.0 once Protocol Type (13) is 1, but keeps its own
                 # control table: the 1.0 addresses read here (36.. Present Position) would be PWM Limit ..
-                raise BenchError(
-                    f"servo ID {s.id} is an MX-28(2.0) (model {model}) set to Protocol 1.0 (Protocol "
-                    f"Type (13) = 1): its 2.0 control table cannot be read as a 1.0 one; set Protocol "
-                    f"Type to 2 with DYNAMIXEL Wizard 2.0 and use protocol 2"
-                )
+                raise ProtocolTypeOne(s.id, model, on_2_0_bus=False)
 
     def configure(self) -> None:
         """Prepare every servo for torque control (module docstring), each write verified by reading back."""

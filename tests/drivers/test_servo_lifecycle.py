@@ -80,6 +80,21 @@ def test_an_mx28_2_0_set_to_protocol_1_is_refused_not_misread(rig: RigFactory) -
         servo.configure()
 
 
+def test_an_mx28_2_0_set_to_protocol_1_on_a_2_0_bus_is_named_not_called_another_model() -> None:
+    """Silent to Protocol 2.0, it answers the 1.0 probe with model 30 (e-manual MX-28(2.0) Model Number):
+    the fix is its Protocol Type, not another servo."""
+    clock = VirtualClock()
+    emu = build_bus(EmulatorConfig(ids=(6,), baud=1_000_000, protocol=2), clock, wire_timing=False)
+    emu.servo(6).poke("Protocol Type", 1)
+    bus = Bus.open(EmulatedPortHandler(emu), 1_000_000, 2)
+    with pytest.raises(
+        BenchError, match=r"^servo ID 6 is an MX-28\(2\.0\) \(model 30\) set to Protocol 1\.0"
+    ) as info:
+        TorqueServo(bus, [6], clock).identify()
+    assert "silent to Protocol 2.0" in str(info.value) and "set Protocol Type to 2" in str(info.value)
+    assert "supports the MX-28 only" not in str(info.value)
+
+
 def test_two_lost_pings_are_not_not_found_three_are(rig: RigFactory) -> None:
     r = rig()
     r.emu.faults.drop_next(2)
