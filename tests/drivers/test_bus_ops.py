@@ -20,6 +20,7 @@ from drivers.errors import (
     CorruptReply,
     FirmwareUnsupported,
     PortError,
+    ProtocolTypeOne,
     ServoNotFound,
     UnsupportedServo,
 )
@@ -263,6 +264,26 @@ def test_a_servo_with_the_protocol_1_firmware_is_told_apart_from_an_absent_one()
     with pytest.raises(FirmwareUnsupported, match=r"it answers Protocol 1\.0 only") as info:
         bus.require(1)
     assert info.value.model_number == 29 and info.value.servo_id == 1
+
+
+def test_an_mx28_2_0_set_to_protocol_1_is_told_apart_from_another_model() -> None:
+    """Protocol Type (13) = 1: the 2.0 firmware answers the 1.0 probe as model 30 (MX-28(2.0))."""
+    port = tapped(VirtualClock(), ids=(4,))
+    port.bus.servo(4).poke("Protocol Type", 1)
+    with pytest.raises(ProtocolTypeOne) as info:
+        Bus.open(port, 1_000_000, 2).require(4)
+    assert str(info.value) == (
+        "servo ID 4 is an MX-28(2.0) (model 30) set to Protocol 1.0 (Protocol Type (13) = 1): it is silent "
+        "to Protocol 2.0 and answered a Protocol 1.0 ping; set Protocol Type to 2 with DYNAMIXEL Wizard 2.0 "
+        "and use protocol 2"
+    )
+    assert (info.value.servo_id, info.value.model_number) == (4, 30)
+    # the 2.0 ping, then the SDK's 1.0 ping: PING and READ Model Number (address 0, 2 bytes)
+    assert port.written == [
+        instruction_packet(4, 0x01),
+        instruction_packet1(4, 0x01),
+        instruction_packet1(4, 0x02, bytes([0, 2])),
+    ]
 
 
 def test_another_model_answering_protocol_1_is_named() -> None:

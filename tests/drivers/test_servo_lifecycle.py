@@ -73,7 +73,10 @@ def test_an_mx28_2_0_set_to_protocol_1_is_refused_not_misread(rig: RigFactory) -
     bus = Bus.open(EmulatedPortHandler(emu), 1_000_000, 1)
     servo = TorqueServo(bus, [6], clock)
     with pytest.raises(
-        BenchError, match=r"^servo ID 6 is an MX-28\(2\.0\) \(model 30\) set to Protocol 1\.0"
+        BenchError,
+        match=r"^servo ID 6 is an MX-28\(2\.0\) \(model 30\) set to Protocol 1\.0 "
+        r"\(Protocol Type \(13\) = 1\): its 2\.0 control table cannot be read as a 1\.0 one; "
+        r"set Protocol Type to 2",
     ):
         servo.identify()
     with pytest.raises(BenchError, match="set Protocol Type to 2"):
