@@ -12,7 +12,8 @@ so results of different modules never mix and a rerun only redoes what changed).
 
 The selection is the tests that check the module against an independent computation (e-manual bytes,
 a separately written formula), not every test that happens to import it: that keeps a full run under
-30 minutes on two cores. docs/testing.md records the scores.
+30 minutes on two cores (measured: 8 min 51 s for 14 modules, 4622 mutants). docs/testing.md records the
+scores.
 """
 
 from __future__ import annotations
@@ -153,8 +154,10 @@ def main(argv: list[str]) -> int:
         print(f"unknown module {unknown[0]!r}; one of: {', '.join(MODULES)}", file=sys.stderr)
         return 2
     if len(names) > 1:  # mutmut keeps per-run state in module globals: one process per module
+        t0 = time.monotonic()
         for name in names:
             subprocess.run([sys.executable, __file__, name], check=False)
+        print(f"== {len(names)} modules: {time.monotonic() - t0:.0f} s wall", flush=True)
         return 0
     name = names[0]
     _configure(name)
