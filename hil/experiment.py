@@ -322,6 +322,23 @@ def _hardware_connect(cfg: AppConfig, options: RunOptions, clock: Clock, motor: 
     return connect
 
 
+def _watchdog_messages(watchdog_s: float, notes: list[str]) -> list[str]:
+    """The arm-time warning for a Bus Watchdog switched off (returned), or a note (appended to `notes`)
+    when watchdog_s is not a whole number of the watchdog's 20 ms steps and was rounded up."""
+    if watchdog_s == 0:
+        return [
+            "WARNING: Bus Watchdog OFF (experiment.watchdog_s = 0): if this host hangs, the servo keeps "
+            "driving"
+        ]
+    armed_s = watchdog_register(watchdog_s) * WATCHDOG_STEP_S
+    if not math.isclose(armed_s, watchdog_s):
+        notes.append(
+            f"experiment.watchdog_s = {watchdog_s:g} s rounded up to {armed_s:g} s (the Bus Watchdog's "
+            f"unit is {WATCHDOG_STEP_S * 1e3:g} ms)"
+        )
+    return []
+
+
 def build_experiment(
     cfg: AppConfig,
     options: RunOptions | None = None,
@@ -361,17 +378,7 @@ def build_experiment(
         # pty on the same CPU until every read timed out.
         realtime = False
         notes.append("real-time hardening off: the port is a pty (an emulator on this machine)")
-    arm_warnings: list[str] = []
-    if exp.watchdog_s == 0:
-        arm_warnings.append(
-            "WARNING: Bus Watchdog OFF (experiment.watchdog_s = 0): if this host hangs, the servo keeps "
-            "driving"
-        )
-    elif not math.isclose(armed_s := watchdog_register(exp.watchdog_s) * WATCHDOG_STEP_S, exp.watchdog_s):
-        notes.append(
-            f"experiment.watchdog_s = {exp.watchdog_s:g} s rounded up to {armed_s:g} s (the Bus Watchdog's "
-            f"unit is {WATCHDOG_STEP_S * 1e3:g} ms)"
-        )
+    arm_warnings = _watchdog_messages(exp.watchdog_s, notes)
     from hil.joint_limits import joint_limits
 
     spec = RunSpec(
