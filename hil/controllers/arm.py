@@ -129,6 +129,7 @@ class ArmController:
         self.turn = np.zeros(self.m)
         self.segment_log: list[dict[str, Any]] = []
         self._laws: list[Law] = []
+        self._uses_ref = False
         self._target = np.zeros(self.m)
 
     def targets(self, seg: Segment) -> np.ndarray:
@@ -172,6 +173,8 @@ class ArmController:
             )
             for j in range(self.m)
         ]
+        # looked up once per segment, not per joint and cycle: every law is built by the same entry
+        self._uses_ref = all(hasattr(law, "reference") for law in self._laws)
         self.segment_log.append(segment_entry(idx, t, seg, self._target, e_all, self.law.entry.name))
 
     def update(self, t: float, states: JointStates) -> Command:
@@ -186,7 +189,7 @@ class ArmController:
         ref_q, ref_dq = np.empty(self.m), np.empty(self.m)
         for j, law in enumerate(self._laws):
             v[j] = float(law.step(t, np.array([e1[j], dq[j]])))
-            e_ref = law.reference(t)[0] if hasattr(law, "reference") else (0.0, 0.0)
+            e_ref = law.reference(t)[0] if self._uses_ref else (0.0, 0.0)  # type: ignore[attr-defined]
             ref_q[j], ref_dq[j] = self._target[j] + float(e_ref[0]), float(e_ref[1])
         tau = self.model.computed_torque(q, dq, v)
         fr = self.friction
