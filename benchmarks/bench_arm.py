@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.arm.config import load_arm
-from hil.arm.simulate import build_law, simulate_arm
+from hil.config.arm import load_arm
 from hil.models.rigid_body import PA10_URDF, RigidBodyModel
+from hil.offline.arm import build_law, simulate_arm
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "pa10_fig2.toml"
 

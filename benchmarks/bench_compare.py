@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import time
 
-from hil.baselines.comparison import CompareConfig, run_comparison
+from hil.offline.compare import CompareConfig, run_comparison
 
 
 def main() -> None:

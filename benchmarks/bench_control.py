@@ -9,9 +9,9 @@ import time
 
 import numpy as np
 
-from hil.control import TBGLinear, TBGSuperTwisting
-from hil.simulate import simulate_chain
-from hil.tbg import tbg_optimal, tbg_poly
+from hil.laws.control import TBGLinear, TBGSuperTwisting
+from hil.laws.tbg import tbg_optimal, tbg_poly
+from hil.offline.chains import simulate_chain
 
 
 def _per_step_us(law, steps: int = 20000, repeats: int = 5) -> float:

@@ -20,8 +20,9 @@ import numpy as np
 
 from hil import laws
 from hil.clock import RealClock
-from hil.config import load_config, with_overrides
-from hil.experiment import (
+from hil.config.app import load_config, with_overrides
+from hil.models.pendulum import computed_torque_scalar
+from hil.wiring.experiment import (
     RunOptions,
     TBGCache,
     _emulator_connect,
@@ -29,7 +30,6 @@ from hil.experiment import (
     motor_model,
     segments_for,
 )
-from hil.pendulum import computed_torque_scalar
 
 
 def paced(seconds: float) -> dict[str, float]:

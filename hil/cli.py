@@ -19,8 +19,8 @@ from collections.abc import Sequence
 
 from drivers.errors import BenchError
 from hil import __version__
+from hil.config.overrides import looks_like_override
 from hil.errors import UserError
-from hil.overrides import looks_like_override
 
 # Order is the order of `tbg-hil --help`. A module that does not exist yet is skipped, so that the
 # CLI works while parts of the project are still being built.

@@ -1,7 +1,7 @@
 """The emulated plant's parameters: motor, gear friction, load, integration step and thermal node.
 
 The model these feed is described in `sim_backend.physics`. SI units throughout. Each field's metadata is a
-plain dict (lo, hi, lo_open, hi_open, choices, unit) that the config reader in `hil.emulator_config`
+plain dict (lo, hi, lo_open, hi_open, choices, unit) that the config reader in `hil.config.emulator`
 checks; cross-field checks are `__post_init__` ValueErrors, which that reader turns into config errors.
 """
 
@@ -116,7 +116,7 @@ class InertiaLoad:
 
 @dataclass(frozen=True)
 class PhysicsParams:
-    """Everything the emulated plant needs; read from `[emulator.plant]` by hil.emulator_config.
+    """Everything the emulated plant needs; read from `[emulator.plant]` by hil.config.emulator.
 
     step: the fixed RK4 step [s], at most 0.1 ms. The thermal node (thermal_resistance winding-to-ambient
     [K/W], thermal_time_constant [s]) is lumped: at the 1.4 A stall (17 W) it passes the 80 deg C limit in

@@ -49,7 +49,7 @@ def test_the_layers_hold() -> None:
     [
         ("drivers/state.py", "import hil.clock", "Layers"),
         ("sim_backend/protocol.py", "import drivers.errors", "Layers"),
-        ("hil/safety.py", "import dynamixel_sdk", "dynamixel_sdk"),
+        ("hil/controllers/feasibility.py", "import dynamixel_sdk", "dynamixel_sdk"),
         ("hil/controllers/base.py", "import hil.runtime.outcome", "Inside hil"),
     ],
 )

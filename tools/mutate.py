@@ -32,7 +32,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "drivers/motor_model.py",
         ["tests/drivers/test_units.py", "tests/hil/test_friction_compensation.py"],
     ),
-    "run_summary": ("hil/run_summary.py", ["tests/hil/test_run_summary.py"]),
+    "run_summary": ("hil/runtime/settling.py", ["tests/hil/test_run_summary.py"]),
     "runtime_summary": ("hil/runtime/summary.py", ["tests/hil/test_runtime_summary.py"]),
     "safe_stop": (
         "drivers/safe_stop.py",
@@ -67,11 +67,14 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/drivers/test_reply_id.py",
         ],
     ),
-    "safety": ("hil/safety.py", ["tests/hil/test_loop_safety.py", "tests/hil/test_safety.py"]),
+    "safety": (
+        "hil/controllers/feasibility.py",
+        ["tests/hil/test_loop_safety.py", "tests/hil/test_safety.py"],
+    ),
     "supervisor": ("hil/runtime/supervisor.py", ["tests/hil/test_supervisor.py"]),
-    "tbg": ("hil/tbg.py", ["tests/hil/test_tbg.py"]),
+    "tbg": ("hil/laws/tbg.py", ["tests/hil/test_tbg.py"]),
     "control": (
-        "hil/control.py",
+        "hil/laws/control.py",
         [
             "tests/hil/test_control_equations.py",
             "tests/hil/test_control.py::test_gains_from_poles",
@@ -83,8 +86,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_control.py::test_one_step_accepts_single_and_batch_shapes",
         ],
     ),
-    "laws": ("hil/laws.py", ["tests/hil/test_laws_registry.py"]),
-    "polyakov_law": ("hil/polyakov_law.py", ["tests/hil/test_laws_registry.py"]),
+    "laws": ("hil/laws/registry.py", ["tests/hil/test_laws_registry.py"]),
+    "polyakov_law": ("hil/laws/polyakov_law.py", ["tests/hil/test_laws_registry.py"]),
     "protocol": (
         "sim_backend/protocol.py",
         ["tests/sim_backend/test_protocol.py", "tests/sim_backend/test_protocol_framing.py"],

@@ -16,12 +16,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from hil import vocabulary
+from hil.config import vocabulary
+from hil.config.schema import from_mapping, read_toml, rng
+from hil.config.vocabulary import TBGConfig
 from hil.errors import ConfigError, UserError
 from hil.figures import check_output_dir, check_plot_target
-from hil.schema import from_mapping, read_toml, rng
 from hil.telemetry.offline import add_rerun_option
-from hil.vocabulary import TBGConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def load_compare_config(path: str | None) -> Any:
     """The [sweep]/[tuning]/[tbg] config as a CompareConfig; bad values raise ConfigError."""
-    from hil.baselines.comparison import CompareConfig
+    from hil.offline.compare import CompareConfig
 
     if path is None:
         return CompareConfig()
@@ -47,7 +47,7 @@ def load_compare_config(path: str | None) -> Any:
 
 @dataclass(frozen=True, slots=True)
 class _CompareTBG(TBGConfig):
-    """The shared [tbg] table (hil.vocabulary) with the TBG law's tau_s; Fig. 1 uses Prop. 3.4."""
+    """The shared [tbg] table (hil.config.vocabulary) with the TBG law's tau_s; Fig. 1 uses Prop. 3.4."""
 
     kind: str = field(default="poly", metadata=rng(choices=("poly",)))
     tau_s: float = field(default=6.0, metadata=rng(lo=0.0, lo_open=True, unit="s"))
@@ -62,8 +62,8 @@ class _CompareController:
 
 def compare_from_mapping(data: dict[str, Any], where: str) -> Any:
     """[sweep]/[tuning] as they are; [tbg] and [controller] in the vocabulary run and simulate share."""
-    from hil.baselines.comparison import CompareConfig
-    from hil.baselines.comparison import TBGConfig as CompareTBG
+    from hil.offline.compare import CompareConfig
+    from hil.offline.compare import TBGConfig as CompareTBG
 
     tbg = vocabulary.tbg_section(data, where, _CompareTBG)
     _controller, params = vocabulary.controller_section(data, where, _CompareController)
@@ -169,9 +169,10 @@ def _rerun(spec: Any, comparison: Any) -> None:
 
 
 def check_work(cfg: Any, where: str) -> None:
-    """The step limit (hil.simulate.MAX_STEPS) for the tuning runs and for the sweep, before any work."""
-    from hil.baselines.tuning import HORIZON
-    from hil.simulate import check_step_count
+    """The step limit (hil.offline.chains.MAX_STEPS) for the tuning runs and for the sweep, before any
+    work."""
+    from hil.offline.chains import check_step_count
+    from hil.offline.tuning import HORIZON
 
     if any(c != "tbg" for c in cfg.controllers):
         check_step_count(HORIZON * cfg.tuning.target, cfg.sweep.dt, where, "sweep.dt", "tuning.target")
@@ -179,7 +180,7 @@ def check_work(cfg: Any, where: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hil.baselines.comparison import run_comparison, sim_seconds
+    from hil.offline.compare import run_comparison, sim_seconds
     from hil.telemetry.offline import rerun_spec
 
     cfg = load_compare_config(args.config)

@@ -8,7 +8,7 @@ import json
 import numpy as np
 
 from hil.errors import UserError
-from hil.tbg import tbg_optimal, tbg_poly
+from hil.laws.tbg import tbg_optimal, tbg_poly
 
 # Bounds of what double precision designs correctly (measured in-process, each well under 0.1 s; the
 # time is not the limit: n = 50 takes 57 s only in Prop. 3.4's exact rational solve). Beyond them the

@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from hil.clock import RealClock
+from hil.config.schema import read_toml
 from hil.errors import ConfigError, UserError
-from hil.schema import read_toml
 from hil.telemetry.offline import add_rerun_option
 
 
@@ -62,13 +62,13 @@ def register(subparsers: Any) -> None:
 
 
 def load_config(args: argparse.Namespace) -> Any:
-    from hil.emulator_config import emulator_config
+    from hil.config.emulator import emulator_config
 
     table: dict[str, Any] = {}
     where = "command line"
     if args.config is not None:
         where = str(args.config)
-        # hil.schema: one line for a missing file, a directory, non-UTF-8 text and bad TOML alike
+        # hil.config.schema: one line for a missing file, a directory, non-UTF-8 text and bad TOML alike
         doc = read_toml(args.config, "configs/pendulum.toml")
         if not isinstance(doc.get("emulator"), dict):
             raise ConfigError(

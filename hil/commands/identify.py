@@ -11,12 +11,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hil.config import load_config
+from hil.config.app import load_config
+from hil.config.overrides import looks_like_override
 from hil.errors import UserError
 from hil.identify.experiments import SequenceSpec
 from hil.identify.report import estimates, toml_fragment, warnings
 from hil.identify.session import ANCHORS, IdentifyOptions, identify
-from hil.overrides import looks_like_override
 from hil.telemetry.rerun_spec import add_rerun_argument, parse_rerun_spec
 
 

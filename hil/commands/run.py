@@ -14,17 +14,17 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hil.config import AppConfig, load_config, with_overrides
+from hil.config.app import AppConfig, load_config, with_overrides
+from hil.config.overrides import looks_like_override
 from hil.errors import UserError
-from hil.experiment import RunOptions, build_experiment
 from hil.figures import check_plot_target
 from hil.figures.fig4 import plot_fig4, plot_run
 from hil.identify.report import params_overrides
-from hil.overrides import looks_like_override
 from hil.runtime.outcome import ExitReason
 from hil.runtime.run import RunResult
 from hil.telemetry.recorder import check_record_target
 from hil.telemetry.rerun_spec import add_rerun_argument, parse_rerun_spec
+from hil.wiring.experiment import RunOptions, build_experiment
 
 
 def register(subparsers: Any) -> None:

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from hil import disturbance as dist
+from hil.config.simulate import SimulationConfig, build_law, load_simulation
 from hil.errors import UserError
 from hil.figures import check_plot_target
 from hil.figures.fig3 import plot_fig3
-from hil.sim_config import SimulationConfig, build_law, load_simulation
-from hil.simulate import check_step_count, simulate_chain
+from hil.offline import disturbances as dist
+from hil.offline.chains import check_step_count, simulate_chain
 from hil.telemetry.offline import add_rerun_option, rerun_spec
 
 
@@ -49,7 +49,7 @@ def _is_override(arg: Path | None) -> bool:
 
 
 def _check_work(cfg: SimulationConfig, args: argparse.Namespace, where: str) -> None:
-    """Checked before the run, so that it fails at once: the step limit (hil.simulate.MAX_STEPS), a
+    """Checked before the run, so that it fails at once: the step limit (hil.offline.chains.MAX_STEPS), a
     finite disturbance over the horizon and the figure's prerequisites."""
     sim, t_i = cfg.simulation, cfg.tbg.t_i
     check_step_count(sim.t_end - t_i, sim.dt, where, "simulation.dt", "simulation.t_end - tbg.t_i")
@@ -62,10 +62,10 @@ def _check_work(cfg: SimulationConfig, args: argparse.Namespace, where: str) -> 
 
 
 def run(args: argparse.Namespace) -> int:
-    from hil.arm.config import has_arm_table
+    from hil.config.arm import has_arm_table
 
-    if has_arm_table(args.config):  # an [arm] table: the URDF arm of Fig. 2 (hil/arm/)
-        from hil.arm.command import run_arm
+    if has_arm_table(args.config):  # an [arm] table: the URDF arm of Fig. 2 (hil/offline/arm.py)
+        from hil.commands.arm import run_arm
 
         return run_arm(args)
     config, overrides = args.config, list(args.overrides)

@@ -21,16 +21,22 @@ from typing import Any
 import numpy as np
 
 from drivers.state import JointStates
+from hil.config.schema import from_mapping, rng
 from hil.controllers.base import Command, Plan
+from hil.controllers.feasibility import (
+    Feasibility,
+    TorqueModel,
+    infeasible_text,
+    smallest_feasible_tau_s,
+    stall_torque,
+)
 from hil.controllers.pendulum import LawChoice
 from hil.controllers.schedule import Schedule, Segment, joint_targets, segment_entry, turn_offsets
 from hil.errors import ConfigError
-from hil.laws import Law, LawContext
+from hil.laws.registry import Law, LawContext
+from hil.laws.tbg import TBG
+from hil.models.pendulum import FrictionCompensation
 from hil.models.rigid_body import RigidBodyModel
-from hil.pendulum import FrictionCompensation
-from hil.safety import Feasibility, TorqueModel, infeasible_text, smallest_feasible_tau_s, stall_torque
-from hil.schema import from_mapping, rng
-from hil.tbg import TBG
 
 ARM2_URDF = Path(__file__).resolve().parent.parent / "data" / "arm2.urdf"
 PACKAGED = {"arm2": ARM2_URDF}
@@ -260,10 +266,10 @@ def build_arm_controller(
     segments: tuple[Segment, ...],
     fr: FrictionCompensation | None,
 ) -> ArmController:
-    """The arm controller of an `[arm]` config, from hil.experiment.build_controller's dispatch (which
+    """The arm controller of an `[arm]` config, from hil.wiring.experiment.build_controller's dispatch (which
     gives the TBG cache, the segments and the friction feed-forward: the wiring is that layer's job)."""
     from hil import laws
-    from hil.control import Sampling
+    from hil.laws.control import Sampling
 
     model, _spec, mount = arm_model(cfg)
     entry = laws.get(cfg.controller.law, cfg.source)

@@ -17,11 +17,11 @@ import numpy as np
 
 from drivers.state import JointStates
 from hil.controllers.base import Command, Plan
+from hil.controllers.feasibility import Feasibility, infeasible_text
 from hil.controllers.schedule import Schedule, Segment, joint_targets, segment_entry, turn_offsets
-from hil.laws import Law, LawContext, LawEntry
-from hil.pendulum import FrictionCompensation, PendulumParams, computed_torque_scalar
-from hil.safety import Feasibility, infeasible_text
-from hil.tbg import TBG
+from hil.laws.registry import Law, LawContext, LawEntry
+from hil.laws.tbg import TBG
+from hil.models.pendulum import FrictionCompensation, PendulumParams, computed_torque_scalar
 from hil.telemetry.schema import Phase
 
 FeasibilityCheck = Callable[[int, Segment, float, np.ndarray, float], Feasibility]

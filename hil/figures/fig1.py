@@ -10,7 +10,7 @@ import numpy as np
 from hil.figures import pyplot
 
 if TYPE_CHECKING:
-    from hil.baselines.comparison import Comparison
+    from hil.offline.compare import Comparison
 
 _STYLE = {
     "tbg": ("k", "-", 2.2),

@@ -15,8 +15,8 @@ import numpy as np
 from hil.figures import pyplot
 
 if TYPE_CHECKING:
-    from hil.arm.simulate import ArmRun
     from hil.models.rigid_body import RigidBodyModel
+    from hil.offline.arm import ArmRun
 
 
 def output_path(target: Path, name: str = "fig2.png") -> Path:

@@ -1,7 +1,7 @@
 """The identification experiments: short legs of raw PWM duty (or torque off) on one joint, each cycle
 through the run's supervisor (signals, missed reads, the fault table, the angle window and speed limit).
 
-Why these legs (the model is drivers/motor_model.py with hil/pendulum.py: J ddq + b dq + c sign(dq) +
+Why these legs (the model is drivers/motor_model.py with hil/models/pendulum.py: J ddq + b dq + c sign(dq) +
 m g l sin(q - mount) = (k_t/R)(d V - k_e dq) while driven, the same without the right-hand side with the
 bridge open):
 - breakaway: duty steps from rest, bisected per direction, each step either moves the joint or not; the
@@ -31,10 +31,10 @@ import numpy as np
 from drivers.control_table import RAD_PER_TICK, RAD_S_PER_P2_VEL
 from drivers.state import JointCommand, JointGroup
 from hil.clock import Clock
+from hil.config.schema import rng
 from hil.runtime.outcome import ExitReason, StopRun
 from hil.runtime.pacing import Pacer
 from hil.runtime.supervisor import Supervisor
-from hil.schema import rng
 
 LSB = RAD_S_PER_P2_VEL
 DutyPolicy = Callable[[float, float, float], float | None]  # (t since leg start, q, dq) -> duty or off

@@ -1,6 +1,6 @@
 """The fits: the velocity reading's rounding, the joint model by least squares, the breakaway torque.
 
-Model (drivers/motor_model.py and hil/pendulum.py, at the joint; a = k_t / R):
+Model (drivers/motor_model.py and hil/models/pendulum.py, at the joint; a = k_t / R):
 
     J ddq = a (d V - k_e dq) - b dq - c sign(dq) - m g l sin(q - mount)       (driven at duty d)
     J ddq =                  - b dq - c sign(dq) - m g l sin(q - mount)       (torque off: bridge open)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.config import AppConfig
+from hil.config.app import AppConfig
 from hil.errors import UserError
 
 Z95 = 1.959964
@@ -62,7 +62,7 @@ def _propagate(fit: Any, f: Callable[[dict[str, float]], float]) -> tuple[float,
 
 def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     """The config keys identify writes, in order (see the module docstring for the mapping)."""
-    from hil.experiment import motor_model
+    from hil.wiring.experiment import motor_model
 
     fit, model, motor = result.model_fit, result.model, motor_model(cfg)
     g, l, fv, kt = model.gravity, model.length, motor.friction_viscous, motor.k_t

@@ -18,11 +18,11 @@ from drivers.dynamixel import PingResult
 from drivers.errors import CommError, PortError, ServoNotFound
 from drivers.state import StopReport
 from hil.clock import Clock, RealClock, VirtualClock
-from hil.config import AppConfig, JointConfig
+from hil.config.app import AppConfig, JointConfig
 from hil.errors import UserError
 from hil.identify.experiments import Rig, SequenceRecord, SequenceSpec, run_sequence
 from hil.identify.fit import ModelFit, Stiction, VelocityCheck, fit_model, stiction, velocity_check
-from hil.pendulum import PendulumParams
+from hil.models.pendulum import PendulumParams
 from hil.runtime.outcome import ExitReason, StopRun, classify
 from hil.runtime.supervisor import Supervisor
 
@@ -85,7 +85,7 @@ def _group(port: Any, cfg: AppConfig, joint: JointConfig, clock: Clock, duty_max
     """The joint's TorqueServo with its PWM Limit at the duty bound: the servo itself refuses more."""
     from drivers.dynamixel import Bus
     from drivers.servo import DriverSettings, ServoSettings, TorqueServo
-    from hil.experiment import _is_pty
+    from hil.wiring.experiment import _is_pty
 
     exp = cfg.experiment
     pty = isinstance(port, str) and _is_pty(port)  # an emulator process the OS may not schedule for ms
@@ -110,7 +110,7 @@ def _connector(cfg: AppConfig, options: IdentifyOptions, joint: JointConfig, clo
         raise UserError("--virtual-time needs the in-process emulator: drop --port (or pass --emulator)")
     if use_hw:
         from drivers.latency import ensure_low_latency
-        from hil.experiment import _is_pty
+        from hil.wiring.experiment import _is_pty
 
         port = options.port or cfg.experiment.port
         if not _is_pty(port):
@@ -118,7 +118,7 @@ def _connector(cfg: AppConfig, options: IdentifyOptions, joint: JointConfig, clo
             if lat.changed or not lat.ok:
                 print(f"tbg-hil identify: {lat.advice}", file=sys.stderr)
         return (lambda: _group(port, cfg, joint, clock, options.spec.duty_max)), None
-    from hil.experiment import _emulator_connect, motor_model
+    from hil.wiring.experiment import _emulator_connect, motor_model
     from sim_backend.transport import EmulatedPortHandler
 
     _unused, bus_emu = _emulator_connect(cfg, clock, motor_model(cfg))
@@ -190,7 +190,7 @@ def identify(
 def _fit(cfg: AppConfig, options: IdentifyOptions, result: IdentifyResult, period: float) -> IdentifyResult:
     record, model = result.record, result.model
     assert record is not None and model is not None
-    from hil.experiment import motor_model
+    from hil.wiring.experiment import motor_model
 
     motor = motor_model(cfg)
     vcheck = velocity_check(record.traces, period)

@@ -21,7 +21,7 @@ import numpy as np
 from drivers.errors import CommError, PortError, ServoNotFound
 from drivers.state import JointGroup, JointStates
 from hil.clock import Clock
-from hil.config import LimitsConfig
+from hil.config.app import LimitsConfig
 from hil.controllers.base import Controller
 from hil.runtime.loop import run_loop
 from hil.runtime.outcome import STOP_UNCONFIRMED_EXIT, ExitReason, StopRun, classify

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from hil import run_summary as reports
+from hil.runtime import settling as reports
 from hil.runtime.outcome import ExitReason
 
 if TYPE_CHECKING:

@@ -1,7 +1,8 @@
 """The supervisor: the only role that decides how a run ends.
 
 It owns the signals (hil.runtime.signals), the missed-read count, the per-cycle limits and the torque
-clamp (hil.safety), the fault table (hil.runtime.outcome) and the safe stop. The loop asks it three
+clamp (hil.controllers.feasibility), the fault table (hil.runtime.outcome) and the safe stop. The loop asks
+it three
 things per cycle: `admit(read)` (a state to act on, None for a missed read, or StopRun), `check(t, cmd)`
 (the clamped command, or the reason to stop), and at the end `stop(reason)`.
 """
@@ -16,11 +17,11 @@ import numpy as np
 
 from drivers.errors import CommError, DriverError, PortError
 from drivers.state import JointGroup, JointStates, StopReport
-from hil.config import LimitsConfig
+from hil.config.app import LimitsConfig
 from hil.controllers.base import Command, Plan
+from hil.controllers.feasibility import LimitMonitor, LimitViolation
 from hil.runtime.outcome import ExitReason, StopRun, classify
 from hil.runtime.signals import SignalGuard
-from hil.safety import LimitMonitor, LimitViolation
 
 
 @dataclass(frozen=True, slots=True, eq=False)

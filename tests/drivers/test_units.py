@@ -20,8 +20,8 @@ from drivers.errors import (
     decode_hardware_error,
 )
 from drivers.motor_model import MotorModel
+from hil.config.schema import from_mapping
 from hil.errors import ConfigError
-from hil.schema import from_mapping
 
 
 def test_p2_addresses_match_the_e_manual() -> None:

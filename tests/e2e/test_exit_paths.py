@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from hil import laws
-from hil.config import AppConfig
-from hil.experiment import Experiment, TBGCache, with_overrides
+from hil.config.app import AppConfig
 from hil.runtime.outcome import ExitReason
 from hil.runtime.run import RunResult
 from hil.telemetry import COLUMN_INDEX, Phase, load_recording
+from hil.wiring.experiment import Experiment, TBGCache, with_overrides
 
 from .conftest import CycleHook, virtual_experiment
 
@@ -181,7 +181,8 @@ def test_infeasible_plan_is_refused_before_torque_goes_on(base_cfg: AppConfig, t
     assert set(phases.tolist()) == {Phase.FIRST_READ}  # nothing commanded
     feas = res.summary["feasibility"][0]
     assert feas["voltage"] == pytest.approx(12.0, abs=0.05)  # the emulated supply, as Present Input Voltage
-    # The reported smallest feasible tau_s is where the demand, computed apart from hil.safety, reaches the
+    # The reported smallest feasible tau_s is where the demand, computed apart from
+    # hil.controllers.feasibility, reaches the
     # margin: at min_tau_s the duty fits, one 0.01 s grid point sooner it does not.
     min_tau = feas["min_tau_s"]
     assert _independent_peak_duty(base_cfg, min_tau, feas["voltage"]) <= base_cfg.limits.feasibility_margin
@@ -192,7 +193,8 @@ def test_infeasible_plan_is_refused_before_torque_goes_on(base_cfg: AppConfig, t
 
 
 def _independent_peak_duty(cfg: AppConfig, tau_s: float, voltage: float) -> float:
-    """Peak |duty| of the move from hanging (e_i = [-pi, 0]) in tau_s, written out apart from hil.safety:
+    """Peak |duty| of the move from hanging (e_i = [-pi, 0]) in tau_s, written out apart from
+    hil.controllers.feasibility:
     the TBG reference (tests/hil/test_tbg.py checks it against the KKT solve), the computed torque
     J v + b dq + m g l sin q (paper (27)), the "reference" friction feed-forward c sign(dq) + b_v dq
     (at rest, before the move, c in the direction of v), and the motor equation

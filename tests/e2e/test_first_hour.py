@@ -15,7 +15,7 @@ import pytest
 
 from hil.cli import main
 from hil.clock import RealClock
-from hil.emulator_config import emulator_config
+from hil.config.emulator import emulator_config
 from sim_backend.transport import build_bus
 from tests.drivers.pty_thread import served
 

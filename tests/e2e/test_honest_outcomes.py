@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from hil.config import AppConfig, LimitsConfig, load_config, with_overrides
-from hil.control import TBGSuperTwisting
+from hil.config.app import AppConfig, LimitsConfig, load_config, with_overrides
 from hil.controllers.base import Command
+from hil.laws.control import TBGSuperTwisting
+from hil.laws.tbg import tbg_poly
 from hil.runtime.outcome import ExitReason
 from hil.runtime.supervisor import Supervisor
-from hil.tbg import tbg_poly
 from hil.telemetry.schema import Phase
 
 from .conftest import ROOT, virtual_experiment

@@ -15,7 +15,7 @@ import pytest
 
 from hil.cli import main
 from hil.clock import VirtualClock
-from hil.config import load_config
+from hil.config.app import load_config
 from hil.identify import session
 from hil.identify.session import IdentifyOptions, identify
 from hil.runtime.outcome import ExitReason

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from hil.cli import main
-from hil.config import load_config
+from hil.config.app import load_config
 from hil.errors import UserError
-from hil.experiment import RunOptions, build_experiment
 from hil.telemetry import CYCLE_COLUMNS, RunRecorder, load_recording
+from hil.wiring.experiment import RunOptions, build_experiment
 
 ROOT = Path(__file__).resolve().parents[2]
 

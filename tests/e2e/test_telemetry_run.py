@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from hil.clock import VirtualClock
-from hil.config import AppConfig
-from hil.experiment import RunOptions, build_experiment
+from hil.config.app import AppConfig
 from hil.telemetry import load_recording
 from hil.telemetry.rerun_sink import RerunSink, rrd_cycle_columns
 from hil.telemetry.schema import CYCLE_COLUMNS
+from hil.wiring.experiment import RunOptions, build_experiment
 from tests.e2e.conftest import virtual_experiment
 
 # per-phase CPU times are real (perf_counter) costs, different in every run; everything else is virtual

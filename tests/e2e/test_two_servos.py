@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pyarrow.parquet as pq
 
-from hil.config import AppConfig, with_overrides
+from hil.config.app import AppConfig, with_overrides
 from hil.runtime.outcome import ExitReason
 from hil.telemetry.schema import PER_JOINT_COLUMNS
 

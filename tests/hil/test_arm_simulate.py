@@ -47,7 +47,7 @@ def _column(table: dict, prefix: str, names: list[str]) -> np.ndarray:
 
 
 def test_config_copies_the_papers_configurations() -> None:
-    from hil.arm.config import load_arm
+    from hil.config.arm import load_arm
 
     cfg = load_arm(CONFIG)
     spec = cfg.spec
@@ -175,9 +175,9 @@ def test_prop35_tbg_also_converges_on_another_path(capsys) -> None:
     assert main(argv) == 0
     s = json.loads(capsys.readouterr().out)
     assert all(abs(j["error_at_tf"]) < 1e-6 for j in s["joints"])
-    from hil.arm.config import load_arm, with_spec
-    from hil.arm.simulate import simulate_arm
-    from hil.vocabulary import TBGConfig
+    from hil.config.arm import load_arm, with_spec
+    from hil.config.vocabulary import TBGConfig
+    from hil.offline.arm import simulate_arm
 
     cfg = with_spec(load_arm(CONFIG), tbg=TBGConfig(kind="optimal", degree=8), t_end=3.0)
     run = simulate_arm(cfg)

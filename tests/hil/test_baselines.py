@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hil.baselines import BhatBernstein, ContinuousTwisting, PolyakovExplicit, PolyakovILF, Twisting, Zuo
-from hil.baselines.tuning import tune
-from hil.baselines.zuo import patched_power
-from hil.simulate import simulate_chain
+from hil.laws.baselines import BhatBernstein, ContinuousTwisting, PolyakovExplicit, PolyakovILF, Twisting, Zuo
+from hil.laws.baselines.zuo import patched_power
+from hil.offline.chains import simulate_chain
+from hil.offline.tuning import tune
 
 RNG = np.random.default_rng(7)
 

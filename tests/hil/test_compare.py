@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from hil.baselines.comparison import CompareConfig, SweepConfig, run_comparison
 from hil.cli import main
+from hil.offline.compare import CompareConfig, SweepConfig, run_comparison
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.config import load_config, loads_config
+from hil.config.app import load_config, loads_config
 from hil.errors import ConfigError, UserError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,7 +31,7 @@ def test_the_packaged_default_is_a_copy_of_configs_pendulum_toml() -> None:
 @pytest.mark.parametrize("name", ["pendulum.toml", "paper_fig4.toml", "arm2.toml"])  # the `run` configs
 def test_shipped_configs_load_with_the_values_written_in_them(name: str) -> None:
     """Every shipped `run` config loads (the others are simulate/compare files, tested there), and what
-    it says is what the run gets (read back with tomllib, not through hil.config): the experiment, the
+    it says is what the run gets (read back with tomllib, not through hil.config.app): the experiment, the
     law, the TBG and the controller's model."""
     path = ROOT / "configs" / name
     raw = tomllib.loads(path.read_text())

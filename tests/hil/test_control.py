@@ -5,7 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.control import (
+from hil.config.simulate import build_law, load_simulation
+from hil.laws.control import (
     Sampling,
     TBGLemma,
     TBGLinear,
@@ -14,10 +15,9 @@ from hil.control import (
     closed_loop_poles,
     gains_from_poles,
 )
-from hil.disturbance import Constant, Expression
-from hil.sim_config import build_law, load_simulation
-from hil.simulate import simulate_chain
-from hil.tbg import tbg_optimal, tbg_poly
+from hil.laws.tbg import tbg_optimal, tbg_poly
+from hil.offline.chains import simulate_chain
+from hil.offline.disturbances import Constant, Expression
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

@@ -1,8 +1,8 @@
-"""hil.control against the paper's equations, computed independently in this file (the fast selection
-that tools/mutate.py runs against hil/control.py; tests/hil/test_control.py keeps the long simulations).
+"""hil.laws.control against the paper's equations, computed independently in this file (the fast selection
+that tools/mutate.py runs against hil/laws/control.py; tests/hil/test_control.py keeps the long simulations).
 
 The reference is the two-point Hermite closed form of Prop. 3.4 written out here with numpy's
-Polynomial (not hil.tbg's tables): h_k(t) = tau^(k-1) s^(k-1)/(k-1)! (1-s)^(n+1) sum_{m=0}^{n+1-k}
+Polynomial (not hil.laws.tbg's tables): h_k(t) = tau^(k-1) s^(k-1)/(k-1)! (1-s)^(n+1) sum_{m=0}^{n+1-k}
 C(n+m, m) s^m, s = (t - t_i)/tau_s, held at its t_i values before t_i and 0 from t_f on (19). Closed
 loops are integrated by scipy's solve_ivp (continuous law) or by the exact zero-order-hold / forward-Euler
 discretization built here from scipy.linalg.expm.
@@ -19,7 +19,7 @@ import scipy.linalg
 from numpy.polynomial import Polynomial
 from scipy.integrate import solve_ivp
 
-from hil.control import (
+from hil.laws.control import (
     Sampling,
     TBGLemma,
     TBGLinear,
@@ -29,7 +29,7 @@ from hil.control import (
     closed_loop_poles,
     gains_from_poles,
 )
-from hil.tbg import tbg_optimal, tbg_poly
+from hil.laws.tbg import tbg_optimal, tbg_poly
 
 
 class Hermite:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hil.clock import VirtualClock
-from hil.emulator_config import emulator_config, plant_params
+from hil.config.emulator import emulator_config, plant_params
 from hil.errors import ConfigError
 from sim_backend.plant import FrictionParams, InertiaLoad, MotorParams, PendulumLoad, PhysicsParams
 from sim_backend.supply import SupplyConfig

@@ -1,4 +1,4 @@
-"""The loop's friction feed-forward (hil.pendulum.FrictionCompensation) and its configuration."""
+"""The loop's friction feed-forward (hil.models.pendulum.FrictionCompensation) and its configuration."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers.control_table import RAD_S_PER_P2_VEL
-from hil.config import loads_config
+from hil.config.app import loads_config
 from hil.errors import ConfigError
-from hil.experiment import driver_motor_model, friction_compensation
-from hil.pendulum import FrictionCompensation
+from hil.models.pendulum import FrictionCompensation
+from hil.wiring.experiment import driver_motor_model, friction_compensation
 
 FC = FrictionCompensation(coulomb=0.03, viscous=0.005, deadband=0.003, back_emf=0.433, velocity_lsb=0.024)
 speeds = st.floats(-5.0, 5.0, allow_nan=False)

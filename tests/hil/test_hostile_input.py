@@ -276,10 +276,10 @@ def test_a_disturbance_infinite_between_the_checked_samples_stops_the_simulation
     during the run, not NaN in the result."""
     import numpy as np
 
-    from hil.control import TBGLinear
-    from hil.disturbance import DisturbanceError, Expression, check_finite
-    from hil.simulate import simulate_chain
-    from hil.tbg import tbg_poly
+    from hil.laws.control import TBGLinear
+    from hil.laws.tbg import tbg_poly
+    from hil.offline.chains import simulate_chain
+    from hil.offline.disturbances import DisturbanceError, Expression, check_finite
 
     # a pole at 1/4 + 2^-13, exactly the first step time from t0 = 1/4 at dt = 2^-13 (all dyadic: exact)
     rho = Expression("1/(t - 0.2501220703125)")
@@ -291,11 +291,11 @@ def test_a_disturbance_infinite_between_the_checked_samples_stops_the_simulation
 
 def test_step_limit_admits_every_shipped_run() -> None:
     """MAX_STEPS must leave every shipped config (and the paper's settings) runnable."""
-    from hil.baselines.comparison import CompareConfig
-    from hil.baselines.tuning import HORIZON
     from hil.commands.compare import load_compare_config
-    from hil.sim_config import load_simulation
-    from hil.simulate import MAX_STEPS
+    from hil.config.simulate import load_simulation
+    from hil.offline.chains import MAX_STEPS
+    from hil.offline.compare import CompareConfig
+    from hil.offline.tuning import HORIZON
 
     for cfg in (CompareConfig(), load_compare_config(str(CONFIGS / "paper_fig1.toml"))):
         assert cfg.sweep.t_end / cfg.sweep.dt <= MAX_STEPS
@@ -306,7 +306,7 @@ def test_step_limit_admits_every_shipped_run() -> None:
 
 def test_step_limit_is_exact() -> None:
     from hil.errors import UserError
-    from hil.simulate import MAX_STEPS, check_step_count
+    from hil.offline.chains import MAX_STEPS, check_step_count
 
     assert check_step_count(MAX_STEPS * 0.5, 0.5, "x", "dt", "t_end") == MAX_STEPS
     with pytest.raises(UserError, match=r"at least 0\.5\d* s"):
@@ -315,10 +315,11 @@ def test_step_limit_is_exact() -> None:
 
 def _exact_cost_prop34(n: int) -> float:
     """J of (21) with Q = I, R = 1, tau_s = 1, e_i = e_1 for Prop. 3.4's h_1, in exact rationals: the sum
-    over j = 0..n of the integral over [0, 1] of (h_1^(j))^2. Written apart from hil.tbg's cost matrix."""
+    over j = 0..n of the integral over [0, 1] of (h_1^(j))^2. Written apart from hil.laws.tbg's cost
+    matrix."""
     from fractions import Fraction
 
-    from hil.tbg import prop34_normalized
+    from hil.laws.tbg import prop34_normalized
 
     h = prop34_normalized(n)[0]
     total = Fraction(0)
@@ -363,7 +364,7 @@ fuzz = settings(
 def _sections() -> dict[str, list[str]]:
     """The config's sections and their keys, read from AppConfig's own dataclasses (so that the fuzzer
     reaches the validation of real keys, not only "unknown section")."""
-    from hil.config import AppConfig
+    from hil.config.app import AppConfig
 
     out = {}
     for name, tp in typing.get_type_hints(AppConfig).items():
@@ -470,7 +471,7 @@ def _assert_finite(obj: object) -> None:
 @fuzz
 @given(st.lists(_lines, max_size=12).map("\n".join))
 def test_fuzz_config_loader_on_generated_toml_text(text: str) -> None:
-    from hil.config import loads_config
+    from hil.config.app import loads_config
 
     _assert_clean(lambda: loads_config(text, "fuzz.toml"))
 
@@ -478,7 +479,7 @@ def test_fuzz_config_loader_on_generated_toml_text(text: str) -> None:
 @fuzz
 @given(_documents())
 def test_fuzz_config_loader_on_generated_structures(doc: dict[str, dict[str, object]]) -> None:
-    from hil.config import loads_config
+    from hil.config.app import loads_config
 
     _assert_clean(lambda: loads_config(_serialize(doc), "fuzz.toml"))
 
@@ -497,9 +498,9 @@ def _spliced(text: str, at: int, junk: bytes) -> bytes:
 def test_fuzz_config_loader_on_random_bytes(data: bytes) -> None:
     """A file's bytes as read_toml sees them: decoded as UTF-8 (or refused, naming the first bad byte's
     offset), then parsed and validated."""
-    from hil.config import loads_config
+    from hil.config.app import loads_config
+    from hil.config.schema import decode_utf8
     from hil.errors import UserError
-    from hil.schema import decode_utf8
 
     try:
         data.decode("utf-8")
@@ -556,8 +557,8 @@ def _assert_finite_or_user_error(rho: Callable[[object], object]) -> None:
 @fuzz
 @given(_exprs | _pathological | st.text(max_size=60))
 def test_fuzz_disturbance_expression_parser(text: str) -> None:
-    from hil.disturbance import Expression
     from hil.errors import UserError
+    from hil.offline.disturbances import Expression
 
     try:
         rho = Expression(text)
@@ -582,8 +583,8 @@ _specs = st.recursive(_scalars | _exprs, _spec_forms, max_leaves=8)
 def test_fuzz_disturbance_specs(spec: object, t0: float, span: float) -> None:
     """The config forms of rho (numbers, strings, tables, lists): a clean error or a finite rho, also
     through the pre-run check over a horizon."""
-    from hil.disturbance import check_finite, from_spec
     from hil.errors import UserError
+    from hil.offline.disturbances import check_finite, from_spec
 
     try:
         rho = from_spec(spec)
@@ -615,7 +616,7 @@ OWNED_BY_OTHERS = [
     # the lead's, with runtime v2 (recording memory in chunks, a bound on max_run_s)
     Case("max_run_s = 1e300", _max_run("1e300"), "max_run_s"),
     Case("max_run_s = 1e5", _max_run("1e5"), "max_run_s"),
-    # the lead's too: hil/sim_config.py's parse_override catches only TOMLDecodeError from tomllib
+    # the lead's too: hil/config/simulate.py's parse_override catches only TOMLDecodeError from tomllib
     Case("simulate override nested 3000 deep", lambda d: ["simulate", "simulation.x0=" + "[" * 3000], "x0"),
     Case(
         "simulate override of 5000 digits", lambda d: ["simulate", "simulation.t_end=1" + "0" * 5000], "t_end"

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from hil.config import load_config
+from hil.config.app import load_config
 from hil.errors import UserError
 from hil.identify.report import Estimate, params_overrides, warnings
 

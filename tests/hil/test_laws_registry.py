@@ -1,4 +1,5 @@
-"""The law registry (hil.laws, hil.polyakov_law): lookup, sections, and that each entry builds the paper's
+"""The law registry (hil.laws.registry, hil.laws.polyakov_law): lookup, sections, and that each entry
+builds the paper's
 law with the configured or default gains. Defaults are checked against the characteristic polynomials
 written out here, the built laws against (10) and (12) evaluated from the TBG's public reference."""
 
@@ -11,11 +12,11 @@ import numpy as np
 import pytest
 
 from hil import laws
-from hil.baselines.polyakov import PolyakovILF
-from hil.control import Sampling, TBGLemma, TBGLinear, TBGSuperTwisting
 from hil.errors import ConfigError
-from hil.polyakov_law import PolyakovConfig, RegulationLaw
-from hil.tbg import tbg_poly
+from hil.laws.baselines.polyakov import PolyakovILF
+from hil.laws.control import Sampling, TBGLemma, TBGLinear, TBGSuperTwisting
+from hil.laws.polyakov_law import PolyakovConfig, RegulationLaw
+from hil.laws.tbg import tbg_poly
 
 
 @pytest.fixture
@@ -92,7 +93,7 @@ def test_linear_builds_theorem_3_2_with_the_given_or_default_gains() -> None:
 
 
 def test_the_sampling_of_the_plant_reaches_the_built_law() -> None:
-    """With Sampling(dt, "zoh") the feed-forward is K_t(t + dt/2) e_i (see hil.control.Sampling)."""
+    """With Sampling(dt, "zoh") the feed-forward is K_t(t + dt/2) e_i (see hil.laws.control.Sampling)."""
     dt = 0.1
     ctx = _ctx(2, Sampling(dt, "zoh"))
     tbg = ctx.tbg

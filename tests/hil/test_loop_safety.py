@@ -8,10 +8,8 @@ import numpy as np
 import pytest
 
 from drivers.motor_model import MotorModel
-from hil.config import LimitsConfig, load_config
-from hil.experiment import TBGCache
-from hil.pendulum import FrictionCompensation, PendulumParams
-from hil.safety import (
+from hil.config.app import LimitsConfig, load_config
+from hil.controllers.feasibility import (
     Feasibility,
     LimitMonitor,
     LimitViolation,
@@ -19,6 +17,8 @@ from hil.safety import (
     clamp_torque,
     stall_torque,
 )
+from hil.models.pendulum import FrictionCompensation, PendulumParams
+from hil.wiring.experiment import TBGCache
 
 MOTOR = MotorModel()
 MODEL = PendulumParams(rotor_inertia=3.24e-3)
@@ -88,7 +88,8 @@ def _independent_peak_duty(tau_s: float, voltage: float = 12.0) -> float:
 
 
 def _independent_demand(tau_s: float, voltage: float = 12.0) -> tuple[float, float]:
-    """Peak |duty| of the move in tau_s, written out apart from hil.safety: the TBG reference (tested on
+    """Peak |duty| of the move in tau_s, written out apart from hil.controllers.feasibility: the TBG
+    reference (tested on
     its own against the KKT solve), the pendulum's computed torque J v + b dq + m g l sin q (paper (27))
     and the motor equation d = (tau + k_t k_e / R dq) / (k_t / R V) with the datasheet constants."""
     tbg = TBGS(tau_s)

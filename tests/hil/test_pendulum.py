@@ -8,7 +8,13 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil.pendulum import PendulumParams, acceleration, computed_torque, computed_torque_scalar, error_state
+from hil.models.pendulum import (
+    PendulumParams,
+    acceleration,
+    computed_torque,
+    computed_torque_scalar,
+    error_state,
+)
 
 finite = st.floats(min_value=-20.0, max_value=20.0, allow_nan=False)
 

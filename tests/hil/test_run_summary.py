@@ -5,7 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from hil.run_summary import final_error, finite_or_none, main_segment, peak_torque, segment_reports, settling
+from hil.runtime.settling import (
+    final_error,
+    finite_or_none,
+    main_segment,
+    peak_torque,
+    segment_reports,
+    settling,
+)
 from hil.telemetry.schema import COLUMN_INDEX, CYCLE_COLUMNS, Phase
 
 

@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 
 from hil.clock import VirtualClock
-from hil.config import AppConfig, load_config, with_overrides
-from hil.experiment import Experiment, RunOptions, build_experiment
+from hil.config.app import AppConfig, load_config, with_overrides
 from hil.runtime.outcome import ExitReason
 from hil.runtime.run import RunResult
 from hil.runtime.summary import _worst, missed_target, run_summary
+from hil.wiring.experiment import Experiment, RunOptions, build_experiment
 from tests.e2e.conftest import ROOT
 
 TAU_S, HOLD_S, PERIOD = 0.3, 0.1, 1e-3

@@ -1,6 +1,7 @@
 """The feasibility search at its edges (a demand exactly at the margin, the 600 s give-up, a minimum a hair
 above the 0.01 s grid) and the one-line refusal users read. The demand is checked against one written out
-here apart from hil.safety, as in tests/hil/test_loop_safety.py: the TBG reference (tests/hil/test_tbg.py
+here apart from hil.controllers.feasibility, as in tests/hil/test_loop_safety.py: the TBG reference
+(tests/hil/test_tbg.py
 checks it), J v + b dq + m g l sin q (paper (27)) and the motor equation with the datasheet constants.
 """
 
@@ -11,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from hil.config import load_config, with_overrides
-from hil.experiment import TBGCache
-from hil.safety import Feasibility, check_feasibility, infeasible_text, reference_demand
+from hil.config.app import load_config, with_overrides
+from hil.controllers.feasibility import Feasibility, check_feasibility, infeasible_text, reference_demand
+from hil.wiring.experiment import TBGCache
 from tests.hil.test_loop_safety import HANGING, MODEL, MOTOR, TBGS
 
 # Prop. 3.4's closed-form polynomial TBG: its demand is smooth in tau_s down to 1e-12 (the optimal TBG's

@@ -21,7 +21,7 @@ from drivers.errors import PortError
 from drivers.servo import DriverSettings, TorqueServo
 from drivers.state import JointStates, StopReport
 from hil.clock import VirtualClock
-from hil.config import LimitsConfig
+from hil.config.app import LimitsConfig
 from hil.controllers.base import Command, Plan
 from hil.runtime.outcome import ExitReason, StopRun
 from hil.runtime.supervisor import Outcome, Supervisor

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil.tbg import prop34_closed_form, prop34_normalized, tbg_optimal, tbg_poly
+from hil.laws.tbg import prop34_closed_form, prop34_normalized, tbg_optimal, tbg_poly
 
 
 @pytest.mark.parametrize("n", range(1, 9))
@@ -372,7 +372,7 @@ def test_a_shifted_tbg_keeps_its_cost_weights() -> None:
     [((4,), 4), ((2, 4), 1), ((1, 2, 4), 1)],
 )
 def test_coefficients_of_the_wrong_shape_are_refused(shape: tuple[int, ...], n: int) -> None:
-    from hil.tbg import TBG
+    from hil.laws.tbg import TBG
 
     c = np.zeros(shape)
     with pytest.raises(
@@ -382,7 +382,7 @@ def test_coefficients_of_the_wrong_shape_are_refused(shape: tuple[int, ...], n: 
 
 
 def test_integer_coefficients_are_stored_as_floats() -> None:
-    from hil.tbg import TBG
+    from hil.laws.tbg import TBG
 
     tbg = TBG(1, 2.0, 0.0, [[1, 0, -3, 2]], [[0, 0, 3, 2]])  # h_1 = 1 - 3 s^2 + 2 s^3 about 0 and 1
     assert tbg.coeffs.dtype == np.float64 and tbg.coeffs_end.dtype == np.float64
@@ -392,7 +392,7 @@ def test_integer_coefficients_are_stored_as_floats() -> None:
 def test_the_boundary_residual_is_the_largest_normalized_miss_of_condition_5() -> None:
     """A Prop. 3.4 TBG with one coefficient moved: h_2 += d s^2 makes hhat_2''(0) = tau^(2-2+1) h_2''(t_i)
     = tau * 2 d / tau^2 = 2 d / tau; h_1 about s = 1 += d (s - 1) makes hhat_1'(1) = tau * d / tau = d."""
-    from hil.tbg import TBG
+    from hil.laws.tbg import TBG
 
     tau, d = 4.0, 1e-3
     base = tbg_poly(2, tau)
@@ -407,7 +407,7 @@ def test_the_boundary_residual_is_the_largest_normalized_miss_of_condition_5() -
 def test_the_expansion_mismatch_is_relative_to_the_largest_value() -> None:
     """p(s) = 0.5 (1 - 3 s^2 + 2 s^3) (max 0.5 at s = 0) stored about s = 1 with d (s - 1)^3 added: the
     two differ by at most d (at s = 0), i.e. 2 d relative to the largest value 0.5."""
-    from hil.tbg import TBG
+    from hil.laws.tbg import TBG
 
     d = 1e-4
     about_0 = [[0.5, 0.0, -1.5, 1.0]]

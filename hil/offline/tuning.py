@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from hil.baselines import Baseline
-from hil.baselines.stack import Monitored, Stacked
-from hil.simulate import simulate_chain
+from hil.laws.baselines import Baseline
+from hil.laws.baselines.stack import Monitored, Stacked
+from hil.offline.chains import simulate_chain
 
 # Each tuning run lasts HORIZON * target seconds: a candidate slower than that is simply too slow.
 HORIZON = 1.15

@@ -1,7 +1,8 @@
 """The `[emulator]` TOML table -> `sim_backend.EmulatorConfig`, with errors that name file, key and fix.
 
 The emulator declares its configuration as frozen dataclasses whose field metadata holds the allowed
-ranges (plain dicts, `hil.schema.rng`'s keys) and whose `__post_init__` raises ValueError on cross-field
+ranges (plain dicts, `hil.config.schema.rng`'s keys) and whose `__post_init__` raises ValueError on
+cross-field
 conflicts; reading TOML is hil's job (docs/architecture.md: sim_backend imports nothing from hil). Two
 parts do not map one-to-one onto fields and are read here by hand:
 
@@ -18,8 +19,8 @@ import typing
 from collections.abc import Mapping
 from typing import Any
 
+from hil.config.schema import from_mapping
 from hil.errors import ConfigError
-from hil.schema import from_mapping
 from sim_backend.coupled import TwoLinkParams
 from sim_backend.faults import FaultConfig
 from sim_backend.plant import FrictionParams, InertiaLoad, MotorParams, PendulumLoad, PhysicsParams
@@ -47,7 +48,8 @@ def _scalars(cls: type, skip: tuple[str, ...]) -> type:
 
 
 def _string_choices(cls: type, table: Any, where: str, prefix: str) -> None:
-    """hil.schema checks `choices` for numbers only; a string with a choice list is checked here, so that
+    """hil.config.schema checks `choices` for numbers only; a string with a choice list is checked here, so
+    that
     the message names its key (e.g. emulator.faults.late_replies)."""
     if not isinstance(table, Mapping):
         return

@@ -2,13 +2,13 @@
 
 Sections (all optional; defaults are the paper's Sec. IV.B experiment on the embedded emulator):
 [experiment] backend, port, timing, target; [controller] the TBG law (Theorem 3.2 or 3.3, Prop. 3.4 or
-3.5); [model] the controller's pendulum model (hil.pendulum.PendulumParams); [limits] safety limits;
+3.5); [model] the controller's pendulum model (hil.models.pendulum.PendulumParams); [limits] safety limits;
 [recording]; [emulator] the true plant and emulated servo (validated by sim_backend.EmulatorConfig);
 [motor] overrides for the driver's DC-motor model; [sequence] the multi-start run of Fig. 4;
 [polyakov] the parameters of law = "polyakov" (Polyakov's fixed-time ILF law, the paper's Fig. 4(c));
 [comparison] other laws `tbg-hil run` repeats the same experiment with (Fig. 4(b) against 4(c)).
 
-Every error names the file, the dotted key, the value and the fix (hil.schema.from_mapping).
+Every error names the file, the dotted key, the value and the fix (hil.config.schema.from_mapping).
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ from pathlib import Path
 from typing import Any
 
 from hil import laws
+from hil.config.overrides import apply_overrides
+from hil.config.schema import from_mapping, parse_toml, read_toml, rng
+from hil.config.vocabulary import TBGConfig
 from hil.errors import ConfigError
-from hil.overrides import apply_overrides
-from hil.pendulum import FRICTION_MODES, PendulumParams
-from hil.schema import from_mapping, parse_toml, read_toml, rng
-from hil.vocabulary import TBGConfig
+from hil.models.pendulum import FRICTION_MODES, PendulumParams
 
 DEFAULT_CONFIG_NAME = "pendulum.toml"
 
@@ -54,7 +54,8 @@ class ExperimentConfig:
 
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
-    """The run's controller: computed torque (27) with a registered law (hil.laws) on e = [q - theta_d, dq].
+    """The run's controller: computed torque (27) with a registered law (hil.laws.registry) on e = [q -
+    theta_d, dq].
 
     law: "linear" (Theorem 3.2: K_f), "super_twisting" (Theorem 3.3: k1, k2, K_fr), "lemma" (Lemma 3.1),
     "polyakov" (Polyakov's fixed-time ILF law, parameters in [polyakov]; a comparison law with no reference
@@ -62,13 +63,13 @@ class ControllerConfig:
     gains of laws whose parameters live in [controller] are keys of this table too (`law_params`).
     friction_compensation: "reference" (feed-forward tau_f(dq_ref) in the computed torque, the driver's
     own compensation off), "measured" (the driver's, from the measured velocity) or "off"; see
-    hil.pendulum. friction_deadband [rad]: in regulation (t >= t_f, or law "polyakov") no compensation
+    hil.models.pendulum. friction_deadband [rad]: in regulation (t >= t_f, or law "polyakov") no compensation
     once |e1| is below it, so the static friction holds the target without a limit cycle.
     sampling: "zoh" takes the TBG feed-forward at mid-cycle (the servo holds each command one period,
-    hil.control.Sampling); "none" samples the continuous law naively.
+    hil.laws.control.Sampling); "none" samples the continuous law naively.
     velocity_truncated: the servo's Present Velocity truncates toward zero (the emulator's model of the
     firmware; an assumption to check on a real MX-28), so mode "reference" corrects the back-EMF term for
-    up to one reading step (hil.pendulum.FrictionCompensation); false: no such correction.
+    up to one reading step (hil.models.pendulum.FrictionCompensation); false: no such correction.
     """
 
     law: str = "super_twisting"
@@ -156,8 +157,9 @@ class JointConfig:
 
 @dataclass(frozen=True, slots=True)
 class AppConfig:
-    """The whole configuration. `emulator` and `motor` stay mappings here: hil.emulator_config and
-    hil.experiment validate them when they build the emulator and the motor model. `law_params` holds the
+    """The whole configuration. `emulator` and `motor` stay mappings here: hil.config.emulator and
+    hil.wiring.experiment validate them when they build the emulator and the motor model. `law_params`
+    holds the
     validated parameters of every registered law (name -> its dataclass); `raw` the document as read,
     which `with_overrides` and `section.key=value` overrides re-validate."""
 
@@ -179,7 +181,7 @@ class AppConfig:
 
     @property
     def polyakov(self) -> Any:
-        """The [polyakov] parameters (hil.polyakov_law.PolyakovConfig)."""
+        """The [polyakov] parameters (hil.laws.polyakov_law.PolyakovConfig)."""
         return self.law_params["polyakov"]
 
     def joint_list(self) -> tuple[JointConfig, ...]:
@@ -202,7 +204,7 @@ _RAW_SECTIONS = ("emulator", "motor", "arm")
 
 def _check_polyakov(where: str, cfg: AppConfig) -> None:
     """The [polyakov] law must be constructible (K Hurwitz, alpha in range) and its tuning point known."""
-    from hil.baselines import PolyakovILF
+    from hil.laws.baselines import PolyakovILF
 
     p = cfg.polyakov
     try:
@@ -226,7 +228,7 @@ def _check_polyakov(where: str, cfg: AppConfig) -> None:
 
 
 def _check_string_choices(section: object, where: str, prefix: str) -> None:
-    """hil.schema checks `choices` for numbers only; strings with a choice list are checked here."""
+    """hil.config.schema checks `choices` for numbers only; strings with a choice list are checked here."""
     for f in dataclasses.fields(section):  # type: ignore[arg-type]
         choices = f.metadata.get("choices") if f.metadata else None
         value = getattr(section, f.name)
@@ -248,8 +250,8 @@ def _joints(data: Any, where: str) -> tuple[JointConfig, ...]:
 
 
 def config_from_mapping(data: Mapping[str, Any], where: str) -> AppConfig:
-    """Validate a parsed TOML document (one vocabulary with simulate and compare: hil.vocabulary)."""
-    from hil import vocabulary
+    """Validate a parsed TOML document (one vocabulary with simulate and compare: hil.config.vocabulary)."""
+    from hil.config import vocabulary
 
     law_tables = {e.section for e in laws.LAWS.values() if e.section != "controller"}
     known = (*_SECTIONS, *_RAW_SECTIONS, "controller", "tbg", "joint", *sorted(law_tables))

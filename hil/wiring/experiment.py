@@ -8,9 +8,11 @@
 - the controller: hil.controllers.pendulum with the registered law of [controller] law on the TBG of
   [tbg], shifted to each segment's start and started from the measured e_i; a law without a TBG
   (polyakov) drives the MOVE segments and Theorem 3.2 the REACH segments;
-- the friction compensation ([controller] friction_compensation, hil.pendulum): the driver's motor model
+- the friction compensation ([controller] friction_compensation, hil.models.pendulum): the driver's motor
+model
   keeps its friction terms only in mode "measured"; in mode "reference" the controller adds tau_f itself;
-- the feasibility check (hil.safety) and the torque clamp from the motor model at the measured voltage;
+- the feasibility check (hil.controllers.feasibility) and the torque clamp from the motor model at the
+measured voltage;
 - the sinks: the Parquet recorder (crash-safe) and optionally Rerun.
 
 A single run is one segment (MOVE, HOLD). The Fig. 4 sequence (`[sequence] starts`) is, per start, a
@@ -32,18 +34,18 @@ from drivers.motor_model import MotorModel
 from drivers.settings import WATCHDOG_STEP_S, watchdog_register
 from drivers.state import JointGroup, JointStates
 from hil import laws
-from hil.baselines import PolyakovILF
 from hil.clock import Clock, RealClock, VirtualClock
-from hil.config import AppConfig, JointConfig, with_overrides
-from hil.control import Sampling
+from hil.config.app import AppConfig, JointConfig, with_overrides
+from hil.config.schema import from_mapping
+from hil.controllers.feasibility import Feasibility, check_feasibility, stall_torque
 from hil.controllers.pendulum import LawChoice, PendulumController
 from hil.controllers.schedule import Segment
 from hil.errors import UserError
-from hil.pendulum import FrictionCompensation, PendulumParams
+from hil.laws.baselines import PolyakovILF
+from hil.laws.control import Sampling
+from hil.laws.tbg import TBG
+from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
-from hil.safety import Feasibility, check_feasibility, stall_torque
-from hil.schema import from_mapping
-from hil.tbg import TBG
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
 
 
@@ -103,9 +105,9 @@ class PolyakovTuning:
 def tune_polyakov(cfg: AppConfig) -> PolyakovTuning:
     """PolyakovILF from [polyakov], time-scaled to a nominal [polyakov] nominal_s (see PolyakovConfig).
 
-    "bound": w = T_bound(1) / nominal_s (the bound scales as 1/w). "first_start": hil.baselines.tuning's
+    "bound": w = T_bound(1) / nominal_s (the bound scales as 1/w). "first_start": hil.offline.tuning's
     batched search on the double integrator at the loop period, from e = [q0 - theta_d, 0]."""
-    from hil.baselines.tuning import tune
+    from hil.offline.tuning import tune
 
     p = cfg.polyakov
     base = PolyakovILF(p.K, p.mu0, p.mu_inf, p.alpha)
@@ -180,7 +182,7 @@ def _emulator_connect(
 ) -> tuple[Callable[[], JointGroup], Any]:
     """The in-process emulator: its bus shares `clock`, so virtual time advances its physics. Without an
     `ids` key it serves exactly the configured joints."""
-    from hil.emulator_config import emulator_config
+    from hil.config.emulator import emulator_config
     from sim_backend import build_bus
     from sim_backend.transport import EmulatedPortHandler
 
@@ -379,7 +381,7 @@ def build_experiment(
         realtime = False
         notes.append("real-time hardening off: the port is a pty (an emulator on this machine)")
     arm_warnings = _watchdog_messages(exp.watchdog_s, notes)
-    from hil.joint_limits import joint_limits
+    from hil.runtime.limits import joint_limits
 
     spec = RunSpec(
         limits=cfg.limits,

@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from hil.baselines import (
+from hil.config.schema import rng
+from hil.laws.baselines import (
     Baseline,
     BhatBernstein,
     ContinuousTwisting,
@@ -24,13 +25,12 @@ from hil.baselines import (
     Twisting,
     Zuo,
 )
-from hil.baselines._ops import Array
-from hil.baselines.stack import Monitored, Stacked
-from hil.baselines.tuning import HORIZON, tune
-from hil.control import Controller, TBGLinear
-from hil.schema import rng
-from hil.simulate import simulate_chain
-from hil.tbg import tbg_poly
+from hil.laws.baselines._ops import Array
+from hil.laws.baselines.stack import Monitored, Stacked
+from hil.laws.control import Controller, TBGLinear
+from hil.laws.tbg import tbg_poly
+from hil.offline.chains import simulate_chain
+from hil.offline.tuning import HORIZON, tune
 
 BASELINES: dict[str, Callable[[], Baseline]] = {
     "twisting": Twisting,

@@ -12,8 +12,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hil.baselines._ops import Array
-from hil.control import Controller
+from hil.laws.baselines._ops import Array
+from hil.laws.control import Controller
 
 
 class Stacked:

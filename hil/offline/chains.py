@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hil.control import Controller
 from hil.errors import UserError
+from hil.laws.control import Controller
 
 FloatArray = NDArray[np.float64]
 

@@ -1,8 +1,10 @@
 """Typed configuration of an offline simulation (`tbg-hil simulate`): TOML -> validated dataclasses.
 
 Sections: [system] order; [tbg] the time base generator (Prop. 3.4 or 3.5: the shared vocabulary of
-hil.vocabulary, plus tau_s, t_i and e_i); [controller] the registered law (Lemma 3.1, Theorem 3.2 or 3.3,
-or any law of hil.laws) and its gains; [simulation] initial state, horizon, step, integrator, settling
+hil.config.vocabulary, plus tau_s, t_i and e_i); [controller] the registered law (Lemma 3.1, Theorem 3.2 or
+3.3,
+or any law of hil.laws.registry) and its gains; [simulation] initial state, horizon, step, integrator,
+settling
 threshold and the matched disturbance rho(t).
 """
 
@@ -15,14 +17,15 @@ from typing import Any
 
 import numpy as np
 
-from hil import disturbance as dist
-from hil import laws, vocabulary
-from hil.control import Controller, Sampling
+from hil import laws
+from hil.config import vocabulary
+from hil.config.overrides import apply_overrides
+from hil.config.schema import from_mapping, read_toml, rng
+from hil.config.vocabulary import TBGConfig
 from hil.errors import ConfigError
-from hil.overrides import apply_overrides
-from hil.schema import from_mapping, read_toml, rng
-from hil.tbg import TBG
-from hil.vocabulary import TBGConfig
+from hil.laws.control import Controller, Sampling
+from hil.laws.tbg import TBG
+from hil.offline import disturbances as dist
 
 
 @dataclass(frozen=True)
@@ -32,7 +35,8 @@ class SystemSpec:
 
 @dataclass(frozen=True, slots=True)
 class TBGSpec(TBGConfig):
-    """The shared [tbg] table (hil.vocabulary.TBGConfig: kind, degree, Q, R; here kind defaults to "poly",
+    """The shared [tbg] table (hil.config.vocabulary.TBGConfig: kind, degree, Q, R; here kind defaults to
+    "poly",
     Prop. 3.4) plus what an offline run needs: tau_s and t_i [s], and e_i, the initial condition the TBG is
     built for (default: the true initial state)."""
 
@@ -44,10 +48,12 @@ class TBGSpec(TBGConfig):
 
 @dataclass(frozen=True, slots=True)
 class ControllerSpec:
-    """[controller] of simulate: `law` (any registered law, hil.laws: "linear" Theorem 3.2, "super_twisting"
+    """[controller] of simulate: `law` (any registered law, hil.laws.registry: "linear" Theorem 3.2,
+    "super_twisting"
     Theorem 3.3, "lemma" Lemma 3.1, ...) with its gains as keys of the same table, and `sampling`: "none"
     (the continuous law sampled naively, as the paper did), "auto" (sampled for the integrator: euler ->
-    "euler", rk4 -> "zoh") or one named (hil.control.Sampling). Omitted gains default to closed-loop poles
+    "euler", rk4 -> "zoh") or one named (hil.laws.control.Sampling). Omitted gains default to closed-loop
+    poles
     -1..-n for K_f and -2..-n for K_fr (the paper's [2, 3] and (6, 5))."""
 
     law: str = "linear"
@@ -86,7 +92,7 @@ def load_simulation(path: Path | None, overrides: Sequence[str] = ()) -> Simulat
 
 
 def simulation_from_mapping(data: Mapping[str, Any], where: str) -> SimulationConfig:
-    """Validate a parsed document (one vocabulary with run and compare: hil.vocabulary)."""
+    """Validate a parsed document (one vocabulary with run and compare: hil.config.vocabulary)."""
     law_tables = sorted({e.section for e in laws.LAWS.values() if e.section != "controller"})
     unknown = sorted(set(data) - {"system", "tbg", "controller", "simulation", *law_tables})
     if unknown:

@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from hil.arm.simulate import ArmRun
     from hil.models.rigid_body import RigidBodyModel
+    from hil.offline.arm import ArmRun
 
 ROOT = "arm"
 SERIES = (

@@ -3,7 +3,8 @@
 
 Tables: `[arm]` the arm itself (urdf, gravity, q_i, q_d, t_i, t_f, the horizon t_end, the integrator's
 tolerances and the settling threshold eps); `[controller]` and `[tbg]` in the vocabulary that run,
-simulate and compare share (hil.vocabulary): law = "linear" with its K_f, and kind = "poly" | "optimal",
+simulate and compare share (hil.config.vocabulary): law = "linear" with its K_f, and kind = "poly" |
+"optimal",
 degree, Q, R. The [arm] keys of the first version (K_f, tbg, degree) name their new place.
 
 Angles are radians, given as numbers or as exact multiples of pi written as strings ("pi/3", "-pi/4",
@@ -21,12 +22,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from hil import vocabulary
+from hil.config import vocabulary
+from hil.config.overrides import apply_overrides
+from hil.config.schema import from_mapping, read_toml, rng
+from hil.config.vocabulary import TBGConfig
 from hil.errors import ConfigError
 from hil.models.rigid_body import PA10_URDF, RigidBodyModel
-from hil.overrides import apply_overrides
-from hil.schema import from_mapping, read_toml, rng
-from hil.vocabulary import TBGConfig
 
 PACKAGED = {"pa10": PA10_URDF}
 _ANGLE = re.compile(r"^\s*([+-])?\s*(\d+(?:\.\d*)?|\.\d+)?\s*(\*?\s*pi)?\s*(?:/\s*(\d+(?:\.\d*)?))?\s*$")

@@ -19,8 +19,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hil.config import LimitsConfig
-from hil.pendulum import PendulumParams, computed_torque
+from hil.config.app import LimitsConfig
+from hil.models.pendulum import PendulumParams, computed_torque
 
 
 class TorqueModel(Protocol):
@@ -117,10 +117,12 @@ def reference_demand(
 ) -> tuple[float, float]:
     """(peak |tau| [N m], peak |duty|) of the reference H(t) e_i, K_t(t) e_i over [t_i, t_f], through the
     same model the loop uses: computed torque (27), plus the friction feed-forward `friction`
-    (hil.pendulum.FrictionCompensation, evaluated on the reference: dq = dq_ref, e1 = e1_ref), then the
+    (hil.models.pendulum.FrictionCompensation, evaluated on the reference: dq = dq_ref, e1 = e1_ref), then the
     motor model's duty with the back-EMF at the reference speed."""
     t = np.linspace(tbg.t_i, tbg.t_f, samples)
-    e_ref, u_ff = tbg.reference(t, e_i)  # float arrays (samples, n) and (samples,): hil.tbg.TBG.reference
+    e_ref, u_ff = tbg.reference(
+        t, e_i
+    )  # float arrays (samples, n) and (samples,): hil.laws.tbg.TBG.reference
     q, dq = theta_d + e_ref[:, 0], e_ref[:, 1]
     tau = computed_torque(model, q, dq, u_ff)
     if friction is not None:

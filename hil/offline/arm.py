@@ -4,7 +4,7 @@ Plant (26): B(q) q'' + C(q, q') q' + g(q) = u, by ABA on the URDF model. Control
 u = B(q) v + C(q, q') q' + g(q), the same model, so that q'' = v and the arm splits into n decoupled
 double integrators; v stacks n copies of law (10) (Theorem 3.2), v_j = K_t(t) e_ij - K_f (e_j - H(t) e_ij)
 with e_j = [q_j - q_j^d, q_j'] and e_ij = [q_j(t_i) - q_j^d, 0], one TBG (Prop. 3.4 or 3.5) shared by all
-joints. The law acts on the batch e of shape (n, 2) (hil.control's (..., n) convention).
+joints. The law acts on the batch e of shape (n, 2) (hil.laws.control's (..., n) convention).
 
 Integration: scipy's adaptive RK45 (the paper used Matlab's ode45) with output every `dt_out`, split at
 t_i and t_f, where the law's reference switches (the TBG is only finitely smooth there).
@@ -19,11 +19,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
-from hil.arm.config import ArmConfig, check_against_model
-from hil.control import TBGLinear
+from hil.config.arm import ArmConfig, check_against_model
 from hil.errors import ConfigError, UserError
+from hil.laws.control import TBGLinear
+from hil.laws.tbg import TBG
 from hil.models.rigid_body import RigidBodyModel
-from hil.tbg import TBG
 
 FloatArray = NDArray[np.float64]
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hil.baselines._ops import Array, as_list, check_state, gain, spow
+from hil.laws.baselines._ops import Array, as_list, check_state, gain, spow
 
 
 @dataclass

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hil.baselines._ops import Array, as_list, check_state, gain, sat, spow
+from hil.laws.baselines._ops import Array, as_list, check_state, gain, sat, spow
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
 """One config vocabulary for run, simulate and compare: the `[tbg]` table and the `[controller]` table's
-law keys, read by one validator (hil.schema.from_mapping against the registered laws of hil.laws).
+law keys, read by one validator (hil.config.schema.from_mapping against the registered laws of
+hil.laws.registry).
 
 `[tbg]`: kind = "poly" (Prop. 3.4, degree 2n+1) or "optimal" (Prop. 3.5 with degree S >= 2n+1 and the
 weights Q (the diagonal of Q) and R of its cost (21)). `[controller]`: `law`, the keys of the command
@@ -18,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from hil import laws
+from hil.config.schema import from_mapping, rng
 from hil.errors import ConfigError
-from hil.schema import from_mapping, rng
-from hil.tbg import TBG, tbg_optimal, tbg_poly
+from hil.laws.tbg import TBG, tbg_optimal, tbg_poly
 
 # v1 spellings -> where they are now
 MOVED: dict[str, str] = {

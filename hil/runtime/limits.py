@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from hil.config import AppConfig, LimitsConfig
+from hil.config.app import AppConfig, LimitsConfig
 from hil.errors import ConfigError
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hil.baselines._ops import Array, as_list, check_state, gain
+from hil.laws.baselines._ops import Array, as_list, check_state, gain
 
 
 def patched_power(x: Array, r: float, phi: float) -> tuple[Array, Array]:

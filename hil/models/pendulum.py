@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hil.schema import rng
+from hil.config.schema import rng
 
 G_STANDARD = 9.80665  # m/s^2
 

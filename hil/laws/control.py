@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hil.tbg import TBG
+from hil.laws.tbg import TBG
 
 FloatArray = NDArray[np.float64]
 

@@ -13,9 +13,9 @@ import json
 import sys
 from pathlib import Path
 
-from hil.arm.config import load_arm
-from hil.arm.simulate import ArmRun, simulate_arm, summary
+from hil.config.arm import load_arm
 from hil.models.rigid_body import RigidBodyModel
+from hil.offline.arm import ArmRun, simulate_arm, summary
 from hil.telemetry.offline import rerun_spec
 
 
@@ -38,7 +38,7 @@ def run_arm(args: argparse.Namespace) -> int:
         print(_text(info, cfg.tbg.kind))
     if rerun:  # last: `serve` keeps the process alive until Ctrl-C, after the results are out
         sys.stdout.flush()
-        from hil.arm.rerun_log import log_arm
+        from hil.offline.arm_rerun import log_arm
         from hil.telemetry.offline import finish, open_rerun
 
         sink = open_rerun(rerun, "tbg-hil-simulate")

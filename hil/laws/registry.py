@@ -1,9 +1,10 @@
 """The law registry: name -> parameter dataclass -> builder, shared by `run`, `simulate` and `compare`.
 
-A law is anything with `step(t, e) -> u` on arrays (..., n) (hil.control); a TBG law also has
+A law is anything with `step(t, e) -> u` on arrays (..., n) (hil.laws.control); a TBG law also has
 `reference(t) -> (H(t) e_i, K_t(t) e_i)` (Lemma 3.1, (8)-(9)). A new law is one module plus one
 `register(LawEntry(...))`: its parameters are read from the keys of `[controller]` (section
-"controller") or from a table of its own, validated by hil.schema against its dataclass, and its builder
+"controller") or from a table of its own, validated by hil.config.schema against its dataclass, and its
+builder
 gets the parameters and a `LawContext`.
 """
 
@@ -15,9 +16,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hil.control import Sampling, TBGLemma, TBGLinear, TBGSuperTwisting, check_hurwitz, gains_from_poles
 from hil.errors import ConfigError
-from hil.tbg import TBG
+from hil.laws.control import Sampling, TBGLemma, TBGLinear, TBGSuperTwisting, check_hurwitz, gains_from_poles
+from hil.laws.tbg import TBG
 
 
 class Law(Protocol):
@@ -30,8 +31,8 @@ class Law(Protocol):
 class LawContext:
     """What a builder gets besides its parameters: the chain order n, the TBG already placed at t_i
     (None for a law that uses none), the initial error e_i (n,) it starts from, the sampling of the
-    discrete-time plant (hil.control.Sampling, or None: the continuous law sampled naively) and
-    whatever the experiment computed once before the loop (Polyakov's tuned law, hil.experiment)."""
+    discrete-time plant (hil.laws.control.Sampling, or None: the continuous law sampled naively) and
+    whatever the experiment computed once before the loop (Polyakov's tuned law, hil.wiring.experiment)."""
 
     n: int
     tbg: TBG | None
@@ -132,6 +133,3 @@ register(
     LawEntry("super_twisting", SuperTwistingParams, _build_super_twisting, description="Theorem 3.3, (12)")
 )
 register(LawEntry("lemma", LinearParams, _build_lemma, description="Lemma 3.1, (7), regulation near t_f"))
-
-# Laws defined elsewhere register themselves on import.
-import hil.polyakov_law  # noqa: E402, F401

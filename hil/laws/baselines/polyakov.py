@@ -13,7 +13,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
 
-from hil.baselines._ops import Array, as_list, check_state, gain, spow
+from hil.laws.baselines._ops import Array, as_list, check_state, gain, spow
 
 _A = np.array([[0.0, 1.0], [0.0, 0.0]])
 _B = np.array([[0.0], [1.0]])

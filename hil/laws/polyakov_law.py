@@ -1,6 +1,7 @@
-"""Polyakov's fixed-time ILF law (hil.baselines.PolyakovILF) as a registered law for `run`: the paper's
+"""Polyakov's fixed-time ILF law (hil.laws.baselines.PolyakovILF) as a registered law for `run`: the paper's
 Fig. 4(c) comparison. Its parameters live in `[polyakov]`; its time scale is tuned once, before the loop
-(by hil.experiment), and it has no reference trajectory: the loop's friction compensation sees e_ref = 0.
+(by hil.wiring.experiment), and it has no reference trajectory: the loop's friction compensation sees e_ref
+= 0.
 """
 
 from __future__ import annotations
@@ -9,9 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hil.baselines import PolyakovILF
-from hil.laws import LawContext, LawEntry, register
-from hil.schema import rng
+from hil.config.schema import rng
+from hil.laws.baselines import PolyakovILF
+from hil.laws.registry import LawContext, LawEntry, register
 
 
 @dataclass(frozen=True, slots=True)

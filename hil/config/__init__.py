@@ -1,0 +1,2 @@
+"""Configuration: TOML into typed dataclasses; schema, overrides, vocabulary, one module per section
+family."""
