@@ -34,7 +34,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, _Coefficients, _new_state
+from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, _clip_duty, _Coefficients, _new_state
 
 _GRID_SNAP = 1e-9
 _MAX_STEP_STIFFNESS = 1.4  # as sim_backend.plant: half RK4's real-axis stability limit
@@ -125,23 +125,36 @@ class CoupledArm:
         return self._t_last
 
     def advance_to(self, t: float, k: int, duty: DutySource) -> None:
-        """Both joints to t; joint k (whose servo asked) drives `duty`, the other its servo's firmware."""
+        """Both joints to t; joint k (whose servo asked) drives `duty`, the other its servo's firmware.
+
+        As ServoPhysics.advance_to: the duties act from the last time advanced to, splitting its grid step
+        there when either joint's duty is not the one already held over that step."""
         self._given[k] = duty
         if t <= self._t_last:
             return
         sources = [self._source(j, t) for j in (0, 1)]
         sources[k] = duty
+        if self._t_last > self._t_c and not self._same_sources(sources):
+            self._x, self._t_c = self._x_last, self._t_last
+            self._duty_prev, self._duty_known = list(self._d_last), False
         h = self._h
         n_target = math.floor((t - self._t_anchor) / h + _GRID_SNAP)
         per_step = callable(sources[0]) or callable(sources[1])
         while self._k < n_target:
             d = self._step_duty(sources)
-            n = 1 if per_step else n_target - self._k
-            self._x = self._run(self._x, n, h, self._decay, d)
+            grid = self._t_anchor + self._k * h
+            if self._t_c > grid:  # the rest of a split step
+                dt = grid + h - self._t_c
+                self._x = self._run(self._x, 1, dt, math.exp(-dt / self.params.thermal_time_constant), d)
+                n = 1
+            else:
+                n = 1 if per_step else n_target - self._k
+                self._x = self._run(self._x, n, h, self._decay, d)
             self._k += n
+            self._t_c = self._t_anchor + self._k * h
             self._duty_prev = list(d)
             self._duty_known = False
-        dt = t - (self._t_anchor + self._k * h)
+        dt = t - self._t_c
         if dt > _GRID_SNAP * h:
             d = self._step_duty(sources)
             x = self._run(self._x, 1, dt, math.exp(-dt / self.params.thermal_time_constant), d)
@@ -150,6 +163,18 @@ class CoupledArm:
             d = self._duty if self._duty_known else self._duty_prev
         self._t_last, self._x_last, self._d_last = t, x, list(d)
 
+    def _same_sources(self, sources: list[DutySource]) -> bool:
+        """Whether both joints' duties are those already held over the current grid step."""
+        if not self._duty_known:
+            return True
+        for src, held, d in zip(sources, self._step_sources, self._duty, strict=True):
+            if callable(src) or callable(held):
+                if src != held:
+                    return False
+            elif _clip_duty(src) != d:
+                return False
+        return True
+
     def _source(self, j: int, t: float) -> DutySource:
         servo = self._servos[j]
         return servo_duty_source(servo, t) if servo is not None else self._given[j]
@@ -157,17 +182,14 @@ class CoupledArm:
     def _step_duty(self, sources: list[DutySource]) -> list[float | None]:
         if self._duty_known:
             return self._duty
-        t = self._t_anchor + self._k * self._h
         out: list[float | None] = []
         for j, src in enumerate(sources):
-            d = src(self._joint_state(j, t, self._x, self._duty_prev)) if callable(src) else src
-            if d is not None:
-                d = float(d)
-                if math.isnan(d):
-                    raise ValueError("duty is NaN")
-                d = min(1.0, max(-1.0, d))
-            out.append(d)
-        self._duty, self._duty_known = out, True
+            out.append(
+                _clip_duty(
+                    src(self._joint_state(j, self._t_c, self._x, self._duty_prev)) if callable(src) else src
+                )
+            )
+        self._duty, self._duty_known, self._step_sources = out, True, list(sources)
         return out
 
     def _run(self, x: tuple[float, ...], n: int, h: float, decay: float, d: list[float | None]) -> tuple:
@@ -222,6 +244,8 @@ class CoupledArm:
     # -- state ------------------------------------------------------------------------------------------
     def _anchor(self, t: float, x: tuple[float, ...]) -> None:
         self._t_anchor, self._k, self._x = t, 0, x
+        self._t_c = t  # the time of the committed state _x: grid point k, or a split inside step k
+        self._step_sources: list[DutySource] = [None, None]
         self._t_last, self._x_last = t, x
         self._d_last = list(self._duty_prev)
         self._duty_known = False

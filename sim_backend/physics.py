@@ -102,6 +102,18 @@ _GRID_SNAP = 1e-9
 DutySource = Callable[["PhysicsState"], float | None] | float | None
 
 
+def _clip_duty(d: float | None) -> float | None:
+    """A duty as the bridge applies it: a float clipped to [-1, 1], or None (open); NaN is refused."""
+    if d is None:
+        return None
+    d = float(d)
+    if not -1.0 <= d <= 1.0:
+        if math.isnan(d):
+            raise ValueError("duty is NaN")
+        d = 1.0 if d > 0.0 else -1.0
+    return d
+
+
 def position_ticks(theta: float) -> int:
     """Present Position for a joint angle: the nearest point of the 4096 ticks/rev grid, halves away from
     zero, signed and unbounded (multi-turn; wrapping to the operating mode's range is the control table's
@@ -285,12 +297,26 @@ class ServoPhysics:
         duty is a callable given the state at the start of each grid step (asked once per step, held for
         the step, clipped to [-1, 1]; None = bridge open), or a constant float, or None (torque off) for
         the whole interval. A constant skips building a PhysicsState per step, the cheap path for PWM mode.
+
+        The duty acts from the last time advanced to: if that fell between grid points and the duty is not
+        the one already held over that grid step (another value, or another source), the step is split
+        there, so a Goal PWM written at any instant acts from that instant (module docstring).
         """
         if t <= self._last.t:
             return self._last
+        if self._last.t > self._t_c and not self._same_source(duty):
+            self._commit_partial()
         h = self._h
         n_target = math.floor((t - self._t_anchor) / h + _GRID_SNAP)
         run = self._run
+        if self._k < n_target and self._t_c > self._t_anchor + self._k * h:
+            # The rest of a split grid step, with the duty that acts from the split on.
+            d = self._step_duty(duty)
+            dt = self._t_anchor + (self._k + 1) * h - self._t_c
+            self._x = run(self._x, 1, dt, math.exp(-dt / self._p.thermal_time_constant), d)
+            self._k += 1
+            self._t_c = self._t_anchor + self._k * h
+            self._duty_prev, self._duty_known = d, False
         if self._k < n_target:
             x = self._x
             d = self._step_duty(duty)
@@ -304,13 +330,15 @@ class ServoPhysics:
                     if k >= n_target:
                         break
                     self._k, self._x, self._duty_known = k, x, False
+                    self._t_c = self._t_anchor + k * h
                     d = self._step_duty(duty)
             else:
                 # A held duty: all whole steps in one tight loop.
                 x = run(x, n_target - self._k, h, self._decay, d)
                 self._duty_prev = d
             self._k, self._x, self._duty_known = n_target, x, False
-        dt = t - (self._t_anchor + self._k * h)
+            self._t_c = self._t_anchor + n_target * h
+        dt = t - self._t_c
         if dt > _GRID_SNAP * h:
             d = self._step_duty(duty)
             x = run(self._x, 1, dt, math.exp(-dt / self._p.thermal_time_constant), d)
@@ -342,26 +370,36 @@ class ServoPhysics:
     def _anchor(self, t: float, x: tuple[float, ...]) -> None:
         self._t_anchor = t
         self._k = 0
+        self._t_c = t  # the time of the committed state _x: grid point k, or a split inside step k
         self._x = x
         self._x_last = x
         self._duty_known = False
+        self._source: DutySource = None  # what _duty_step came from
         self._last = self._make_state(t, x, self._duty_prev)
+
+    def _same_source(self, duty: DutySource) -> bool:
+        """Whether `duty` is what the current grid step already holds: the same callable, or the same
+        value (as clipped)."""
+        if not self._duty_known:
+            return True
+        if callable(duty) or callable(self._source):
+            return duty == self._source
+        return _clip_duty(duty) == self._duty_step
+
+    def _commit_partial(self) -> None:
+        """Make the state last reported (inside grid step k) the start of the rest of that step."""
+        self._x, self._t_c = self._x_last, self._last.t
+        self._duty_prev, self._duty_known = self._duty_step, False
 
     def _step_duty(self, duty: DutySource) -> float | None:
         """The duty held over the current grid step: asked for once, then reused by partial steps."""
         if self._duty_known:
             return self._duty_step
         if callable(duty):
-            d = duty(self._make_state(self._t_anchor + self._k * self._h, self._x, self._duty_prev))
+            d = _clip_duty(duty(self._make_state(self._t_c, self._x, self._duty_prev)))
         else:
-            d = duty
-        if d is not None:
-            d = float(d)
-            if not -1.0 <= d <= 1.0:
-                if math.isnan(d):
-                    raise ValueError("duty is NaN")
-                d = 1.0 if d > 0.0 else -1.0
-        self._duty_step = d
+            d = _clip_duty(duty)
+        self._duty_step, self._source = d, duty
         self._duty_known = True
         return d
 
