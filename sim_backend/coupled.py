@@ -34,7 +34,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, _clip_duty, _Coefficients, _new_state
+from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, _clip_duty, _new_state
+from sim_backend.stepper import Coefficients
 
 _GRID_SNAP = 1e-9
 _MAX_STEP_STIFFNESS = 1.4  # as sim_backend.plant: half RK4's real-axis stability limit
@@ -88,7 +89,7 @@ class CoupledArm:
         if params.friction.backlash > 0.0:
             raise ValueError("plant: backlash is not modelled in the coupled arm; set friction.backlash = 0")
         self.arm, self.params = arm, params
-        self._c = _Coefficients(params)
+        self._c = Coefficients(params)
         self._jm = params.motor.reflected_inertia
         lowest = self._jm + arm.mass2 * arm.com2**2 + arm.inertia2 - arm.mass2 * arm.length1 * arm.com2
         floor = max(self._jm, lowest, 1e-12)  # a lower bound on the inertia a joint sees

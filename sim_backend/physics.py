@@ -21,24 +21,20 @@ Duty semantics (what the H-bridge does):
   freewheel diodes would conduct only if the back-EMF exceeded the supply (|omega| > V / k_e, about 5.8
   rad/s at 12 V); this is not modelled.
 
-Friction (gearbox and bearings, referred to the joint), a smooth Stribeck curve:
-
-    tau_f(omega) = (F_c + (F_s - F_c) * exp(-(omega / v_s)**2)) * tanh(omega / v_eps) + b_v * omega
-
-F_c Coulomb, F_s stiction (only when F_s > F_c), v_s the Stribeck velocity, v_eps the smoothing velocity.
-The tanh replaces the sign function so RK4 at 0.1 ms sees a Lipschitz right-hand side (no chatter); its cost
-is a slow creep instead of true sticking when a load torque below F_s is held: the creep speed is at most
-v_eps * atanh(tau_load / F_s), i.e. below v_eps (5e-3 rad/s by default, a fifth of one Present Velocity
-LSB). `PhysicsParams` checks that step * (largest friction/back-EMF slope) / J stays well inside RK4's
-stability region.
+Friction (gearbox and bearings, referred to the joint): a budget, the family BAM measured on real Dynamixel
+servos (Coulomb-viscous, Stribeck, load-dependent, directional, quadratic: M1-M6, `sim_backend.friction`),
+applied with exact sticking: a joint at rest stays exactly at rest while the net torque is within the
+budget (`sim_backend.stepper`; no tanh creep), plus viscous friction K_v omega. Named parameter sets from
+the published fits are in `sim_backend.presets`.
 
 Backlash (0.33 deg on the datasheet; off by default): the MX-28's absolute encoder (AS5045) reads the
 output shaft, so with backlash the model splits into two inertias. The gear side (reflected rotor J_m,
 driven by the motor, with the gear friction) and the load side (J_load, gravity and damping; its angle is
 theta, what Present Position reports) interact through a contact torque that is zero inside the play
 |gear - theta| < backlash / 2 and a stiff, damped spring beyond it (gear_stiffness, gear_damping), pushing
-only. The current then follows the gear-side speed. A bare inertia with no load-side damping coasts freely
-inside the play, so it may run slightly ahead of the gear at steady speed.
+only. The current then follows the gear-side speed, and the friction acts on the gear side. A bare
+inertia with no load-side damping coasts freely inside the play, so it may run slightly ahead of the gear
+at steady speed.
 
 Loads:
 - `PendulumLoad`, the paper's rig (Sec. IV.B): point mass m at length l, J_load = m l**2, gravity torque
@@ -47,14 +43,16 @@ Loads:
   joint torque k l**2 omega. The controller's model uses the same convention.
 - `InertiaLoad`: a bare inertia (a disc on the horn, or nothing: inertia = 0 leaves the rotor alone).
 
-Integration: fixed-step classical RK4 on (theta, omega) (plus the gear side with backlash) with a step of at
-most 0.1 ms on a time grid anchored at construction, `set_state` or `set_supply_voltage`. The duty is a
-zero-order hold per grid step, asked for once per step: a Goal PWM written mid-step acts from the next grid
-point, at most 0.1 ms late, like a firmware that updates its PWM on its own tick. `advance_to(t)` integrates
-whole grid steps and, if t falls between grid points, reports the state at t through a partial step from the
-last grid point without committing it, so the trajectory does not depend on how the time axis is cut into
-calls: the emulator integrates lazily to the clock's now() whenever a packet arrives, and lock-step
-(virtual) and real-time emulation are one code path.
+Integration: fixed steps of at most 0.1 ms (`sim_backend.stepper`: classical RK4 between stops, a step
+split at a predicted stop) on a time grid anchored at construction, `set_state` or `set_supply_voltage`. The
+duty is a zero-order hold per grid step. A duty callable (a firmware loop) is asked once per grid step, on
+the grid; a held duty or a change of source acts from the instant it is given: if the last call ended
+between grid points and the next brings another duty, that grid step is split at the instant, so a Goal PWM
+written at any time acts from that time. `advance_to(t)` integrates whole grid steps and, if t falls between
+grid points, reports the state at t through a partial step from the last grid point without committing it
+(unless the duty then changes), so with an unchanged duty the trajectory does not depend on how the time
+axis is cut into calls: the emulator integrates lazily to the clock's now() whenever a packet arrives, and
+lock-step (virtual) and real-time emulation are one code path.
 
 Temperature: one lumped first-order node driven by the copper loss I^2 R,
 tau_th dT/dt = (T_amb - T) + R_th I^2 R, integrated exactly per step (exponential decay) with the step's
@@ -70,6 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_backend.plant import FrictionParams, InertiaLoad, MotorParams, PendulumLoad, PhysicsParams
+from sim_backend.stepper import Coefficients, backlash_stepper, contact_torque, rigid_stepper
 
 __all__ = [
     "RAD_PER_TICK",
@@ -164,82 +163,28 @@ def _new_state(t: float, th: float, om: float, i: float, tau: float, v: float, t
     return obj
 
 
-class _Coefficients:
-    """Plain floats for the hot loop, derived once from PhysicsParams."""
-
-    def __init__(self, p: PhysicsParams) -> None:
-        m, f, load = p.motor, p.friction, p.load
-        self.inv_j = 1.0 / p.total_inertia
-        self.kt = m.k_t
-        self.ke = m.k_e
-        self.inv_r = 1.0 / m.resistance
-        self.r = m.resistance
-        self.kb = m.back_emf_damping
-        self.fc = f.coulomb
-        self.fs_extra = f.stiction - f.coulomb if f.stiction > f.coulomb else 0.0
-        self.inv_eps = 1.0 / f.smoothing_velocity
-        self.inv_vs = 1.0 / f.stribeck_velocity
-        pendulum = isinstance(load, PendulumLoad)
-        self.visc = f.viscous
-        self.bl = load.joint_damping if pendulum else 0.0
-        self.b = self.visc + self.bl
-        self.mgl = load.gravity_torque_max if pendulum else 0.0
-        self.mount = load.mount_angle if pendulum else 0.0
-        # The two-inertia split, used only with backlash: gear side = reflected rotor, load side = load.
-        self.inv_jm = 1.0 / m.reflected_inertia if m.reflected_inertia > 0.0 else math.inf
-        self.inv_jl = 1.0 / load.inertia if load.inertia > 0.0 else math.inf
-        self.hb = 0.5 * f.backlash
-        self.kg = f.gear_stiffness
-        self.cg = f.gear_damping
-
-
-def _friction(c: _Coefficients, omega: float) -> float:
-    """tau_f(omega) without the viscous term (that one is folded into c.b)."""
+def _friction(c: Coefficients, omega: float) -> float:
+    """The smoothed Coulomb-Stribeck friction of `equations_of_motion` (no viscous term: that is in c.b)."""
     level = c.fc + c.fs_extra * math.exp(-((omega * c.inv_vs) ** 2)) if c.fs_extra else c.fc
     return level * math.tanh(omega * c.inv_eps)
 
 
-def _contact_torque(c: _Coefficients, delta: float, rel_speed: float) -> float:
-    """Torque the gear train passes to the load across the backlash gap delta = gear - load angle: zero in
-    the gap, a stiff damped spring in contact that only pushes (contacts do not pull)."""
-    if delta > c.hb:
-        return max(c.kg * (delta - c.hb) + c.cg * rel_speed, 0.0)
-    if delta < -c.hb:
-        return min(c.kg * (delta + c.hb) + c.cg * rel_speed, 0.0)
-    return 0.0
-
-
-def _backlash_rhs(c: _Coefficients, u: float, bm: float) -> Callable[[float, float, float, float], tuple]:
-    """(theta, omega, gear angle, gear speed) -> (load acceleration, gear acceleration) at a held drive
-    torque u and gear-side damping bm (back-EMF + viscous)."""
-    fc, fs, inv_eps, inv_vs = c.fc, c.fs_extra, c.inv_eps, c.inv_vs
-    bl, mgl, mount, inv_jl, inv_jm = c.bl, c.mgl, c.mount, c.inv_jl, c.inv_jm
-    tanh, sin, exp = math.tanh, math.sin, math.exp
-
-    def f(th: float, om: float, tg: float, wg: float) -> tuple[float, float]:
-        tc = _contact_torque(c, tg - th, wg - om)
-        level = fc + fs * exp(-((wg * inv_vs) ** 2)) if fs else fc
-        a_load = (tc - bl * om - mgl * sin(th - mount)) * inv_jl
-        a_gear = (u - bm * wg - level * tanh(wg * inv_eps) - tc) * inv_jm
-        return a_load, a_gear
-
-    return f
-
-
 def equations_of_motion(params: PhysicsParams) -> Callable[[float, np.ndarray, float | None], np.ndarray]:
-    """f(t, x, volts) -> dx/dt for x = (theta, omega), for `scipy.integrate.solve_ivp` references; with
-    backlash, x = (theta, omega, gear angle, gear speed) (the two-inertia model of the module docstring).
+    """f(t, x, volts) -> dx/dt for x = (theta, omega): the plant's Coulomb-viscous model (coulomb, stiction
+    with a Gaussian Stribeck curve, viscous) with the sign of the Coulomb friction smoothed by
+    tanh(omega / smoothing_velocity), a smooth right-hand side for `scipy.integrate.solve_ivp` (the model
+    identify fits). With backlash, x = (theta, omega, gear angle, gear speed) (the two-inertia model of the
+    module docstring). volts is the applied winding voltage d * V, or None for an open bridge.
 
-    volts is the applied winding voltage d * V, or None for an open bridge (no current). Written
-    independently of the RK4 loops in `ServoPhysics` (same model, separate code), so comparing the two
-    tests the integrator and its bookkeeping."""
-    c = _Coefficients(params)
+    Not the integrator's friction: `ServoPhysics` sticks exactly (`sim_backend.stepper`) and takes the whole
+    BAM budget (`sim_backend.friction`); this function ignores the load-dependent and quadratic terms."""
+    c = Coefficients(params)
     if params.friction.backlash > 0.0:
 
         def f_backlash(t: float, x: np.ndarray, volts: float | None) -> np.ndarray:
             th, om, tg, wg = (float(v) for v in x)
             tau_m = 0.0 if volts is None else c.kt * (volts - c.ke * wg) * c.inv_r
-            tc = _contact_torque(c, tg - th, wg - om)
+            tc = contact_torque(c, tg - th, wg - om)
             a_load = (tc - c.bl * om - c.mgl * math.sin(th - c.mount)) * c.inv_jl
             a_gear = (tau_m - _friction(c, wg) - c.visc * wg - tc) * c.inv_jm
             return np.array([om, a_load, wg, a_gear])
@@ -263,12 +208,13 @@ class ServoPhysics:
 
     def __init__(self, params: PhysicsParams, t0: float = 0.0, theta0: float = 0.0, omega0: float = 0.0):
         self._p = params
-        self._c = _Coefficients(params)
+        self._c = Coefficients(params)
         self._h = params.step
         self._decay = math.exp(-params.step / params.thermal_time_constant)
         self._voltage = params.motor.supply_voltage
         self._backlash = params.friction.backlash > 0.0
         self._run = self._run_backlash if self._backlash else self._run_rigid
+        self._step = backlash_stepper(self._c) if self._backlash else rigid_stepper(self._c)
         self._duty_step: float | None = None  # the held duty of the current grid step
         self._duty_known = False  # whether _duty_step was already asked for this step
         self._duty_prev: float | None = None  # the duty of the previous step, for the state given to duty()
@@ -412,112 +358,44 @@ class ServoPhysics:
     def _run_rigid(
         self, x: tuple[float, ...], n: int, h: float, decay: float, d: float | None
     ) -> tuple[float, ...]:
-        """n classical RK4 steps of (theta, omega) with the duty held, each with the exact thermal update."""
+        """n steps of (theta, omega) with the duty held (`sim_backend.stepper`), each with the exact thermal
+        update at the step's starting current."""
         th, om, temp = x
         c = self._c
         v = self._voltage
-        if d is None:
-            u, kb, dv = 0.0, 0.0, None
-        else:
-            u, kb, dv = c.kt * d * v * c.inv_r, c.kb, d * v
-        b = kb + c.b
+        step = self._step
+        u, kb = (0.0, 0.0) if d is None else (c.kt * d * v * c.inv_r, c.kb)
+        dv = None if d is None else d * v
         ke, inv_r, r = c.ke, c.inv_r, c.r
-        fc, fs, inv_eps, inv_vs = c.fc, c.fs_extra, c.inv_eps, c.inv_vs
-        mgl, mount, inv_j = c.mgl, c.mount, c.inv_j
         t_amb, r_th = self._p.ambient_temperature, self._p.thermal_resistance
-        tanh, sin, exp = math.tanh, math.sin, math.exp
-        hh = 0.5 * h
-        h6 = h / 6.0
         for _ in range(n):
             if dv is None:
                 t_ss = t_amb
             else:
                 i = (dv - ke * om) * inv_r
                 t_ss = t_amb + r_th * i * i * r
-            # Four inlined evaluations of domega/dt = (u - b om - tau_c(om) - mgl sin(th - mount)) / J: a
-            # local function call per stage would cost a third of the step. Inlined, the pendulum costs
-            # about 9 us per emulated ms (benchmarks/bench_physics.py), which keeps a 1 kHz virtual-time run
-            # and the pty server's catch-up integration cheap; this is why this loop is long.
-            if fs:
-                a1 = (
-                    u
-                    - b * om
-                    - (fc + fs * exp(-((om * inv_vs) ** 2))) * tanh(om * inv_eps)
-                    - mgl * sin(th - mount)
-                ) * inv_j
-                om2 = om + hh * a1
-                th2 = th + hh * om
-                a2 = (
-                    u
-                    - b * om2
-                    - (fc + fs * exp(-((om2 * inv_vs) ** 2))) * tanh(om2 * inv_eps)
-                    - mgl * sin(th2 - mount)
-                ) * inv_j
-                om3 = om + hh * a2
-                th3 = th + hh * om2
-                a3 = (
-                    u
-                    - b * om3
-                    - (fc + fs * exp(-((om3 * inv_vs) ** 2))) * tanh(om3 * inv_eps)
-                    - mgl * sin(th3 - mount)
-                ) * inv_j
-                om4 = om + h * a3
-                th4 = th + h * om3
-                a4 = (
-                    u
-                    - b * om4
-                    - (fc + fs * exp(-((om4 * inv_vs) ** 2))) * tanh(om4 * inv_eps)
-                    - mgl * sin(th4 - mount)
-                ) * inv_j
-            else:
-                a1 = (u - b * om - fc * tanh(om * inv_eps) - mgl * sin(th - mount)) * inv_j
-                om2 = om + hh * a1
-                th2 = th + hh * om
-                a2 = (u - b * om2 - fc * tanh(om2 * inv_eps) - mgl * sin(th2 - mount)) * inv_j
-                om3 = om + hh * a2
-                th3 = th + hh * om2
-                a3 = (u - b * om3 - fc * tanh(om3 * inv_eps) - mgl * sin(th3 - mount)) * inv_j
-                om4 = om + h * a3
-                th4 = th + h * om3
-                a4 = (u - b * om4 - fc * tanh(om4 * inv_eps) - mgl * sin(th4 - mount)) * inv_j
-            th = th + h6 * (om + 2.0 * om2 + 2.0 * om3 + om4)
-            om = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            th, om = step(th, om, h, u, kb)
             temp = t_ss + (temp - t_ss) * decay
         return th, om, temp
 
     def _run_backlash(
         self, x: tuple[float, ...], n: int, h: float, decay: float, d: float | None
     ) -> tuple[float, ...]:
-        """n RK4 steps of the two-inertia model (load side theta, omega; gear side angle, speed)."""
+        """n steps of the two-inertia model (load side theta, omega; gear side angle, speed)."""
         c = self._c
         v = self._voltage
-        if d is None:
-            u, kb, dv = 0.0, 0.0, None
-        else:
-            u, kb, dv = c.kt * d * v * c.inv_r, c.kb, d * v
-        bm = kb + c.visc
+        step = self._step
+        u, kb = (0.0, 0.0) if d is None else (c.kt * d * v * c.inv_r, c.kb)
+        dv = None if d is None else d * v
         ke, inv_r, r = c.ke, c.inv_r, c.r
         t_amb, r_th = self._p.ambient_temperature, self._p.thermal_resistance
-        f = _backlash_rhs(c, u, bm)
         th, om, temp, tg, wg = x
-        hh = 0.5 * h
-        h6 = h / 6.0
         for _ in range(n):
             if dv is None:
                 t_ss = t_amb
             else:
                 i = (dv - ke * wg) * inv_r
                 t_ss = t_amb + r_th * i * i * r
-            a1, g1 = f(th, om, tg, wg)
-            a2, g2 = f(th + hh * om, om + hh * a1, tg + hh * wg, wg + hh * g1)
-            om2, wg2 = om + hh * a1, wg + hh * g1
-            a3, g3 = f(th + hh * om2, om + hh * a2, tg + hh * wg2, wg + hh * g2)
-            om3, wg3 = om + hh * a2, wg + hh * g2
-            a4, g4 = f(th + h * om3, om + h * a3, tg + h * wg3, wg + h * g3)
-            om4, wg4 = om + h * a3, wg + h * g3
-            th = th + h6 * (om + 2.0 * om2 + 2.0 * om3 + om4)
-            tg = tg + h6 * (wg + 2.0 * wg2 + 2.0 * wg3 + wg4)
-            om = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            wg = wg + h6 * (g1 + 2.0 * g2 + 2.0 * g3 + g4)
+            th, om, tg, wg = step(th, om, tg, wg, h, u, kb)
             temp = t_ss + (temp - t_ss) * decay
         return th, om, temp, tg, wg

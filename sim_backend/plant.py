@@ -43,16 +43,28 @@ class MotorParams:
         return self.k_t * self.k_e / self.resistance
 
 
+_LOAD = {"lo": 0.0, "hi": 1.0}  # a fraction of the torque carried through the gearbox
+_QUAD = {"lo": 0.0, "unit": "1/(N m)"}
+
+
 @dataclass(frozen=True)
 class FrictionParams:
-    """Gear friction referred to the joint (see the module docstring for the curve).
+    """Gear friction referred to the joint: the budget of `sim_backend.friction` (BAM's M1-M6), viscous
+    friction, and the backlash of the gear train.
 
-    coulomb and viscous are rough guesses for an MX-28 gear train (not published); they lower the default
-    no-load speed by about 2.5 % below the ideal V / k_e. stiction (> coulomb to take effect, 0 = off) peaks
-    the friction at low speed over stribeck_velocity. smoothing_velocity is the tanh width.
-    backlash [rad] is the total play of the gear train (datasheet: 0.33 deg = 5.8e-3 rad); 0 (default) keeps
-    the rigid model. With backlash, gear_stiffness [N m/rad] and gear_damping [N m s/rad] describe the
-    contact once the play is taken up (guesses: 100 N m/rad deflects 1.4 deg at the 2.5 N m stall torque).
+    coulomb (K_c) and viscous (K_v) are rough guesses for an MX-28 gear train (not published); they lower
+    the default no-load speed by about 2.5 % below the ideal V / k_e. stiction (K_c + K_cs; > coulomb to take
+    effect, 0 = off) is the budget at rest, falling to coulomb over stribeck_velocity (omega_s) with the
+    exponent stribeck_exponent (alpha; 2 is a Gaussian). load_motor / load_external (K_lm / K_le) add
+    |K_le tau_e - K_lm tau_m| (load-dependent friction, M3 with both equal; directional, M5, when they
+    differ),
+    load_motor_stribeck / load_external_stribeck (K_lms / K_les) the same times the Stribeck factor, and
+    quadratic_motor / quadratic_external (K_qm / K_qe) M6's quadratic terms.
+    backlash [rad] is the total play of the gear train (datasheet: 0.33 deg = 5.8e-3 rad); 0 keeps the rigid
+    model. With backlash, gear_stiffness [N m/rad] and gear_damping [N m s/rad] describe the contact once the
+    play is taken up (guesses: 100 N m/rad deflects 1.4 deg at the 2.5 N m stall torque).
+    smoothing_velocity is the tanh width of the coupled arm's Coulomb friction (`sim_backend.coupled`, which
+    does not stick exactly and takes only coulomb, viscous and stiction); the single joint sticks exactly.
     """
 
     coulomb: float = field(default=0.03, metadata={"lo": 0.0, "unit": "N m"})
@@ -63,6 +75,13 @@ class FrictionParams:
     stribeck_velocity: float = field(default=0.05, metadata={"lo": 0.0, "lo_open": True, "unit": "rad/s"})
     gear_stiffness: float = field(default=100.0, metadata={"lo": 0.0, "lo_open": True, "unit": "N m/rad"})
     gear_damping: float = field(default=0.05, metadata={"lo": 0.0, "unit": "N m s/rad"})
+    stribeck_exponent: float = field(default=2.0, metadata={"lo": 0.0, "lo_open": True, "hi": 20.0})
+    load_motor: float = field(default=0.0, metadata=_LOAD)
+    load_external: float = field(default=0.0, metadata=_LOAD)
+    load_motor_stribeck: float = field(default=0.0, metadata=_LOAD)
+    load_external_stribeck: float = field(default=0.0, metadata=_LOAD)
+    quadratic_motor: float = field(default=0.0, metadata=_QUAD)
+    quadratic_external: float = field(default=0.0, metadata=_QUAD)
 
     def __post_init__(self) -> None:
         if self.stiction and self.stiction < self.coulomb:
@@ -73,8 +92,21 @@ class FrictionParams:
 
     @property
     def peak(self) -> float:
-        """Largest friction torque at low speed [N m]: the stiction if used, else the Coulomb level."""
+        """Largest friction torque at low speed without load [N m]: the stiction if used, else coulomb."""
         return max(self.coulomb, self.stiction)
+
+    @property
+    def coulomb_viscous_only(self) -> bool:
+        """Whether the budget is the constant coulomb (+ stiction): none of the load or quadratic terms."""
+        return not (
+            self.load_motor
+            or self.load_external
+            or self.load_motor_stribeck
+            or self.load_external_stribeck
+            or self.quadratic_motor
+            or self.quadratic_external
+            or self.stribeck_exponent != 2.0
+        )
 
 
 @dataclass(frozen=True)

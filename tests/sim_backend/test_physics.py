@@ -30,6 +30,39 @@ BACKLASH = math.radians(0.33)  # the datasheet's
 BACKLASH_RIG = PhysicsParams(load=PAPER_RIG.load, friction=FrictionParams(backlash=BACKLASH))
 
 
+def _stick_slip_reference(
+    j: float, torque, budget: float, x0: tuple[float, float], t_end: float, ts: np.ndarray
+) -> np.ndarray:
+    """Exact Coulomb friction by events: J th'' = torque(th, om) - s * budget with s = sign(om) while
+    moving; at each stop (an event om = 0) the joint stays at rest if |torque(th, 0)| <= budget (for good:
+    torque depends on the state only), else leaves toward the net torque. Returns (theta, omega) at ts."""
+    out = np.full((2, ts.size), np.nan)
+    t0, th, om = 0.0, float(x0[0]), float(x0[1])
+    while t0 < t_end:
+        if om == 0.0:
+            net = torque(th, 0.0)
+            if abs(net) <= budget:
+                out[:, ts >= t0] = [[th], [0.0]]
+                break
+            s = math.copysign(1.0, net)
+        else:
+            s = math.copysign(1.0, om)
+
+        def stop(_t: float, x: np.ndarray) -> float:
+            return x[1]
+
+        stop.terminal, stop.direction = True, -s  # type: ignore[attr-defined]
+        sol = solve_ivp(
+            lambda _t, x, s=s: [x[1], (torque(x[0], x[1]) - s * budget) / j],
+            (t0, t_end), [th, om], method="DOP853", rtol=1e-12, atol=1e-13, events=stop, dense_output=True,
+        )  # fmt: skip
+        t1 = sol.t[-1]
+        sel = (ts >= t0) & (ts <= t1)
+        out[:, sel] = sol.sol(ts[sel])
+        t0, th, om = t1, float(sol.y[0, -1]), 0.0 if sol.status == 1 else float(sol.y[1, -1])
+    return out
+
+
 def _reference(params: PhysicsParams, x0: tuple[float, float], t_end: float, volts: float | None, ts):
     f = equations_of_motion(params)
     sol = solve_ivp(
@@ -75,18 +108,27 @@ def test_datasheet_stall_torque_current_and_no_load_speed_at_12_v():
 # -- integration accuracy -----------------------------------------------------------------------------------
 
 
-def test_free_pendulum_torque_off_matches_solve_ivp_to_1e4_rad_over_5_s():
+def test_free_pendulum_torque_off_matches_an_exact_stick_slip_reference_to_1e6_rad_over_5_s():
+    """Bridge open: the pendulum swings, loses amplitude to Coulomb and viscous friction and sticks for good
+    where gravity falls within the Coulomb budget. Reference: the same equation with sign(omega) friction,
+    integrated by scipy between stops and stuck exactly (events), written out here."""
+    m, l, k, g, mount = 0.11, 0.20, 0.11, 9.81, 0.3
+    j = 8.7e-8 * 193.0**2 + m * l**2
+
+    def torque(th: float, om: float) -> float:
+        return -m * g * l * math.sin(th - mount) - (k * l**2 + 0.005) * om
+
     x0 = (0.3 + 1.2, -0.5)
     ts = np.arange(0.0, 5.0 + 1e-9, 1e-3)
-    ref = _reference(PAPER_RIG, x0, 5.0, None, ts)
+    ref = _stick_slip_reference(j, torque, 0.03, x0, 5.0, ts)
     plant = ServoPhysics(PAPER_RIG, theta0=x0[0], omega0=x0[1])
     # Sampled like the loop samples it: the emulator advances lazily to each 1 ms read.
     got = np.array([[s.theta, s.omega] for s in (plant.advance_to(t, None) for t in ts[1:])]).T
-    err = np.abs(got[0] - ref[0, 1:])
-    assert err.max() < 1e-4
-    assert np.abs(got[1] - ref[1, 1:]).max() < 1e-3
-    # The pendulum really swung (so the comparison is not between two resting states).
+    assert np.abs(got[0] - ref[0, 1:]).max() < 1e-6
+    assert np.abs(got[1] - ref[1, 1:]).max() < 1e-4
+    # It really swung, and it really stuck (off the bottom: held by friction, not resting on gravity).
     assert np.ptp(ref[0]) > 1.0
+    assert ref[1, -1] == 0.0 and got[1, -1] == 0.0 and abs(got[0, -1] - mount) > 0.01
     assert plant.state.current == 0.0 and plant.state.torque_motor == 0.0
 
 
@@ -115,28 +157,41 @@ def test_duty_zero_brakes_through_back_emf_torque_off_does_not():
     assert all(s.current == 0.0 for s in f)
 
 
-def test_backlash_pendulum_matches_solve_ivp():
-    """Torque off, the swinging pendulum drags the gear train (its friction) on one flank, then the other."""
-    ts = np.arange(0.0, 3.0 + 1e-9, 1e-3)
-    x0 = (0.3 + 1.0, 0.0, 0.3 + 1.0, 0.0)
-    sol = solve_ivp(
-        equations_of_motion(BACKLASH_RIG),
-        (0.0, 3.0),
-        x0,
-        method="DOP853",
-        t_eval=ts,
-        rtol=1e-11,
-        atol=1e-12,
-        args=(None,),
-        max_step=1e-3,
-    )
-    assert sol.success
-    plant = ServoPhysics(BACKLASH_RIG, theta0=x0[0])
-    got = np.array([plant.advance_to(t, None).theta for t in ts[1:]])
-    assert np.abs(got - sol.y[0, 1:]).max() < 1e-4
-    gap = sol.y[2] - sol.y[0]
-    assert gap.max() > BACKLASH / 2 and gap.min() < -BACKLASH / 2  # both flanks were in contact
-    assert np.ptp(sol.y[0]) > 1.0
+def _backlash_swing_reference(h: float, t_end: float, x0: float) -> np.ndarray:
+    """Torque off, the two-inertia model written out again and integrated by small semi-implicit Euler steps
+    with BAM's clipping of the gear's stopping torque to its Coulomb budget (bam/simulate.py): theta each
+    1 ms. Gear: J_m = 8.7e-8 * 193^2, friction 0.03 + 0.005 w; load: the paper's rig; contact 100 N m/rad,
+    0.05 N m s/rad beyond +-0.33 deg / 2, pushing only."""
+    jm, jl, bl, mgl, hb = 8.7e-8 * 193.0**2, 0.11 * 0.2**2, 0.11 * 0.2**2, 0.11 * 9.81 * 0.2, BACKLASH / 2
+    th, om, tg, wg = x0, 0.0, x0, 0.0
+    out, every = [], round(1e-3 / h)
+    for k in range(round(t_end / h)):
+        gap, rel = tg - th, wg - om
+        tc = max(100 * (gap - hb) + 0.05 * rel, 0.0) if gap > hb else 0.0
+        tc = min(100 * (gap + hb) + 0.05 * rel, 0.0) if gap < -hb else tc
+        net = -tc - 0.005 * wg
+        stop = jm * wg / h + net
+        wg += (net - math.copysign(min(abs(stop), 0.03), stop)) / jm * h
+        om += (tc - bl * om - mgl * math.sin(th - 0.3)) / jl * h
+        tg, th = tg + wg * h, th + om * h
+        if (k + 1) % every == 0:
+            out.append(th)
+    return np.array(out)
+
+
+def test_backlash_pendulum_matches_a_fine_step_reference():
+    """Torque off, the swinging pendulum drags the gear train (its friction) on one flank, then the other,
+    until it sticks. Against 4 us Euler steps of the same model written out here: within 1e-4 rad (a
+    fifteenth of a tick; the reference's own error at 4 us is ~2e-5 rad)."""
+    plant = ServoPhysics(BACKLASH_RIG, theta0=1.3)
+    got, gaps = [], []
+    for k in range(1, 1501):
+        got.append(plant.advance_to(k * 1e-3, None).theta)
+        gaps.append(plant.gear_angle - plant.state.theta)
+    ref = _backlash_swing_reference(4e-6, 1.5, 1.3)
+    assert np.abs(np.array(got) - ref).max() < 1e-4
+    assert max(gaps) > BACKLASH / 2 and min(gaps) < -BACKLASH / 2  # both flanks were in contact
+    assert np.ptp(ref) > 1.0
 
 
 def test_backlash_is_a_dead_band_the_output_does_not_move_until_the_play_is_taken_up():
