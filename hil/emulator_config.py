@@ -23,6 +23,7 @@ from hil.schema import from_mapping
 from sim_backend.coupled import TwoLinkParams
 from sim_backend.faults import FaultConfig
 from sim_backend.plant import FrictionParams, InertiaLoad, MotorParams, PendulumLoad, PhysicsParams
+from sim_backend.presets import with_preset
 from sim_backend.transport import EmulatorConfig
 
 _PLANT_TABLES = ("motor", "friction", "pendulum", "inertia")
@@ -72,12 +73,17 @@ def _load(d: Mapping[str, Any], where: str, prefix: str) -> PendulumLoad | Inert
 
 
 def plant_params(d: Mapping[str, Any], where: str, prefix: str = "emulator.plant.") -> PhysicsParams:
-    """`[emulator.plant]`: optional subtables `motor`, `friction` and `pendulum` or `inertia`, and the
-    scalars of `PhysicsParams` (step, ambient_temperature, thermal_resistance, thermal_time_constant).
+    """`[emulator.plant]`: optional `preset` (a published fit, `sim_backend.presets`), subtables `motor`,
+    `friction` and `pendulum` or `inertia`, and the scalars of `PhysicsParams` (step, ambient_temperature,
+    thermal_resistance, thermal_time_constant).
     `where` names the file, `prefix` the section's dotted path for messages. Unknown keys and bad values
     raise `ConfigError` naming the dotted key."""
     if not isinstance(d, Mapping):
         raise ConfigError(where, prefix.rstrip(".") or "<root>", d, "expected a table")
+    try:
+        d = with_preset(d)  # `preset`: a published fit's motor and friction keys under the table's own
+    except ValueError as exc:
+        raise ConfigError(where, prefix + "preset", d.get("preset"), str(exc).partition(": ")[2]) from None
     keys = _scalars(PhysicsParams, ("motor", "friction", "load"))
     known = (*_PLANT_TABLES, *(f.name for f in dataclasses.fields(keys)))
     unknown = sorted(set(d) - set(known))

@@ -123,10 +123,13 @@ class PendulumLoad:
     damping: float = field(default=0.11, metadata={"lo": 0.0, "unit": "kg/s"})
     gravity: float = field(default=9.81, metadata={"lo": 0.0, "unit": "m/s^2"})
     mount_angle: float = field(default=0.0, metadata={"unit": "rad"})
+    rod_mass: float = field(default=0.0, metadata={"lo": 0.0, "unit": "kg"})
 
     @property
     def inertia(self) -> float:
-        return self.mass * self.length**2
+        """(m + rod_mass / 3) l^2: the bob, plus a uniform rod from the axis to it (0 in the paper's rig;
+        BAM's bench arms weigh 0.02 kg)."""
+        return (self.mass + self.rod_mass / 3.0) * self.length**2
 
     @property
     def joint_damping(self) -> float:
@@ -135,8 +138,8 @@ class PendulumLoad:
 
     @property
     def gravity_torque_max(self) -> float:
-        """m g l [N m]."""
-        return self.mass * self.gravity * self.length
+        """(m + rod_mass / 2) g l [N m]."""
+        return (self.mass + self.rod_mass / 2.0) * self.gravity * self.length
 
 
 @dataclass(frozen=True)
