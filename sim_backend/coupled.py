@@ -88,6 +88,11 @@ class CoupledArm:
     ) -> None:
         if params.friction.backlash > 0.0:
             raise ValueError("plant: backlash is not modelled in the coupled arm; set friction.backlash = 0")
+        if not params.friction.coulomb_viscous_only:
+            raise ValueError(
+                "plant: the coupled arm's friction is Coulomb-viscous (coulomb, stiction, viscous); set the "
+                "load_*, quadratic_* terms to 0 and stribeck_exponent to 2, or use an M1 preset"
+            )
         self.arm, self.params = arm, params
         self._c = Coefficients(params)
         self._jm = params.motor.reflected_inertia
