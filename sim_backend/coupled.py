@@ -72,12 +72,9 @@ class TwoLinkParams:
 def servo_duty_source(servo: Any, t: float) -> DutySource:
     """What `servo`'s firmware drives over (its last update, t]: its held duty, or its per-step loop.
 
-    Mirrors EmulatedServo.update's choice (its `_held_duty` and `_duty`), so that a joint advanced by the
-    other servo's packet follows its own firmware exactly as if its own packet had triggered the step."""
-    from sim_backend import servo as servo_module
-
-    held = servo._held_duty(t)
-    return servo._duty if held is servo_module._PER_STEP else held
+    EmulatedServo.duty_source, the choice its own update makes, so that a joint advanced by the other
+    servo's packet follows its own firmware exactly as if its own packet had triggered the step."""
+    return servo.duty_source(t)
 
 
 class CoupledArm:

@@ -35,9 +35,9 @@ Others:
 from __future__ import annotations
 
 import random
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from sim_backend.instructions import (
     BULK_READ,
@@ -51,8 +51,17 @@ from sim_backend.instructions import (
 )
 from sim_backend.protocol import Frame
 
-if TYPE_CHECKING:
-    from sim_backend.transport import EmulatedBus
+
+class FaultTarget(Protocol):
+    """What the injector needs of a servo on the bus (sim_backend.servo.EmulatedServo)."""
+
+    @property
+    def id(self) -> int: ...
+
+    def raise_hardware_error(self, bits: int) -> None: ...
+
+    def brown_out(self) -> None: ...
+
 
 _CODES = {name: code for code, name in INSTRUCTION_NAMES.items()}
 # An instruction filter: a code (0x03), a name ("WRITE"), several of them, or None for any instruction.
@@ -154,7 +163,8 @@ def _codes(instruction: Instructions) -> frozenset[int] | None:
 
 
 class FaultInjector:
-    """Applies `FaultConfig` and one-shot faults; `bus` is attached by `EmulatedBus`.
+    """Applies `FaultConfig` and one-shot faults; the bus's servos are attached by `EmulatedBus` (`attach`):
+    the injector holds the servos it may fault, not the bus.
 
     `late_replies` (from the config, may be changed) is how a delayed reply meets the host when
     `delay_next` is not told otherwise. `injected` counts what was done, by kind."""
@@ -169,7 +179,7 @@ class FaultInjector:
         self.muted: set[int] = set(self.config.mute_ids)
         self.late_replies = self.config.late_replies
         self.port_closed = False
-        self.bus: EmulatedBus | None = None
+        self._servos: Sequence[FaultTarget] = ()
         self.injected: dict[str, int] = dict.fromkeys(
             (
                 "drop",
@@ -243,13 +253,21 @@ class FaultInjector:
         else:
             self.muted.discard(servo_id)
 
+    def attach(self, servos: Sequence[FaultTarget]) -> None:
+        """The servos `raise_hardware_error` and `brown_out` act on (the bus's own list, kept live)."""
+        self._servos = servos
+
+    def _servo(self, servo_id: int) -> FaultTarget:
+        for s in self._servos:
+            if s.id == servo_id:
+                return s
+        raise KeyError(f"no emulated servo with ID {servo_id} (IDs: {[s.id for s in self._servos]})")
+
     def raise_hardware_error(self, servo_id: int, bits: int) -> None:
-        assert self.bus is not None
-        self.bus.servo(servo_id).raise_hardware_error(bits)
+        self._servo(servo_id).raise_hardware_error(bits)
 
     def brown_out(self, servo_id: int) -> None:
-        assert self.bus is not None
-        self.bus.servo(servo_id).brown_out()
+        self._servo(servo_id).brown_out()
 
     def close_port(self) -> None:
         self.port_closed = True

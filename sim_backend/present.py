@@ -30,13 +30,13 @@ def _i32(v: int) -> int:
 
 def refresh_present(sv: EmulatedServo, s: PhysicsState) -> None:
     """Present-value registers from the physics state `s` and the firmware's output and profile."""
-    c = sv._c
-    tick = round((s.t - sv._boot_t) * 1000.0) % 32768
-    duty_fw = c.sign * sv._duty_applied
+    c = sv.cache
+    tick = round((s.t - sv.boot_time) * 1000.0) % 32768
+    duty_fw = c.sign * sv.duty_applied
     v = max(s.voltage, 1e-3)
-    load = duty_fw - (0.0 if sv._bridge_open else sv.fw.k_e_nominal * c.sign * s.omega / v)
+    load = duty_fw - (0.0 if sv.bridge_open else sv.fw.k_e_nominal * c.sign * s.omega / v)
     vel = c.sign * velocity_units(s.omega)
-    pos = sv._position_fw(s.theta)
+    pos = sv.position_fw(s.theta)
     prof = sv.loop.profile
     if sv.protocol == 1:
         _refresh_p1(sv, s, pos, load, tick, prof.active)
@@ -63,12 +63,12 @@ def refresh_present(sv: EmulatedServo, s: PhysicsState) -> None:
 
 
 def _refresh_p1(sv: EmulatedServo, s: PhysicsState, pos: int, load: float, tick: int, active: bool) -> None:
-    sv._set("Present Position", pos % 4096 if sv._c.mode != 4 else pos & 0xFFFF)
+    sv.memory.set("Present Position", pos % 4096 if sv.cache.mode != 4 else pos & 0xFFFF)
     speed = min(1023, round(abs(s.omega) * 60.0 / (2.0 * math.pi) / RPM_P1))
-    sv._set("Present Speed", speed | (1024 if s.omega < 0 else 0))
+    sv.memory.set("Present Speed", speed | (1024 if s.omega < 0 else 0))
     load1 = min(1023, abs(round(1023.0 * load)))
-    sv._set("Present Load", load1 | (1024 if load < 0 else 0))
-    sv._set("Present Voltage", max(0, min(255, round(s.voltage * 10.0))))
-    sv._set("Present Temperature", max(0, min(255, round(s.temperature))))
-    sv._set("Realtime Tick", tick)
-    sv._set("Moving", int(speed > 2 or (active and sv._c.torque)))
+    sv.memory.set("Present Load", load1 | (1024 if load < 0 else 0))
+    sv.memory.set("Present Voltage", max(0, min(255, round(s.voltage * 10.0))))
+    sv.memory.set("Present Temperature", max(0, min(255, round(s.temperature))))
+    sv.memory.set("Realtime Tick", tick)
+    sv.memory.set("Moving", int(speed > 2 or (active and sv.cache.torque)))

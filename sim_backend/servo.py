@@ -54,7 +54,7 @@ from sim_backend.memory import (
     ServoMemory,
     WriteState,
 )
-from sim_backend.physics import PhysicsState, ServoPhysics, position_ticks, velocity_units
+from sim_backend.physics import DutySource, PhysicsState, ServoPhysics, position_ticks, velocity_units
 from sim_backend.present import refresh_present
 from sim_backend.profile import PROFILE_VELOCITY_UNIT
 from sim_backend.protocol import Frame, status1, status2
@@ -157,6 +157,25 @@ class EmulatedServo:
         """The control-table bytes as stored (Indirect Data bytes unresolved)."""
         return self.memory.mem
 
+    @property
+    def cache(self) -> FirmwareCache:
+        """The decoded registers the firmware loop runs on (mode, goals, limits, direction, ...)."""
+        return self._c
+
+    @property
+    def boot_time(self) -> float:
+        """When the servo last powered up or rebooted [s] (Realtime Tick counts from there)."""
+        return self._boot_t
+
+    @property
+    def duty_applied(self) -> float:
+        """The duty on the bridge, servo frame [-1, 1] (0 when open)."""
+        return self._duty_applied
+
+    @property
+    def bridge_open(self) -> bool:
+        return self._bridge_open
+
     # ---- lifecycle -------------------------------------------------------------------------------------
     def power_up(self) -> None:
         """Power-up / REBOOT: RAM to defaults, EEPROM kept, errors cleared, multi-turn count re-based."""
@@ -237,12 +256,13 @@ class EmulatedServo:
         self._c = decode_p2(self._get) if self.protocol == 2 else decode_p1(self._get)
 
     # ---- physics and firmware loop ----------------------------------------------------------------------
-    def _position_fw(self, theta: float) -> int:
+    def position_fw(self, theta: float) -> int:
+        """Present Position for the joint angle theta: direction, multi-turn count and Homing Offset."""
         return self._c.sign * position_ticks(theta) + self._turn_offset + self._c.homing
 
     def _present_loop_pos(self, theta: float) -> int:
         """Present Position in the frame the position loop compares with Goal Position."""
-        pos = self._position_fw(theta)
+        pos = self.position_fw(theta)
         return pos % 4096 if self.protocol == 1 and self._c.mode == 3 else pos
 
     def _trip_hw(self, bits: int) -> None:
@@ -315,16 +335,23 @@ class EmulatedServo:
         self._bridge_open = False
         return self._duty_applied
 
+    def duty_source(self, t: float) -> DutySource:
+        """What the firmware drives over (its last update, t]: the duty it holds (None: bridge open), or its
+        per-step loop (a callable the physics asks at every step). The coupled plant asks this of a servo
+        whose joint another servo's packet advances."""
+        held = self._held_duty(t)
+        return self._duty if held is _PER_STEP else held  # type: ignore[return-value]
+
     def update(self, t: float) -> None:
         """Integrate physics (and the firmware loop) up to `t` and refresh the present-value registers."""
         if t > self._t:
-            held = self._held_duty(t)
-            if held is _PER_STEP:
-                s = self.physics.advance_to(t, self._duty)
+            held = self.duty_source(t)
+            if callable(held):
+                s = self.physics.advance_to(t, held)
             else:
                 # The firmware output cannot change before t: the physics' cheap held-duty path, then the
                 # supervision on the end state (voltage and temperature move slowly against a packet gap).
-                s = self.physics.advance_to(t, held)  # type: ignore[arg-type]
+                s = self.physics.advance_to(t, held)
                 self._prev_step_t = s.t
                 self._duty(s)
             self._t = t

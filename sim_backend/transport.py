@@ -94,7 +94,7 @@ class EmulatedBus:
         self.wire_timing = wire_timing
         self.latency = latency
         self.faults = faults or FaultInjector()
-        self.faults.bus = self
+        self.faults.attach(self.servos)
         self.counters = BusCounters()
         self._parsers: dict[int, Parser1 | Parser2] = {1: Parser1(), 2: Parser2()}
         self._out = Outbox()
