@@ -187,3 +187,27 @@ def test_coupled_arm_a_duty_written_mid_step_acts_from_that_instant(per_step: bo
     ref = sol.y[:, -1]
     assert plant.state(0).theta == pytest.approx(ref[0], abs=TOL)
     assert plant.state(1).theta == pytest.approx(ref[1], abs=TOL)
+
+
+# -- through the bus: a Goal PWM packet that lands between two grid points -----------------------------------
+
+
+def test_a_goal_pwm_packet_between_two_physics_steps_acts_from_its_arrival(make_rig) -> None:
+    """dynamixel-sdk writes Goal PWM at 12.345 ms (lock step, no wire time: the packet arrives then) to a
+    servo in PWM mode; the joint follows the two-piece reference that switches duty exactly there."""
+    rig = make_rig(baud=1_000_000, plant=PARAMS, theta0=0.2)
+    ph, port = rig.ph, rig.port
+    assert ph.write1ByteTxRx(port, 1, 11, 16)[1] == 0  # Operating Mode: PWM
+    assert ph.write2ByteTxRx(port, 1, 100, 100)[1] == 0  # Goal PWM 100 / 885
+    t_on = rig.clock.now()
+    assert ph.write1ByteTxRx(port, 1, 64, 1)[1] == 0  # Torque Enable
+    rig.run(0.012)
+    rig.clock.advance(T_W - 0.012 - t_on)
+    t_w = rig.clock.now()
+    assert ph.write2ByteTxRx(port, 1, 100, 700)[1] == 0
+    while rig.clock.now() < T_END - 1e-9:
+        rig.clock.advance(min(1e-3, T_END - rig.clock.now()))
+        rig.bus.tick()
+    truth = rig.bus.servo(1).true_state()
+    ref = _reference([(0.0, t_on, None), (t_on, t_w, 100 / 885), (t_w, truth.t, 700 / 885)], (0.2, 0.0))
+    assert truth.theta == pytest.approx(ref[0], abs=TOL)
