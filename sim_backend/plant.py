@@ -43,26 +43,54 @@ class MotorParams:
         return self.k_t * self.k_e / self.resistance
 
 
+# The MX-28's gear play (datasheet: 0.33 deg). Backlash is meant to be on by default (issue 23), but the
+# shipped pendulum gains miss the target with it (issue 24: the hold hunts through the play), so the default
+# stays off until they are redesigned: flip this one switch then.
+MX28_BACKLASH = math.radians(0.33)
+BACKLASH_ON_BY_DEFAULT = False
+
+_LOAD = {"lo": 0.0, "hi": 1.0}  # a fraction of the torque carried through the gearbox
+_QUAD = {"lo": 0.0, "unit": "1/(N m)"}
+
+
 @dataclass(frozen=True)
 class FrictionParams:
-    """Gear friction referred to the joint (see the module docstring for the curve).
+    """Gear friction referred to the joint: the budget of `sim_backend.friction` (BAM's M1-M6), viscous
+    friction, and the backlash of the gear train.
 
-    coulomb and viscous are rough guesses for an MX-28 gear train (not published); they lower the default
-    no-load speed by about 2.5 % below the ideal V / k_e. stiction (> coulomb to take effect, 0 = off) peaks
-    the friction at low speed over stribeck_velocity. smoothing_velocity is the tanh width.
-    backlash [rad] is the total play of the gear train (datasheet: 0.33 deg = 5.8e-3 rad); 0 (default) keeps
-    the rigid model. With backlash, gear_stiffness [N m/rad] and gear_damping [N m s/rad] describe the
-    contact once the play is taken up (guesses: 100 N m/rad deflects 1.4 deg at the 2.5 N m stall torque).
+    coulomb (K_c) and viscous (K_v) are rough guesses for an MX-28 gear train (not published); they lower
+    the default no-load speed by about 2.5 % below the ideal V / k_e. stiction (K_c + K_cs; > coulomb to take
+    effect, 0 = off) is the budget at rest, falling to coulomb over stribeck_velocity (omega_s) with the
+    exponent stribeck_exponent (alpha; 2 is a Gaussian). load_motor / load_external (K_lm / K_le) add
+    |K_le tau_e - K_lm tau_m| (load-dependent friction, M3 with both equal; directional, M5, when they
+    differ),
+    load_motor_stribeck / load_external_stribeck (K_lms / K_les) the same times the Stribeck factor, and
+    quadratic_motor / quadratic_external (K_qm / K_qe) M6's quadratic terms.
+    backlash [rad] is the total play of the gear train (datasheet: 0.33 deg = 5.8e-3 rad, MX28_BACKLASH; off
+    by default while BACKLASH_ON_BY_DEFAULT is False); 0 keeps the rigid model. With backlash, gear_stiffness
+    [N m/rad] and gear_damping [N m s/rad] describe the contact once the play is taken up (guesses: 100 N m/
+    rad deflects 1.4 deg at the 2.5 N m stall torque).
+    smoothing_velocity is the tanh width of the coupled arm's Coulomb friction (`sim_backend.coupled`, which
+    does not stick exactly and takes only coulomb, viscous and stiction); the single joint sticks exactly.
     """
 
     coulomb: float = field(default=0.03, metadata={"lo": 0.0, "unit": "N m"})
     viscous: float = field(default=0.005, metadata={"lo": 0.0, "unit": "N m s/rad"})
     stiction: float = field(default=0.0, metadata={"lo": 0.0, "unit": "N m"})
-    backlash: float = field(default=0.0, metadata={"lo": 0.0, "unit": "rad"})
+    backlash: float = field(
+        default=MX28_BACKLASH if BACKLASH_ON_BY_DEFAULT else 0.0, metadata={"lo": 0.0, "unit": "rad"}
+    )
     smoothing_velocity: float = field(default=5e-3, metadata={"lo": 0.0, "lo_open": True, "unit": "rad/s"})
     stribeck_velocity: float = field(default=0.05, metadata={"lo": 0.0, "lo_open": True, "unit": "rad/s"})
     gear_stiffness: float = field(default=100.0, metadata={"lo": 0.0, "lo_open": True, "unit": "N m/rad"})
     gear_damping: float = field(default=0.05, metadata={"lo": 0.0, "unit": "N m s/rad"})
+    stribeck_exponent: float = field(default=2.0, metadata={"lo": 0.0, "lo_open": True, "hi": 20.0})
+    load_motor: float = field(default=0.0, metadata=_LOAD)
+    load_external: float = field(default=0.0, metadata=_LOAD)
+    load_motor_stribeck: float = field(default=0.0, metadata=_LOAD)
+    load_external_stribeck: float = field(default=0.0, metadata=_LOAD)
+    quadratic_motor: float = field(default=0.0, metadata=_QUAD)
+    quadratic_external: float = field(default=0.0, metadata=_QUAD)
 
     def __post_init__(self) -> None:
         if self.stiction and self.stiction < self.coulomb:
@@ -73,8 +101,21 @@ class FrictionParams:
 
     @property
     def peak(self) -> float:
-        """Largest friction torque at low speed [N m]: the stiction if used, else the Coulomb level."""
+        """Largest friction torque at low speed without load [N m]: the stiction if used, else coulomb."""
         return max(self.coulomb, self.stiction)
+
+    @property
+    def coulomb_viscous_only(self) -> bool:
+        """Whether the budget is the constant coulomb (+ stiction): none of the load or quadratic terms."""
+        return not (
+            self.load_motor
+            or self.load_external
+            or self.load_motor_stribeck
+            or self.load_external_stribeck
+            or self.quadratic_motor
+            or self.quadratic_external
+            or self.stribeck_exponent != 2.0
+        )
 
 
 @dataclass(frozen=True)
@@ -91,10 +132,13 @@ class PendulumLoad:
     damping: float = field(default=0.11, metadata={"lo": 0.0, "unit": "kg/s"})
     gravity: float = field(default=9.81, metadata={"lo": 0.0, "unit": "m/s^2"})
     mount_angle: float = field(default=0.0, metadata={"unit": "rad"})
+    rod_mass: float = field(default=0.0, metadata={"lo": 0.0, "unit": "kg"})
 
     @property
     def inertia(self) -> float:
-        return self.mass * self.length**2
+        """(m + rod_mass / 3) l^2: the bob, plus a uniform rod from the axis to it (0 in the paper's rig;
+        BAM's bench arms weigh 0.02 kg)."""
+        return (self.mass + self.rod_mass / 3.0) * self.length**2
 
     @property
     def joint_damping(self) -> float:
@@ -103,8 +147,8 @@ class PendulumLoad:
 
     @property
     def gravity_torque_max(self) -> float:
-        """m g l [N m]."""
-        return self.mass * self.gravity * self.length
+        """(m + rod_mass / 2) g l [N m]."""
+        return (self.mass + self.rod_mass / 2.0) * self.gravity * self.length
 
 
 @dataclass(frozen=True)
