@@ -171,12 +171,24 @@ class WatchdogTripped(BenchError):
         )
 
 
+def rate_text(baud: int) -> str:
+    """3000000 -> '3 Mbps', 57600 -> '57600 bps'."""
+    return f"{baud // 1_000_000} Mbps" if baud % 1_000_000 == 0 else f"{baud} bps"
+
+
 class ServoNotFound(BenchError):
     """No servo answers at the given ID/baud rate/protocol."""
 
-    def __init__(self, port: str, servo_id: int | None, baudrate: int, protocol: int) -> None:
+    def __init__(
+        self, port: str, servo_id: int | None, baudrate: int, protocol: int, hint: str | None = None
+    ) -> None:
         self.servo_id = servo_id
+        self.baudrate = baudrate
         who = f"servo ID {servo_id}" if servo_id is not None else "any servo"
+        if hint is not None:  # where it was looked for, and what to do, said by the caller
+            where = f"{port} at {rate_text(baudrate)}, protocol {protocol}"
+            super().__init__(f"{who} not found on {where}; {hint}")
+            return
         super().__init__(
             f"{who} not found on {port} at {baudrate} bps, protocol {protocol}: check power (the LED "
             f"blinks at power-up), the cable, and run `tbg-hil scan --port {port}` to find ID, baud rate "

@@ -16,6 +16,7 @@ its own, and that reply window is checked for either sign.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,7 +25,7 @@ import dynamixel_sdk as sdk
 import serial
 
 from drivers.dynamixel import Bus, PingResult
-from drivers.errors import CommError, PortError
+from drivers.errors import CommError, PortError, ServoNotFound, rate_text
 
 # Common rates first: 57600 is the factory default, 1 M and 3 M what setups use (facts file, addr 8).
 SCAN_BAUDRATES: tuple[int, ...] = (57600, 1_000_000, 3_000_000, 115200, 2_000_000, 4_000_000, 4_500_000, 9600)
@@ -257,3 +258,45 @@ def scan(
                     tick(left * (1 if protocol == 2 else len(id_list)))
                     break
     return ScanReport(tuple(found), tuple(conflicts), tuple(tried))
+
+
+FACTORY_BAUD = 57600  # a new MX-28's Baud Rate (e-manual, Baud Rate (8): 1, the factory setting)
+
+
+def answers_at(bus: Bus, servo_id: int, baudrates: Sequence[int] = SCAN_BAUDRATES) -> int | None:
+    """The first of `baudrates` at which `servo_id` answers a Protocol 2.0 PING, trying each once; the
+    bus is back at its own rate afterwards. One PING per rate (about 25 ms at 9600 bps, 2 ms at 1 Mbps),
+    never a broadcast ping (which waits for 253 servos' turns)."""
+    own = bus.baudrate
+    try:
+        for baud in baudrates:
+            if baud == own:
+                continue
+            bus.set_baudrate(baud)
+            with contextlib.suppress(CommError):
+                if bus.ping(servo_id) is not None:
+                    return baud
+        return None
+    finally:
+        with contextlib.suppress(CommError):
+            bus.set_baudrate(own)
+
+
+def not_found_here(bus: Bus, servo_id: int) -> ServoNotFound:
+    """The error for `servo_id` silent at the bus's rate, saying where it does answer, if anywhere: a run
+    before `tbg-hil setup` meets a new servo at the factory rate (57600), the config at 3 Mbps."""
+    elsewhere = answers_at(bus, servo_id) if bus.protocol == 2 else None
+    here = rate_text(bus.baudrate)
+    setup = f"`tbg-hil setup --port {bus.name} --id {servo_id} --baud {bus.baudrate}`"
+    if elsewhere is not None:
+        hint = (
+            f"it answers at {rate_text(elsewhere)}"
+            + (" (the factory rate)" if elsewhere == FACTORY_BAUD else "")
+            + f": run {setup} once to set it to {here}"
+        )
+    else:
+        hint = (
+            f"the factory rate is {FACTORY_BAUD}: run {setup} for a new servo; otherwise check power (the "
+            f"LED blinks at power-up) and cable, and `tbg-hil scan --port {bus.name}` finds ID and rate"
+        )
+    return ServoNotFound(bus.name, servo_id, bus.baudrate, bus.protocol, hint=hint)

@@ -57,6 +57,7 @@ from drivers.errors import (
 )
 from drivers.freshness import TickCheck, stale_watchdog
 from drivers.safe_stop import stop_servo
+from drivers.scan import not_found_here
 from drivers.settings import DriverSettings, ServoSettings, watchdog_register
 from drivers.state import (
     Clock,
@@ -148,6 +149,7 @@ class TorqueServo:
         self._gap_check = 0.5 * wd if wd > 0 else float("inf")
         self._watchdog_raw = watchdog_register(wd)
         self.stop_log: list[str] = []
+        self._answered: set[int] = set()  # IDs that answered a ping on this bus (identify)
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -199,12 +201,20 @@ class TorqueServo:
                 except (ServoNotFound, CorruptReply):
                     pass
             else:
-                model = self.bus.require(s.id)
+                model = self._require(s.id)
+            self._answered.add(s.id)
             table_for_model(model, s.id)
             if self.bus.protocol == 1 and model != MX28_P1.model_number:
                 # the 2.0 firmware answers Protocol 1.0 once Protocol Type (13) is 1, but keeps its own
                 # control table: the 1.0 addresses read here (36.. Present Position) would be PWM Limit ..
                 raise ProtocolTypeOne(s.id, model, on_2_0_bus=False)
+
+    def _require(self, sid: int) -> int:
+        """`bus.require`, whose "not found" says where the servo does answer (drivers/scan.py)."""
+        try:
+            return self.bus.require(sid)
+        except ServoNotFound:
+            raise not_found_here(self.bus, sid) from None
 
     def configure(self) -> None:
         """Prepare every servo for torque control (module docstring), each write verified by reading back."""
@@ -266,9 +276,11 @@ class TorqueServo:
         self._enabled = False
 
     def safe_stop(self) -> StopReport:
-        """Never raises. Per servo: Goal PWM 0 and Torque Enable 0, then Torque Enable read back, tried up
-        to `stop_attempts` times; only once torque off is confirmed is the Bus Watchdog cleared (so that a
-        servo whose stop could not be confirmed keeps its watchdog, which stops it if the host is gone).
+        """Never raises. Per servo: Goal PWM 0 and Torque Enable 0, then Torque Enable read back, tried for
+        up to `stop_confirm_s` on the clock (drivers/safe_stop.py); a servo that never answered a ping on
+        this bus (not found, other baud rate or protocol) was never armed and is skipped; only once torque
+        off is confirmed is the Bus Watchdog cleared (so that a servo whose stop could not be confirmed
+        keeps its watchdog, which stops it if the host is gone).
         After a watchdog trip the servo ignores Goal writes until Bus Watchdog is written 0, so Goal PWM is
         written 0 again after that, for the next torque-on. The SDK's busy flag is cleared before each
         transaction: a stop may come in the middle of one. Failures go to the report and `stop_log`."""
@@ -276,9 +288,18 @@ class TorqueServo:
         failures: list[str] = []
         confirmed = True
         for s in self._slots:
+            if s.id not in self._answered and s.state is None:  # never reached: never armed by this bus
+                self.stop_log.append(f"servo ID {s.id}: never answered on this bus: nothing to stop")
+                continue
             # every servo is stopped, even after one that could not be confirmed
             ok = stop_servo(
-                self.bus, self._table, s.id, self.settings.stop_attempts, self._watchdog_raw > 0, failures
+                self.bus,
+                self._table,
+                s.id,
+                self._watchdog_raw > 0,
+                failures,
+                self.clock,
+                self.settings.stop_confirm_s,
             )
             confirmed = confirmed and ok
         with contextlib.suppress(Exception):

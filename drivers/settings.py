@@ -1,5 +1,5 @@
 """The driver's settings, in SI units: per servo (ID, PWM limit, motor model) and for the bus (watchdog,
-failure tolerance, widened-read period, safe-stop attempts)."""
+failure tolerance, widened-read period, the safe stop's confirmation time)."""
 
 from __future__ import annotations
 
@@ -22,13 +22,14 @@ class ServoSettings:
 class DriverSettings:
     """watchdog_s: Bus Watchdog period, in 20 ms steps rounded UP (a request of 0.01 s arms 20 ms, never
     0); exactly 0 switches the watchdog off. failure_tolerance: consecutive failed cycles survived before
-    `CommError`; slow_period_s: how often the read is widened (see module doc); stop_attempts: how many
-    times the safe stop writes and reads back torque off before it reports the stop unconfirmed."""
+    `CommError`; slow_period_s: how often the read is widened (see module doc); stop_confirm_s: how long
+    the safe stop keeps writing and reading back torque off before it reports the stop unconfirmed (time
+    on the injected clock, not a count of tries: drivers/safe_stop.py)."""
 
     watchdog_s: float = field(default=0.1, metadata={"lo": 0, "hi": 2.54, "unit": "s"})
     failure_tolerance: int = field(default=3, metadata={"lo": 0, "hi": 1000})
     slow_period_s: float = field(default=0.1, metadata={"lo": 0, "lo_open": True, "unit": "s"})
-    stop_attempts: int = field(default=3, metadata={"lo": 1, "hi": 20})
+    stop_confirm_s: float = field(default=0.5, metadata={"lo": 0, "hi": 10.0, "unit": "s"})
 
 
 WATCHDOG_STEP_S = 0.02  # Bus Watchdog (98) unit, MX-28(2.0) e-manual "Bus Watchdog"

@@ -260,10 +260,15 @@ def test_a_brown_out_while_armed_is_reported(rig: RigFactory) -> None:
 def test_safe_stop_never_raises_and_stops_what_it_can(rig: RigFactory) -> None:
     r = _armed(rig)
     r.emu.faults.close_port()
+    t0 = r.clock.now()
     report = r.servo.safe_stop()  # the port is gone: every step fails, none raises
     assert not report.confirmed
-    # each of the 3 attempts: goal_pwm := 0, torque_enable := 0, the read-back; then the verdict
-    assert len(report.failures) == 3 * 3 + 1 and "NOT confirmed" in report.failures[-1]
+    # issue 25 item 7: one line (not the same I/O error for every step of every try), and no retries
+    # while nothing can reach the servo: the clock did not wait out the confirmation time
+    (line,) = report.failures
+    assert line.startswith("servo ID 1: the adapter is gone (port emu://bus0: writing failed")
+    assert line.endswith("its Bus Watchdog stops the motor once the host is silent")
+    assert r.clock.now() == t0
     assert r.emu.servo(1).true_state().torque_enable  # nothing reached the servo
     r.emu.faults.port_closed = False
     report = r.servo.safe_stop()

@@ -17,7 +17,7 @@ from tests.drivers.conftest import RigFactory
 from tests.drivers.wire import TapPort, tapped
 
 
-def _armed_on_unplugging_port() -> tuple[EmulatedBus, TapPort, Bus]:
+def _armed_on_unplugging_port() -> tuple[EmulatedBus, TapPort, Bus, VirtualClock]:
     clock = VirtualClock()
     port = tapped(clock)
     emu = port.bus
@@ -30,17 +30,17 @@ def _armed_on_unplugging_port() -> tuple[EmulatedBus, TapPort, Bus]:
         servo.read_all()
         servo.command_torques((0.5,))
     assert emu.servo(1).register("Goal PWM") != 0 and emu.servo(1).register("Bus Watchdog") == 5
-    return emu, port, bus
+    return emu, port, bus, clock
 
 
 def test_a_port_lost_after_torque_off_was_confirmed_ends_the_stop_without_raising() -> None:
     """The adapter vanishes between the confirmed read-back (3) and the watchdog clear (4): the stop still
     returns True (torque off is confirmed) and names each later step that failed, without raising (a raise
     here would skip the stop of the servos after this one)."""
-    emu, port, bus = _armed_on_unplugging_port()
+    emu, port, bus, clock = _armed_on_unplugging_port()
     port.unplug_before(4)
     failures: list[str] = []
-    assert stop_servo(bus, MX28_P2, 1, 3, True, failures) is True
+    assert stop_servo(bus, MX28_P2, 1, True, failures, clock) is True
     assert len(failures) == 3
     assert failures[0].startswith("servo ID 1: bus_watchdog := 0 failed: port emu://bus0: writing failed")
     # the read-back's failure is the port's, with its fix (not an error of the flush before it)
@@ -56,10 +56,10 @@ def test_a_port_lost_after_torque_off_was_confirmed_ends_the_stop_without_raisin
 def test_a_port_lost_after_the_watchdog_clear_still_reports_the_goal_pwm_steps() -> None:
     """The adapter vanishes after the watchdog clear (4), before the Goal PWM read-back (5): (5) and the
     rewrite (6) it calls for both fail and are named; torque off stands."""
-    emu, port, bus = _armed_on_unplugging_port()
+    emu, port, bus, clock = _armed_on_unplugging_port()
     port.unplug_before(5)
     failures: list[str] = []
-    assert stop_servo(bus, MX28_P2, 1, 3, True, failures) is True
+    assert stop_servo(bus, MX28_P2, 1, True, failures, clock) is True
     assert [f.split(" failed:")[0] for f in failures] == [
         "servo ID 1: reading back goal_pwm",
         "servo ID 1: goal_pwm := 0",
@@ -78,8 +78,8 @@ def test_a_lost_torque_off_write_is_named_with_the_value_read_back_and_retried(r
     r.emu.faults.drop_instructions(1, instruction="WRITE", address=64)
     r.emu.counters.reset()
     failures: list[str] = []
-    assert stop_servo(r.bus, MX28_P2, 1, 3, True, failures) is True
-    assert failures == ["servo ID 1: attempt 1: torque_enable read back 1, not 0"]
+    assert stop_servo(r.bus, MX28_P2, 1, True, failures, r.clock) is True
+    assert failures == ["servo ID 1: torque_enable read back 1, not 0"]
     # attempt 1: 2 writes (one lost) + read; attempt 2: 2 writes + read; watchdog clear + Goal PWM read
     assert r.emu.counters.dropped == 1
     assert dict(r.emu.counters.received) == {"WRITE": 4, "READ": 3}

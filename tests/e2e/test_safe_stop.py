@@ -148,7 +148,7 @@ def test_a_lost_torque_off_write_is_retried(short_cfg: AppConfig, tmp_path: Path
     assert tap.packets == STOP_ORDER[:3] + STOP_ORDER
     summary = assert_stopped_and_recorded(exp, res, record)
     assert summary["safe_stop"]["confirmed"] is True
-    assert summary["safe_stop"]["failures"] == ["servo ID 1: attempt 1: torque_enable read back 1, not 0"]
+    assert summary["safe_stop"]["failures"] == ["servo ID 1: torque_enable read back 1, not 0"]
     assert res.exit_code == 0
     assert exp.emulator.servo(1).register("Bus Watchdog") == 0
     assert "safe stop: confirmed" in format_summary(summary)
@@ -170,14 +170,15 @@ def test_a_lost_goal_pwm_write_is_written_again(short_cfg: AppConfig, tmp_path: 
 def test_every_torque_off_write_lost_is_reported_unconfirmed_and_keeps_the_watchdog(
     short_cfg: AppConfig, tmp_path: Path
 ) -> None:
-    attempts = DriverSettings().stop_attempts
+    # the stop tries for DriverSettings().stop_confirm_s of the run's clock, one try per 10 ms
+    tries = round(DriverSettings().stop_confirm_s / 0.01) + 1
 
     def arm(tap: StopTap) -> None:
         faults = exp_faults(tap)
-        tap.before[1] = lambda: faults.drop_instructions(attempts, instruction="WRITE", address=TORQUE_ENABLE)
+        tap.before[1] = lambda: faults.drop_instructions(10**6, instruction="WRITE", address=TORQUE_ENABLE)
 
     exp, res, record, tap = run(short_cfg, tmp_path, arm)
-    assert tap.packets == STOP_ORDER[:3] * attempts  # never cleared the watchdog
+    assert tap.packets == STOP_ORDER[:3] * tries  # never cleared the watchdog
     servo = exp.emulator.servo(1)
     assert servo.true_state().torque_enable  # the servo really is still on
     assert servo.register("Bus Watchdog") == round(short_cfg.experiment.watchdog_s / 0.02) != 0
