@@ -152,6 +152,7 @@ def emulate_1m() -> Iterator[str]:
             proc.kill()
 
 
+@pytest.mark.realtime  # a wall-clock bound: a loaded host decides it
 @linux_only
 def test_cli_scan_finds_two_servos_at_1mbps_within_5_s(
     emulate_1m: str, capsys: pytest.CaptureFixture[str]

@@ -54,6 +54,7 @@ def _run(config: Path, port: str, tmp_path: Path) -> subprocess.CompletedProcess
     return subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=120)
 
 
+@pytest.mark.realtime  # a 200 Hz run over a pty, judged on its target: the host's scheduling decides it
 @linux_only
 def test_reboot_clears_an_overload_and_the_next_run_works(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]

@@ -25,7 +25,11 @@ ROOT = Path(__file__).resolve().parents[2]
 TBG_HIL = [sys.executable, "-m", "hil"]
 BAUD = 3_000_000
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux ptys")
+# real time over a pty, verdicts that depend on the host's scheduling: the `realtime` tier (pyproject.toml)
+pytestmark = [
+    pytest.mark.realtime,
+    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux ptys"),
+]
 
 
 def short_config(tmp_path: Path, tau_s: float, hold_s: float) -> Path:

@@ -25,7 +25,11 @@ from drivers.errors import CommError
 from hil.runtime.outcome import STOP_UNCONFIRMED_EXIT
 from tests.e2e.test_realtime_pty import BAUD, ROOT, TBG_HIL, short_config
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux ptys")
+# real time over a pty, verdicts that depend on the host's scheduling: the `realtime` tier (pyproject.toml)
+pytestmark = [
+    pytest.mark.realtime,
+    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux ptys"),
+]
 
 TRIALS = 50
 MAX_MISSED_READS = 20  # short_config's limits.max_missed_reads
