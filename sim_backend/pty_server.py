@@ -23,7 +23,9 @@ Baud detection: a pty carries no bit timing, but the client's `tcsetattr` lands 
 which the server reads on every chunk it receives. The server keeps its own slave descriptor open (so the
 master never sees EIO between clients) and asks the kernel with `TCGETS2`, which also reports non-standard
 rates set through BOTHER (pyserial does that for 4.5 Mbps); `tcgetattr` is the fallback for the standard
-rates. A client whose speed differs from the servos' Baud Rate gets no valid reply, as on a real bus.
+rates. A client whose speed differs from the servos' Baud Rate gets no valid reply, as on a real bus, and
+neither does a client that changed its speed after a request: a reply sent at the old rate is delivered
+garbled (sim_backend.outbox), as a UART at the new rate would receive it.
 """
 
 from __future__ import annotations
@@ -147,8 +149,9 @@ class PtyServer:
 
     def _deliver(self) -> None:
         """Write every reply that is due (under the lock, so that replies leave in order)."""
+        baud = tty_baud(self._slave)  # the client's rate now: a reply sent at another one is garbage
         with self._lock:
-            out = self.bus.take(-1, self.bus.clock.now())
+            out = self.bus.take(-1, self.bus.clock.now(), baud or None)
             if out:
                 with contextlib.suppress(OSError):
                     os.write(self.master, out)

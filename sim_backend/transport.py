@@ -98,7 +98,7 @@ class EmulatedBus:
         self.counters = BusCounters()
         self._parsers: dict[int, Parser1 | Parser2] = {1: Parser1(), 2: Parser2()}
         self._out = Outbox()
-        self._delayed: list[tuple[float, int, Frame, list[EmulatedServo], float]] = []  # a heap
+        self._delayed: list[tuple[float, int, Frame, list[EmulatedServo], float, int]] = []  # a heap
         self._delayed_seq = 0
         self._supplies: dict[int, SupplyProfile] = {}
         if supply is not None:
@@ -168,18 +168,21 @@ class EmulatedBus:
             for frame in frames:
                 fault = self.faults.on_instruction(frame)
                 if fault is None:
-                    self._execute(frame, hearing, arrival, byte_time)
+                    self._execute(frame, hearing, arrival, byte_time, baud)
                 elif fault[0] == "drop":
                     self.counters.dropped += 1
                 elif fault[0] == "corrupt":
                     self.counters.bad_frames += 1
                 else:
                     self._delayed_seq += 1
-                    item = (arrival + fault[1], self._delayed_seq, frame, hearing, byte_time)
+                    item = (arrival + fault[1], self._delayed_seq, frame, hearing, byte_time, baud)
                     heapq.heappush(self._delayed, item)
 
-    def _execute(self, frame: Frame, hearing: list[EmulatedServo], arrival: float, byte_time: float) -> None:
-        """Every servo that hears `frame` executes it at `arrival`; their replies go on the wire."""
+    def _execute(
+        self, frame: Frame, hearing: list[EmulatedServo], arrival: float, byte_time: float, baud: int
+    ) -> None:
+        """Every servo that hears `frame` (sent at `baud`) executes it at `arrival`; their replies go on the
+        wire at that rate (a host that has moved to another rate by the time it reads them gets garbage)."""
         name = INSTRUCTION_NAMES.get(frame.instruction, f"0x{frame.instruction:02X}")
         self.counters.received[name] += 1
         replies: list[Reply] = []
@@ -194,12 +197,12 @@ class EmulatedBus:
                 replies.append(r)
         if replies:
             replies.sort(key=lambda r: r.order)
-            self._queue(replies, arrival, byte_time, name)
+            self._queue(replies, arrival, byte_time, name, baud)
 
     def _run_delayed(self, now: float) -> None:
         while self._delayed and self._delayed[0][0] <= now:
-            t, _, frame, hearing, byte_time = heapq.heappop(self._delayed)
-            self._execute(frame, hearing, t, byte_time)
+            t, _, frame, hearing, byte_time, baud = heapq.heappop(self._delayed)
+            self._execute(frame, hearing, t, byte_time, baud)
 
     def _power(self, s: EmulatedServo, t: float) -> bool:
         """Bring `s` to `t` and apply its supply profile; False while it is held in reset (brown-out)."""
@@ -220,7 +223,7 @@ class EmulatedBus:
             prof.observe(t, False)
         return False
 
-    def _queue(self, replies: list[Reply], start: float, byte_time: float, name: str) -> None:
+    def _queue(self, replies: list[Reply], start: float, byte_time: float, name: str, baud: int) -> None:
         ready_prev = -math.inf
         for r in replies:
             data, extra, hold = self.faults.on_reply(r.servo_id, r.data)
@@ -235,11 +238,11 @@ class EmulatedBus:
                 continue
             self.counters.sent[name] += 1
             if hold:
-                self._out.put(ready + extra, data, hold=True)
+                self._out.put(ready + extra, data, hold=True, baud=baud)
                 continue
             ready = max(ready + extra, ready_prev)
             ready_prev = ready
-            self._out.put(ready, data)
+            self._out.put(ready, data, baud=baud)
 
     # ---- servos -> host ----------------------------------------------------------------------------------
     def in_waiting(self, now: float | None = None) -> int:
@@ -247,11 +250,12 @@ class EmulatedBus:
         self._run_delayed(now)
         return self._out.readable(now)
 
-    def take(self, n: int, now: float | None = None) -> bytes:
-        """Up to `n` readable bytes (n < 0: all readable)."""
+    def take(self, n: int, now: float | None = None, baud: int | None = None) -> bytes:
+        """Up to `n` readable bytes (n < 0: all readable), as a host port at `baud` receives them: replies
+        sent at another rate arrive garbled (sim_backend.outbox); None: as sent."""
         now = self.clock.now() if now is None else now
         self._run_delayed(now)
-        return self._out.take(n, now)
+        return self._out.take(n, now, baud)
 
     def next_ready_time(self) -> float | None:
         """When something next happens on the bus by itself: a reply becomes readable, or a delayed
@@ -292,7 +296,7 @@ class EmulatedSerial:
 
     def read(self, size: int = 1) -> bytes:
         self._check()
-        return self.bus.take(size)
+        return self.bus.take(size, baud=self.baudrate)
 
     @property
     def in_waiting(self) -> int:

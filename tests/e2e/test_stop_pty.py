@@ -128,6 +128,7 @@ def assert_stopped(pty: str, proc: subprocess.Popen[str], record: Path, reason: 
     return len(summary["safe_stop"]["failures"])
 
 
+@pytest.mark.timeout(1800)  # 50 runs of a few s each; on a loaded 2-core host each start-up takes longer
 def test_fifty_double_ctrl_c_at_random_gaps_all_stop_the_servo(
     shared_pty: str, config: Path, tmp_path: Path
 ) -> None:

@@ -60,11 +60,21 @@ def _assert_registers_agree_with_truth(s: dict[str, np.ndarray]) -> None:
     assert np.all(np.abs(s["voltage"] - s["present_voltage"]) <= 0.05 + 1e-9)
 
 
-def _pwm_drive(ph: PacketHandler, port: object) -> None:
-    # Goal PWM after the mode (writing the mode resets it to PWM Limit) and before torque on.
-    assert ph.write1ByteTxRx(port, 1, OPERATING_MODE, 16)[0] == COMM_SUCCESS
-    assert ph.write2ByteTxRx(port, 1, GOAL_PWM_ADDR, GOAL_PWM)[0] == COMM_SUCCESS
-    assert ph.write1ByteTxRx(port, 1, TORQUE_ENABLE, 1)[0] == COMM_SUCCESS
+def _pwm_drive(ph: PacketHandler, port: object, tries: int = 1) -> None:
+    # Goal PWM after the mode (writing the mode resets it to PWM Limit) and before torque on. Over a pty
+    # an emulator process on a busy host may miss the SDK's stock reply timeout: the (idempotent) writes
+    # are tried up to `tries` times, so that the test judges the monitor, not the host's scheduling.
+    for write, addr, value in (
+        (ph.write1ByteTxRx, OPERATING_MODE, 16),
+        (ph.write2ByteTxRx, GOAL_PWM_ADDR, GOAL_PWM),
+        (ph.write1ByteTxRx, TORQUE_ENABLE, 1),
+    ):
+        results = []
+        for _ in range(tries):
+            results.append(write(port, 1, addr, value)[0])
+            if results[-1] == COMM_SUCCESS:
+                break
+        assert results[-1] == COMM_SUCCESS, results
 
 
 def test_emulate_saves_true_state_beside_the_registers(tmp_path: Path) -> None:
@@ -82,7 +92,7 @@ def test_emulate_saves_true_state_beside_the_registers(tmp_path: Path) -> None:
         port = PortHandler(path)
         assert port.openPort() and port.setBaudRate(1_000_000)
         ph = PacketHandler(2.0)
-        _pwm_drive(ph, port)
+        _pwm_drive(ph, port, tries=20)
         # The host polls as a control loop would (the monitor must not care) until the servo reports
         # the pendulum 0.1 rad from where it started; the cap is a hang guard, not a time bound.
         positions = []

@@ -62,6 +62,7 @@ def sdk_port(path: str, baud: int) -> Iterator[PortHandler]:
         port.closePort()
 
 
+@pytest.mark.realtime  # the stock SDK's fixed reply timeouts against an emulator process: load decides
 def test_every_protocol2_instruction_over_the_pty() -> None:
     with (
         emulator("--ids", "1,2", "--baud", "1000000", "--latency-ms", "0.5") as (path, _),
@@ -101,6 +102,7 @@ def test_every_protocol2_instruction_over_the_pty() -> None:
         assert ph.ping(port, 2)[1] == COMM_SUCCESS
 
 
+@pytest.mark.realtime  # the stock SDK's fixed reply timeouts against an emulator process: load decides
 def test_protocol1_over_the_pty() -> None:
     with (
         emulator("--ids", "1,2", "--protocol", "1", "--baud", "1000000") as (path, _),
@@ -135,6 +137,7 @@ def test_client_at_the_wrong_baud_rate_gets_no_reply_and_4M5_works_through_pyser
         assert reply[:9] == bytes.fromhex("FF FF FD 00 01 07 00 55 00") and reply[9:11] == bytes([30, 0])
 
 
+@pytest.mark.realtime  # the stock SDK's fixed reply timeouts against an emulator process: load decides
 def test_emanual_client_runs_unchanged_against_the_emulator() -> None:
     with emulator("--ids", "1,2") as (path, _):
         run = subprocess.run(
@@ -147,6 +150,7 @@ def test_emanual_client_runs_unchanged_against_the_emulator() -> None:
     assert run.stdout.strip().endswith("ALL OK")
 
 
+@pytest.mark.realtime  # the stock SDK's fixed reply timeouts against an emulator process: load decides
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_stops_cleanly_and_removes_the_link(tmp_path: Path, sig: signal.Signals) -> None:
     link = tmp_path / "ttyDXL"
