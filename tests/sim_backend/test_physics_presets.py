@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.emulator_config import plant_params
+from hil.config.emulator import plant_params
 from hil.errors import ConfigError
 from sim_backend.presets import PRESETS
 
