@@ -12,10 +12,11 @@ import csv
 import json
 import math
 import sys
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from hil import laws
 from hil.config import vocabulary
 from hil.config.schema import from_mapping, read_toml, rng
 from hil.config.vocabulary import TBGConfig
@@ -55,25 +56,31 @@ class _CompareTBG(TBGConfig):
 
 @dataclass(frozen=True, slots=True)
 class _CompareController:
-    """[controller] of compare: the TBG law is Theorem 3.2 (its K_f is a key of this table)."""
+    """[controller] of compare: the "tbg" row's law, any registered law that follows a TBG (default
+    Theorem 3.2); its gains are keys of this table (or of its own table)."""
 
-    law: str = field(default="linear", metadata=rng(choices=("linear",)))
+    law: str = "linear"
 
 
 def compare_from_mapping(data: dict[str, Any], where: str) -> Any:
     """[sweep]/[tuning] as they are; [tbg] and [controller] in the vocabulary run and simulate share."""
-    from hil.offline.compare import CompareConfig
-    from hil.offline.compare import TBGConfig as CompareTBG
+    from hil.offline.compare import CompareConfig, TBGRow
 
     tbg = vocabulary.tbg_section(data, where, _CompareTBG)
-    _controller, params = vocabulary.controller_section(data, where, _CompareController)
-    rest = {k: v for k, v in data.items() if k not in ("tbg", "controller")}
+    controller, params = vocabulary.controller_section(data, where, _CompareController, use="compare")
+    own = laws.get(
+        controller.law
+    ).section  # a law with a table of its own reads it; other tables stay unknown
+    rest = {k: v for k, v in data.items() if k not in ("tbg", "controller", own)}
     cfg = from_mapping(CompareConfig, rest, where)
-    K_f = params["linear"].K_f if params["linear"].K_f is not None else (2.0, 3.0)
-    if len(K_f) != 2:
-        raise ConfigError(where, "controller.K_f", list(K_f), "give 2 gains for the double integrator")
-    vocabulary.check_law("linear", params["linear"], 2, where)
-    return replace(cfg, tbg=CompareTBG(tau_s=tbg.tau_s, K_f=(float(K_f[0]), float(K_f[1]))))
+    p = params[controller.law]
+    if "K_f" in {f.name for f in fields(p)}:
+        K_f = p.K_f if p.K_f is not None else (2.0, 3.0)
+        if len(K_f) != 2:
+            raise ConfigError(where, "controller.K_f", list(K_f), "give 2 gains for the double integrator")
+        p = replace(p, K_f=tuple(float(k) for k in K_f))
+    vocabulary.check_law(controller.law, p, 2, where)
+    return replace(cfg, tbg=TBGRow(tau_s=tbg.tau_s, law=controller.law, params=p))
 
 
 def _fmt(x: float) -> str:

@@ -179,11 +179,6 @@ class AppConfig:
     arm: Mapping[str, Any] = field(default_factory=dict)  # a URDF arm (hil.controllers.arm validates it)
     raw: Mapping[str, Any] = field(default_factory=dict)
 
-    @property
-    def polyakov(self) -> Any:
-        """The [polyakov] parameters (hil.laws.polyakov_law.PolyakovConfig)."""
-        return self.law_params["polyakov"]
-
     def joint_list(self) -> tuple[JointConfig, ...]:
         """The joints: the [[joint]] tables, or the one servo of [experiment] (named "pendulum")."""
         if self.joints:
@@ -202,29 +197,12 @@ _SECTIONS: dict[str, type] = {
 _RAW_SECTIONS = ("emulator", "motor", "arm")
 
 
-def _check_polyakov(where: str, cfg: AppConfig) -> None:
-    """The [polyakov] law must be constructible (K Hurwitz, alpha in range) and its tuning point known."""
-    from hil.laws.baselines import PolyakovILF
-
-    p = cfg.polyakov
-    try:
-        PolyakovILF(p.K, p.mu0, p.mu_inf, p.alpha)
-    except ValueError as exc:
-        raise ConfigError(where, "polyakov", {"K": list(p.K), "alpha": p.alpha}, str(exc)) from None
-    if p.tune_from and len(p.tune_from) != 2:
-        raise ConfigError(
-            where,
-            "polyakov.tune_from",
-            list(p.tune_from),
-            "give [e1, e2] = [q0 - theta_d, dq0], or leave it out",
-        )
-    if p.tuning == "first_start" and not p.tune_from and (cfg.sequence is None or not cfg.sequence.starts):
-        raise ConfigError(
-            where,
-            "polyakov.tuning",
-            p.tuning,
-            "'first_start' needs [sequence] starts or polyakov.tune_from = [e1, e2]; or use tuning = 'bound'",
-        )
+def tuning_point(cfg: AppConfig, tune: Any = None) -> laws.TuningPoint:
+    """What a law's `check` and `prepare` (hil.laws.registry) get from the run: the error at the first
+    [sequence] start (None without one), the loop period and the config's name; `tune` is the wiring's."""
+    seq = cfg.sequence
+    e0 = (seq.starts[0] - cfg.experiment.theta_d, 0.0) if seq is not None and seq.starts else None
+    return laws.TuningPoint(e0, 1.0 / cfg.experiment.rate_hz, cfg.source, tune)
 
 
 def _check_string_choices(section: object, where: str, prefix: str) -> None:
@@ -253,7 +231,7 @@ def config_from_mapping(data: Mapping[str, Any], where: str) -> AppConfig:
     """Validate a parsed TOML document (one vocabulary with simulate and compare: hil.config.vocabulary)."""
     from hil.config import vocabulary
 
-    law_tables = {e.section for e in laws.LAWS.values() if e.section != "controller"}
+    law_tables = set(laws.law_sections()) - {"controller"}
     known = (*_SECTIONS, *_RAW_SECTIONS, "controller", "tbg", "joint", *sorted(law_tables))
     unknown = sorted(set(data) - set(known))
     if unknown:
@@ -269,7 +247,7 @@ def config_from_mapping(data: Mapping[str, Any], where: str) -> AppConfig:
             if not isinstance(data[name], Mapping):
                 raise ConfigError(where, name, data[name], f"expected a table [{name}]")
             kwargs[name] = dict(data[name])
-    controller, law_params = vocabulary.controller_section(data, where, ControllerConfig, run_keys=True)
+    controller, law_params = vocabulary.controller_section(data, where, ControllerConfig, use="run")
     kwargs["controller"] = controller
     kwargs["law_params"] = law_params
     kwargs["tbg"] = vocabulary.tbg_section(data, where, TBGConfig)
@@ -278,8 +256,10 @@ def config_from_mapping(data: Mapping[str, Any], where: str) -> AppConfig:
     cfg = AppConfig(source=where, raw=copy.deepcopy(dict(data)), **kwargs)
     for name in {cfg.controller.law, "linear"}:  # linear: the REACH segments of a law without a TBG
         vocabulary.check_law(name, cfg.law_params[name], 2, where)
-    if cfg.controller.law == "polyakov" or cfg.comparison.laws:
-        _check_polyakov(where, cfg)
+    for name in dict.fromkeys((cfg.controller.law, *cfg.comparison.laws)):
+        entry = laws.get(name, where, use="run")
+        if entry.check is not None:  # e.g. Polyakov's: its tuning point must be known
+            entry.check(cfg.law_params[name], tuning_point(cfg))
     if cfg.experiment.backend == "hardware" and not cfg.experiment.port:
         raise ConfigError(
             where, "experiment.port", "", "backend = 'hardware' needs a port, e.g. port = '/dev/ttyUSB0'"

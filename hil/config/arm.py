@@ -3,9 +3,9 @@
 
 Tables: `[arm]` the arm itself (urdf, gravity, q_i, q_d, t_i, t_f, the horizon t_end, the integrator's
 tolerances and the settling threshold eps); `[controller]` and `[tbg]` in the vocabulary that run,
-simulate and compare share (hil.config.vocabulary): law = "linear" with its K_f, and kind = "poly" |
-"optimal",
-degree, Q, R. The [arm] keys of the first version (K_f, tbg, degree) name their new place.
+simulate and compare share (hil.config.vocabulary): law = "linear" (or any registered law that
+follows a TBG) with its gains, and kind = "poly" | "optimal", degree, Q, R. The [arm] keys of the first
+version (K_f, tbg, degree) name their new place.
 
 Angles are radians, given as numbers or as exact multiples of pi written as strings ("pi/3", "-pi/4",
 "2*pi/5", "0"), so that a config can copy the paper's q_i and q_d character for character.
@@ -18,10 +18,12 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from hil import laws
 from hil.config import vocabulary
 from hil.config.overrides import apply_overrides
 from hil.config.schema import from_mapping, read_toml, rng
@@ -55,10 +57,11 @@ class ArmSpec:
 
 
 @dataclass(frozen=True, slots=True)
-class ArmController:
-    """The command's own [controller] keys: the law (only Theorem 3.2's "linear" is integrated here)."""
+class ArmLawKeys:
+    """The command's own [controller] keys: the law, any registered law that follows a TBG (default
+    Theorem 3.2's "linear", the paper's Fig. 2); its gains are keys of the same table."""
 
-    law: str = field(default="linear", metadata=rng(choices=("linear",)))
+    law: str = "linear"
 
 
 # the first version's [arm] keys -> where they are now
@@ -68,13 +71,21 @@ SECTIONS = ("arm", "controller", "tbg")
 
 @dataclass(frozen=True)
 class ArmConfig:
-    """The arm (`spec`), its URDF, the [tbg] table and the law's gains K_f (from [controller])."""
+    """The arm (`spec`), its URDF, the [tbg] table, the law of [controller] and every registered law's
+    validated parameters (hil.config.vocabulary.controller_section)."""
 
     spec: ArmSpec
     urdf_path: Path
     where: str  # the file (and overrides) for messages
     tbg: TBGConfig = field(default_factory=lambda: TBGConfig(kind="poly"))
-    K_f: tuple[float, ...] = (2.0, 3.0)
+    law: str = "linear"
+    law_params: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def K_f(self) -> tuple[float, ...]:
+        """Theorem 3.2's tracking gains of [controller] (default poles -1, -2: the paper's [2, 3])."""
+        p = self.law_params.get("linear")
+        return tuple(float(k) for k in laws.default_K_f(2, p.K_f if p is not None else None))
 
 
 def has_arm_table(path: Path | None) -> bool:
@@ -127,9 +138,8 @@ def load_arm(path: Path, overrides: list[str] = ()) -> ArmConfig:  # type: ignor
             if isinstance(table.get(key), list):
                 table[key] = [parse_angle(v, where, f"arm.{key}[{i}]") for i, v in enumerate(table[key])]
     spec = from_mapping(ArmSpec, table, where, prefix="arm.")
-    _controller, params = vocabulary.controller_section(data, where, ArmController)
-    vocabulary.check_law("linear", params["linear"], 2, where)
-    K_f = params["linear"].K_f if params["linear"].K_f is not None else (2.0, 3.0)
+    controller, params = vocabulary.controller_section(data, where, ArmLawKeys, use="arm")
+    vocabulary.check_law(controller.law, params[controller.law], 2, where)
     tbg = vocabulary.tbg_section(data, where, TBGConfig)
     urdf = PACKAGED.get(spec.urdf) or Path(spec.urdf)
     if not urdf.is_absolute():
@@ -141,7 +151,7 @@ def load_arm(path: Path, overrides: list[str] = ()) -> ArmConfig:  # type: ignor
         tbg.build(2, spec.tau_s, spec.t_i, where)  # a bad degree / Q fails here, before the model loads
     except ValueError as exc:
         raise ConfigError(where, "tbg", dict(data.get("tbg", {})), str(exc)) from None
-    return ArmConfig(spec, urdf, where, tbg, tuple(float(k) for k in K_f))
+    return ArmConfig(spec, urdf, where, tbg, controller.law, params)
 
 
 def _check_times(spec: ArmSpec, where: str) -> None:
@@ -174,6 +184,7 @@ def check_against_model(cfg: ArmConfig, model: RigidBodyModel) -> None:
 
 
 def with_spec(cfg: ArmConfig, **changes: Any) -> ArmConfig:
-    """A copy with [arm] keys changed; `tbg=TBGConfig(...)` or `K_f=(...)` replace those instead."""
-    own = {k: changes.pop(k) for k in ("tbg", "K_f") if k in changes}
+    """A copy with [arm] keys changed; `tbg=TBGConfig(...)`, `law=...` or `law_params={...}` replace
+    those instead."""
+    own = {k: changes.pop(k) for k in ("tbg", "law", "law_params") if k in changes}
     return replace(cfg, spec=replace(cfg.spec, **changes), **own)

@@ -23,7 +23,7 @@ from hil.config.overrides import apply_overrides
 from hil.config.schema import from_mapping, read_toml, rng
 from hil.config.vocabulary import TBGConfig
 from hil.errors import ConfigError
-from hil.laws.control import Controller, Sampling
+from hil.laws.control import Law, Sampling
 from hil.laws.tbg import TBG
 from hil.offline import disturbances as dist
 
@@ -93,7 +93,7 @@ def load_simulation(path: Path | None, overrides: Sequence[str] = ()) -> Simulat
 
 def simulation_from_mapping(data: Mapping[str, Any], where: str) -> SimulationConfig:
     """Validate a parsed document (one vocabulary with run and compare: hil.config.vocabulary)."""
-    law_tables = sorted({e.section for e in laws.LAWS.values() if e.section != "controller"})
+    law_tables = sorted(set(laws.law_sections()) - {"controller"})
     unknown = sorted(set(data) - {"system", "tbg", "controller", "simulation", *law_tables})
     if unknown:
         known = ", ".join(f"[{s}]" for s in ("system", "tbg", "controller", "simulation", *law_tables))
@@ -101,7 +101,7 @@ def simulation_from_mapping(data: Mapping[str, Any], where: str) -> SimulationCo
     system = from_mapping(SystemSpec, data.get("system", {}), where, prefix="system.")
     simulation = from_mapping(SimulationSpec, data.get("simulation", {}), where, prefix="simulation.")
     tbg = vocabulary.tbg_section(data, where, TBGSpec)
-    controller, law_params = vocabulary.controller_section(data, where, ControllerSpec)
+    controller, law_params = vocabulary.controller_section(data, where, ControllerSpec, use="simulate")
     return _check(SimulationConfig(system, tbg, controller, simulation, law_params), where)
 
 
@@ -131,11 +131,11 @@ def build_tbg(cfg: SimulationConfig) -> TBG:
     return cfg.tbg.build(cfg.system.order, cfg.tbg.tau_s, cfg.tbg.t_i)
 
 
-def build_law(cfg: SimulationConfig) -> Controller:
+def build_law(cfg: SimulationConfig) -> Law:
     """The configured registered law, started from tbg.e_i (default: the true initial state)."""
     n, c = cfg.system.order, cfg.controller
     e_i = np.asarray(cfg.tbg.e_i if cfg.tbg.e_i is not None else cfg.simulation.x0, dtype=float)
-    entry = laws.get(c.law)
+    entry = laws.get(c.law, use="simulate")
     plant = c.sampling
     if plant == "auto":
         plant = "euler" if cfg.simulation.method == "euler" else "zoh"

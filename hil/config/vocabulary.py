@@ -87,10 +87,12 @@ def tbg_section(
 
 
 def controller_section(
-    data: Mapping[str, Any], where: str, cls: type, run_keys: bool = True
+    data: Mapping[str, Any], where: str, cls: type, use: str | None = None
 ) -> tuple[Any, dict[str, Any]]:
     """[controller] -> (cls of the command's own keys, {law name: its validated parameters}). Every key
-    must belong to the command or to a registered law; `law` must be registered."""
+    must belong to the command or to a registered law; `law` must be registered and fit `use` (a key of
+    hil.laws.USES: "run", "simulate", "compare", ...). A law with no config table (section "") gets its
+    defaults."""
     _moved(data, where)
     table = data.get("controller", {})
     if not isinstance(table, Mapping):
@@ -112,10 +114,12 @@ def controller_section(
             raise ConfigError(
                 where, f"controller.{f.name}", value, "use one of " + ", ".join(map(repr, choices))
             )
-    laws.get(common.law, where)
+    laws.get(common.law, where, use=use)
     params: dict[str, Any] = {}
     for entry in laws.LAWS.values():
-        if entry.section == "controller":
+        if not entry.section:
+            params[entry.name] = laws.default_params(entry)
+        elif entry.section == "controller":
             names = {f.name for f in dataclasses.fields(entry.params)}
             sub = {k: v for k, v in table.items() if k in names}
             params[entry.name] = from_mapping(entry.params, sub, where, prefix="controller.")

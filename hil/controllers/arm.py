@@ -179,8 +179,8 @@ class ArmController:
             )
             for j in range(self.m)
         ]
-        # looked up once per segment, not per joint and cycle: every law is built by the same entry
-        self._uses_ref = all(hasattr(law, "reference") for law in self._laws)
+        # declared by the registry entry that built every joint's law
+        self._uses_ref = self.law.entry.reference
         self.segment_log.append(segment_entry(idx, t, seg, self._target, e_all, self.law.entry.name))
 
     def update(self, t: float, states: JointStates) -> Command:
@@ -195,7 +195,7 @@ class ArmController:
         ref_q, ref_dq = np.empty(self.m), np.empty(self.m)
         for j, law in enumerate(self._laws):
             v[j] = float(law.step(t, np.array([e1[j], dq[j]])))
-            e_ref = law.reference(t)[0] if self._uses_ref else (0.0, 0.0)  # type: ignore[attr-defined]
+            e_ref = law.reference(t)[0] if self._uses_ref else (0.0, 0.0)
             ref_q[j], ref_dq[j] = self._target[j] + float(e_ref[0]), float(e_ref[1])
         tau = self.model.computed_torque(q, dq, v)
         fr = self.friction
@@ -208,9 +208,10 @@ class ArmController:
 
     def written(self, saturated: np.ndarray, tau: np.ndarray) -> None:
         """Anti-windup, as the pendulum controller: a saturated joint's law stops integrating outward."""
+        if not self.law.entry.anti_windup:  # declared by the registry entry
+            return
         for j, law in enumerate(self._laws):
-            if hasattr(law, "windup"):
-                law.windup = float(np.sign(tau[j])) if saturated[j] else 0.0  # type: ignore[attr-defined]
+            law.windup = float(np.sign(tau[j])) if saturated[j] else 0.0
 
 
 def arm_model(cfg: Any) -> tuple[RigidBodyModel, ArmModelConfig, np.ndarray]:
@@ -272,8 +273,8 @@ def build_arm_controller(
     from hil.laws.control import Sampling
 
     model, _spec, mount = arm_model(cfg)
-    entry = laws.get(cfg.controller.law, cfg.source)
-    if not entry.uses_tbg:
+    entry = laws.get(cfg.controller.law, cfg.source, use="run")
+    if not entry.fits("arm"):
         raise ConfigError(
             cfg.source, "controller.law", entry.name, "the arm needs a TBG law: 'linear' or 'super_twisting'"
         )

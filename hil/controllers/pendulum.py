@@ -71,6 +71,7 @@ class PendulumController:
         self.segment_log: list[dict[str, Any]] = []
         self._laws: list[Law] = []
         self._uses_ref = False
+        self._windup = False
         self._follows_tbg = False
         self._target = np.zeros(self.m)
         self._zero_ref = (np.zeros(2), 0.0)
@@ -129,7 +130,8 @@ class PendulumController:
             e_all.append(e_i.tolist())
             ctx = LawContext(2, tbg, e_i, self.sampling if tbg is not None else None, choice.prepared)
             self._laws.append(choice.entry.build(choice.params, ctx))
-        self._uses_ref = all(hasattr(law, "reference") for law in self._laws)
+        self._uses_ref = choice.entry.reference  # declared by the registry entry
+        self._windup = choice.entry.anti_windup
         self.segment_log.append(segment_entry(idx, t, seg, self._target, e_all, choice.entry.name))
 
     def update(self, t: float, states: JointStates) -> Command:
@@ -148,7 +150,7 @@ class PendulumController:
             law = self._laws[j]
             e = np.array([q[j] - self._target[j], dq[j]])
             v = float(law.step(t, e))
-            e_ref, _u_ff = law.reference(t) if self._uses_ref else self._zero_ref  # type: ignore[attr-defined]
+            e_ref, _u_ff = law.reference(t) if self._uses_ref else self._zero_ref
             demand = computed_torque_scalar(self.models[j], float(q[j]), float(dq[j]), v)
             fr = self.friction[j]
             if fr is not None:
@@ -162,6 +164,7 @@ class PendulumController:
     def written(self, saturated: np.ndarray, tau: np.ndarray) -> None:
         """The actuator saturated (PWM limit or torque clamp) on joint j: tell its law the direction, so an
         integral (Theorem 3.3's v) does not wind up while the output cannot follow."""
+        if not self._windup:  # the entry declares whether its laws integrate (hil.laws.registry)
+            return
         for j, law in enumerate(self._laws):
-            if hasattr(law, "windup"):
-                law.windup = float(np.sign(tau[j])) if saturated[j] else 0.0  # type: ignore[attr-defined]
+            law.windup = float(np.sign(tau[j])) if saturated[j] else 0.0

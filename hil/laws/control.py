@@ -19,10 +19,15 @@ from hil.laws.tbg import TBG
 FloatArray = NDArray[np.float64]
 
 
-class Controller(Protocol):
-    """u = step(t, e); e has shape (..., n), u shape (...)."""
+class Law(Protocol):
+    """u = step(t, e); e has shape (..., n), u shape (...). The one law interface (hil.laws.registry
+    builds them; the run-time role that uses one is hil.controllers.base.Controller)."""
 
     def step(self, t: float, e: FloatArray) -> FloatArray: ...
+
+
+class StatefulLaw(Law, Protocol):
+    """A law with state (an integral, a warm start) that `reset()` clears: the baselines, the TBG laws."""
 
     def reset(self) -> None: ...
 

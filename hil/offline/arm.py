@@ -19,9 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
+from hil import laws
 from hil.config.arm import ArmConfig, check_against_model
 from hil.errors import ConfigError, UserError
-from hil.laws.control import TBGLinear
+from hil.laws.control import Law
 from hil.laws.tbg import TBG
 from hil.models.rigid_body import RigidBodyModel
 
@@ -70,13 +71,16 @@ def build_tbg(cfg: ArmConfig) -> TBG:
     return cfg.tbg.build(2, cfg.spec.tau_s, cfg.spec.t_i, cfg.where)
 
 
-def build_law(cfg: ArmConfig, q_i: FloatArray, q_d: FloatArray) -> TBGLinear:
-    """Theorem 3.2's law for the batch of n joints, built for e_i = [q_i - q_d, 0] (arm at rest)."""
+def build_law(cfg: ArmConfig, q_i: FloatArray, q_d: FloatArray) -> Law:
+    """The registered law of [controller] (Theorem 3.2's "linear" by default) for the batch of n joints,
+    built by its registry entry for e_i = [q_i - q_d, 0] (arm at rest), one chain of order 2 per joint."""
+    entry = laws.get(cfg.law, cfg.where, use="arm")
+    params = cfg.law_params.get(entry.name) or laws.default_params(entry)
     e_i = np.stack([q_i - q_d, np.zeros_like(q_i)], axis=1)
     try:
-        return TBGLinear(build_tbg(cfg), cfg.K_f, e_i)
+        return entry.build(params, laws.LawContext(2, build_tbg(cfg), e_i))
     except ValueError as exc:
-        raise ConfigError(cfg.where, "controller.K_f", list(cfg.K_f), str(exc)) from None
+        raise ConfigError(cfg.where, "controller.law", cfg.law, str(exc)) from None
 
 
 def simulate_arm(cfg: ArmConfig, model: RigidBodyModel | None = None) -> ArmRun:

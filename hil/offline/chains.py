@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hil.errors import UserError
-from hil.laws.control import Controller
+from hil.laws.control import Law
 
 FloatArray = NDArray[np.float64]
 
@@ -66,7 +66,7 @@ def _chain_rhs(e: FloatArray, u: FloatArray) -> FloatArray:
 
 
 def simulate_chain(
-    law: Controller,
+    law: Law,
     e0: ArrayLike,
     t_end: float,
     dt: float = 5e-4,

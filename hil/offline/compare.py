@@ -1,12 +1,16 @@
 """The Fig. 1 comparison (paper Sec. IV.A.1): every law tuned to settle in 6 s from (1, 0.5), then the
 sweep x1(0) in [0, 100] with x2(0) = 0.5, Euler at 0.5 ms, settling at ||e|| < 1e-2.
 
-The TBG law is Theorem 3.2, (10), with the Prop. 3.4 TBG (tau_s = 6, K_f = [2, 3]); its e_i is each
-run's own initial state. All controllers and all initial conditions run as one batch (see stack.py).
+Every law comes from the registry (hil.laws): the "tbg" row is the registered law of [controller] (any
+that follows a TBG; the paper's is Theorem 3.2, (10), K_f = [2, 3]) on the Prop. 3.4 TBG (tau_s = 6),
+its e_i each run's own initial state; the other rows are the registered time-scalable laws (the
+baselines), tuned by their time scale. All controllers and all initial conditions run as one batch
+(see stack.py).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -15,32 +19,20 @@ from typing import Any
 
 import numpy as np
 
+from hil import laws
 from hil.config.schema import rng
-from hil.laws.baselines import (
-    Baseline,
-    BhatBernstein,
-    ContinuousTwisting,
-    PolyakovExplicit,
-    PolyakovILF,
-    Twisting,
-    Zuo,
-)
-from hil.laws.baselines._ops import Array
 from hil.laws.baselines.stack import Monitored, Stacked
-from hil.laws.control import Controller, TBGLinear
+from hil.laws.control import Law
 from hil.laws.tbg import tbg_poly
 from hil.offline.chains import simulate_chain
 from hil.offline.tuning import HORIZON, tune
 
-BASELINES: dict[str, Callable[[], Baseline]] = {
-    "twisting": Twisting,
-    "continuous_twisting": ContinuousTwisting,
-    "bhat_bernstein": BhatBernstein,
-    "polyakov": PolyakovILF,
-    "polyakov_explicit": PolyakovExplicit,
-    "zuo": Zuo,
-}
-CONTROLLERS = ("tbg", *BASELINES)
+Array = np.ndarray
+
+
+def controller_names() -> tuple[str, ...]:
+    """The rows compare can run: "tbg" (the [controller] law) and every registered baseline."""
+    return ("tbg", *laws.names("baseline"))
 
 
 @dataclass(frozen=True)
@@ -84,26 +76,43 @@ class TuningConfig:
 
 
 @dataclass(frozen=True)
-class TBGConfig:
-    """[tbg]: Theorem 3.2 with the Prop. 3.4 TBG."""
+class TBGRow:
+    """The "tbg" row: [tbg] tau_s (Prop. 3.4) and the registered law of [controller] with its validated
+    parameters (None: the defaults; Theorem 3.2's K_f = [2, 3] for "linear")."""
 
     tau_s: float = field(default=6.0, metadata=rng(lo=0.0, lo_open=True, unit="s"))
-    K_f: tuple[float, float] = field(default=(2.0, 3.0), metadata=rng(lo=0.0, lo_open=True))
+    law: str = "linear"
+    params: Any = None
+
+    @property
+    def K_f(self) -> tuple[float, ...] | None:
+        """The law's K_f, if it has one (Theorem 3.2's tracking gains)."""
+        return getattr(self.resolved_params(), "K_f", None)
+
+    def resolved_params(self) -> Any:
+        if self.params is not None:
+            return self.params
+        entry = laws.get(self.law, use="compare")
+        p = laws.default_params(entry)
+        if "K_f" in {f.name for f in dataclasses.fields(p)} and p.K_f is None:
+            p = dataclasses.replace(p, K_f=(2.0, 3.0))  # the paper's gains for the double integrator
+        return p
 
 
 @dataclass(frozen=True)
 class CompareConfig:
     """configs/paper_fig1.toml."""
 
-    controllers: tuple[str, ...] = CONTROLLERS
+    controllers: tuple[str, ...] = field(default_factory=controller_names)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     tuning: TuningConfig = field(default_factory=TuningConfig)
-    tbg: TBGConfig = field(default_factory=TBGConfig)
+    tbg: TBGRow = field(default_factory=TBGRow)
 
     def __post_init__(self) -> None:
-        unknown = [c for c in self.controllers if c not in CONTROLLERS]
+        known = controller_names()
+        unknown = [c for c in self.controllers if c not in known]
         if unknown or not self.controllers:
-            raise ValueError(f"controllers: unknown {unknown}; choose from {', '.join(CONTROLLERS)}")
+            raise ValueError(f"controllers: unknown {unknown}; choose from {', '.join(known)}")
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers {list(self.controllers)}: each may appear once")
 
@@ -168,6 +177,15 @@ class Comparison:
 Progress = Callable[[str, float], None]
 
 
+def tbg_gains(row: TBGRow) -> dict[str, Any]:
+    """The "tbg" row's gains for the summary: tau_s, the law's parameters, the TBG (Prop. 3.4)."""
+    p = row.resolved_params()
+    values = {f.name: getattr(p, f.name) for f in dataclasses.fields(p)}
+    plain = {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
+    law = {} if row.law == "linear" else {"law": row.law}
+    return {"tau_s": row.tau_s, **law, **plain, "tbg": "Prop. 3.4"}
+
+
 def sim_seconds(cfg: CompareConfig) -> tuple[float, float]:
     """Simulated seconds of the tuning (one pass, before any widening) and of the sweep: for progress."""
     baselines = [c for c in cfg.controllers if c != "tbg"]
@@ -179,7 +197,12 @@ def run_comparison(cfg: CompareConfig, progress: Progress | None = None) -> Comp
     """Tune the baselines, then run every controller over the sweep. `progress(phase, t)` is called on
     every simulation step with the phase ("tuning" or "sweep") and the simulated time."""
     names = list(cfg.controllers)
-    base = [BASELINES[n]() for n in names if n != "tbg"]
+    base = []
+    for n in names:
+        if n != "tbg":
+            entry = laws.get(n, key="controllers", use="baseline")
+            assert entry.time_scaled is not None
+            base.append(entry.time_scaled(laws.default_params(entry)))
     t0 = time.perf_counter()
     tuned = {}
     if base:
@@ -200,24 +223,26 @@ def run_comparison(cfg: CompareConfig, progress: Progress | None = None) -> Comp
     t1 = time.perf_counter()
     x1 = cfg.sweep.x1
     e0 = np.stack([x1, np.full_like(x1, cfg.sweep.x2)], axis=-1)
-    laws: list[Controller] = []
+    rows: list[Any] = []
     for n in names:
         if n == "tbg":
-            laws.append(TBGLinear(tbg_poly(2, cfg.tbg.tau_s), cfg.tbg.K_f, e0))
+            entry = laws.get(cfg.tbg.law, use="compare")
+            ctx = laws.LawContext(2, tbg_poly(2, cfg.tbg.tau_s), e0)
+            rows.append(entry.build(cfg.tbg.resolved_params(), ctx))
         else:
-            laws.append(tuned[n].law)
-    stack = Stacked(laws, [len(x1)] * len(laws))
-    runner: Controller = stack if progress is None else Monitored(stack, lambda t: progress("sweep", t))
+            rows.append(tuned[n].law)
+    stack = Stacked(rows, [len(x1)] * len(rows))
+    runner: Law = stack if progress is None else Monitored(stack, lambda t: progress("sweep", t))
     with np.errstate(over="ignore", invalid="ignore"):
         res = simulate_chain(
-            runner, np.tile(e0, (len(laws), 1)), cfg.sweep.t_end, dt=cfg.sweep.dt, eps=cfg.sweep.eps
+            runner, np.tile(e0, (len(rows), 1)), cfg.sweep.t_end, dt=cfg.sweep.dt, eps=cfg.sweep.eps
         )
     t2 = time.perf_counter()
     results = []
     for n, T, umax in zip(names, stack.split(res.settling_time), stack.split(res.max_abs_u), strict=True):
         if n == "tbg":
-            gains: dict[str, Any] = {"tau_s": cfg.tbg.tau_s, "K_f": list(cfg.tbg.K_f), "tbg": "Prop. 3.4"}
-            results.append(ControllerResult(n, "TBG (Theorem 3.2)", gains, None, T, umax))
+            label = f"TBG ({laws.get(cfg.tbg.law).label})"
+            results.append(ControllerResult(n, label, tbg_gains(cfg.tbg), None, T, umax))
         else:
             tr = tuned[n]
             results.append(ControllerResult(n, tr.label, tr.gains, tr.w, T, umax))

@@ -35,13 +35,12 @@ from drivers.settings import WATCHDOG_STEP_S, watchdog_register
 from drivers.state import JointGroup, JointStates
 from hil import laws
 from hil.clock import Clock, RealClock, VirtualClock
-from hil.config.app import AppConfig, JointConfig, with_overrides
+from hil.config.app import AppConfig, JointConfig, tuning_point, with_overrides
 from hil.config.schema import from_mapping
 from hil.controllers.feasibility import Feasibility, check_feasibility, stall_torque
 from hil.controllers.pendulum import LawChoice, PendulumController
 from hil.controllers.schedule import Segment
 from hil.errors import UserError
-from hil.laws.baselines import PolyakovILF
 from hil.laws.control import Sampling
 from hil.laws.tbg import TBG
 from hil.models.pendulum import FrictionCompensation, PendulumParams
@@ -80,54 +79,15 @@ class TBGCache:
         return tbg
 
 
-@dataclass(frozen=True, slots=True)
-class PolyakovTuning:
-    """The Polyakov law used for law = "polyakov": its time scale w, how it was chosen, and what it does on
-    the double integrator from the tuning point (settling time, Polyakov's bound)."""
-
-    law: PolyakovILF
-    w: float
-    method: str
-    x0: tuple[float, float] | None
-    settling_time: float
-    settling_bound: float
-
-    def describe(self) -> str:
-        how = (
-            f"settles in {self.settling_time:.3f} s from e = [{self.x0[0]:.3f}, {self.x0[1]:.3f}] "
-            "on the double integrator"
-            if self.x0 is not None
-            else "its settling-time bound is the nominal time"
-        )
-        return f"Polyakov ILF time scale w = {self.w:.4f} ({how}; bound {self.settling_bound:.3f} s)"
-
-
-def tune_polyakov(cfg: AppConfig) -> PolyakovTuning:
-    """PolyakovILF from [polyakov], time-scaled to a nominal [polyakov] nominal_s (see PolyakovConfig).
-
-    "bound": w = T_bound(1) / nominal_s (the bound scales as 1/w). "first_start": hil.offline.tuning's
-    batched search on the double integrator at the loop period, from e = [q0 - theta_d, 0]."""
+def prepare_law(cfg: AppConfig, name: str) -> Any:
+    """What the registered law `name` computes once before the loop (its entry's `prepare`: Polyakov's
+    time scale, hil.laws.polyakov_law), or None for a law that needs nothing."""
+    entry = laws.get(name, cfg.source, use="run")
+    if entry.prepare is None:
+        return None
     from hil.offline.tuning import tune
 
-    p = cfg.polyakov
-    base = PolyakovILF(p.K, p.mu0, p.mu_inf, p.alpha)
-    if p.tuning == "bound":
-        w = base.settling_bound / p.nominal_s  # the bound is for time scale 1 and scales as 1 / w
-        return PolyakovTuning(base.time_scaled(w), w, "bound", None, math.nan, p.nominal_s)
-    if p.tune_from:
-        x0 = (float(p.tune_from[0]), float(p.tune_from[1]))
-    else:
-        assert cfg.sequence is not None and cfg.sequence.starts  # checked by the config
-        x0 = (cfg.sequence.starts[0] - cfg.experiment.theta_d, 0.0)
-    dt = 1.0 / cfg.experiment.rate_hz
-    try:
-        tuned = tune([base], target=p.nominal_s, x0=x0, dt=dt, refinements=1)[0]
-    except ValueError as exc:
-        raise UserError(f"{cfg.source} [polyakov]: {exc}") from None
-    law = tuned.law
-    assert isinstance(law, PolyakovILF)
-    bound = base.settling_bound / tuned.w
-    return PolyakovTuning(law, tuned.w, "first_start", x0, tuned.settling_time, bound)
+    return entry.prepare(cfg.law_params[entry.name], tuning_point(cfg, tune))
 
 
 def segments_for(cfg: AppConfig) -> tuple[Segment, ...]:
@@ -253,7 +213,7 @@ class Experiment:
     run: Run
     emulator: Any = None
     recorder: RunRecorder | None = None
-    polyakov: PolyakovTuning | None = None
+    prepared: Any = None  # what the law's `prepare` computed (Polyakov's tuning), or None
 
     def execute(self) -> RunResult:
         return self.run.execute()
@@ -264,7 +224,7 @@ def _joint_model(cfg: AppConfig, joint: JointConfig) -> PendulumParams:
 
 
 def build_controller(
-    cfg: AppConfig, motor: MotorModel, polyakov: PolyakovTuning | None
+    cfg: AppConfig, motor: MotorModel, prepared: Any = None
 ) -> tuple[PendulumController, TBGCache]:
     """The pendulum controller of `cfg`: the registered law per joint, the TBGs built before the loop."""
     if cfg.arm:  # a URDF arm: computed torque on its rigid-body model (hil.controllers.arm)
@@ -281,7 +241,7 @@ def build_controller(
     for seg in segments:
         tbgs(seg.tau_s)  # build before the loop starts
     entry = laws.get(ctrl.law, cfg.source)
-    move = LawChoice(entry, cfg.law_params[entry.name], polyakov)
+    move = LawChoice(entry, cfg.law_params[entry.name], prepared)
     reach = move if entry.uses_tbg else LawChoice(laws.get("linear"), cfg.law_params["linear"])
     dt = 1.0 / exp.rate_hz
     sampling = Sampling(dt, "zoh") if ctrl.sampling == "zoh" else None
@@ -366,8 +326,8 @@ def build_experiment(
         connect = _hardware_connect(cfg, options, clock, motor, notes)
     else:
         connect, emulator = _emulator_connect(cfg, clock, motor)
-    polyakov = tune_polyakov(cfg) if cfg.controller.law == "polyakov" else None
-    controller, _tbgs = build_controller(cfg, motor, polyakov)
+    prepared = prepare_law(cfg, cfg.controller.law)
+    controller, _tbgs = build_controller(cfg, motor, prepared)
 
     def torque_limit(states: JointStates) -> np.ndarray:
         if cfg.limits.torque_max:
@@ -410,10 +370,10 @@ def build_experiment(
         write_summary=recorder.write_summary if recorder is not None else None,
         log=log,
     )
-    if polyakov is not None:
-        notes.append(polyakov.describe())
+    if prepared is not None:
+        notes.append(prepared.describe())
     run.notes.extend(notes)
-    return Experiment(cfg, options, clock, run, emulator, recorder, polyakov)
+    return Experiment(cfg, options, clock, run, emulator, recorder, prepared)
 
 
 def _is_pty(port: str) -> bool:
@@ -429,15 +389,14 @@ def run_experiment(
 
 __all__ = [
     "Experiment",
-    "PolyakovTuning",
     "RunOptions",
     "TBGCache",
     "build_controller",
     "build_experiment",
     "driver_motor_model",
     "friction_compensation",
+    "prepare_law",
     "run_experiment",
     "segments_for",
-    "tune_polyakov",
     "with_overrides",
 ]

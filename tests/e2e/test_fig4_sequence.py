@@ -56,7 +56,7 @@ def test_paper_config_is_the_papers_experiment() -> None:
     assert cfg.tbg.kind == "optimal" and cfg.tbg.degree == 8
     assert cfg.experiment.tau_s == 3.0 and cfg.experiment.theta_d == math.pi
     assert cfg.controller.friction_compensation == "reference"
-    assert cfg.comparison.laws == ("polyakov",) and cfg.polyakov.nominal_s == 3.0
+    assert cfg.comparison.laws == ("polyakov",) and cfg.law_params["polyakov"].nominal_s == 3.0
 
 
 def test_each_start_is_reached_then_moved_to_upright(tbg_run: RunResult) -> None:

@@ -1,5 +1,6 @@
-"""A law registered from outside `hil/` (here, from this test) runs through `tbg-hil run --virtual-time`
-and `tbg-hil simulate` with no change to the application: one module plus one registry entry.
+"""A law registered from outside `hil/` (here, from this test) runs through `tbg-hil run --virtual-time`,
+`tbg-hil simulate` and `tbg-hil compare` with no change to the application: one module plus one registry
+entry (the file count of issue 21: this module's law and its `register` call, plus its tests).
 
 The law is Theorem 3.2 written again from the TBG's public reference (Lemma 3.1's H(t) e_i and
 K_t(t) e_i): u = K_t e_i - kp (e_1 - (H e_i)_1) - kd (e_2 - (H e_i)_2), with its gains in a table of its own.
@@ -29,25 +30,29 @@ class PDParams:
 class TBGPD:
     def __init__(self, p: PDParams, ctx: laws.LawContext) -> None:
         assert ctx.tbg is not None and ctx.n == 2
-        self.tbg, self.e_i, self.k = ctx.tbg, ctx.e_i, np.array([p.kp, p.kd])
+        self.tbg, self.e_i, self.k = ctx.tbg, np.asarray(ctx.e_i, dtype=float), np.array([p.kp, p.kd])
         self.t_f = ctx.tbg.t_f  # optional: simulate reports the error at t_f of a law that has one
 
-    def reference(self, t: float) -> tuple[np.ndarray, float]:
-        e_ref, u_ff = self.tbg.reference(np.array([t]), self.e_i)
-        return np.asarray(e_ref, dtype=float).reshape(-1), float(np.asarray(u_ff).reshape(-1)[0])
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(H(t) e_i, K_t(t) e_i) for e_i of shape (2,) (run, simulate) or a batch (N, 2) (compare)."""
+        e_ref, u_ff = self.tbg.reference(float(t), self.e_i)
+        return np.asarray(e_ref, dtype=float), np.asarray(u_ff, dtype=float)
 
     def step(self, t: float, e: np.ndarray) -> np.ndarray:
-        """On e of shape (..., 2): one pendulum in the loop, a batch of one in simulate."""
+        """On e of shape (..., 2): one pendulum in the loop, a batch of one in simulate, a sweep in
+        compare."""
         TBGPD.instances += 1
         e_ref, u_ff = self.reference(t)
-        return u_ff - (np.asarray(e) - e_ref) @ self.k
+        return u_ff - ((np.asarray(e) - e_ref) * self.k).sum(axis=-1)
 
     instances = 0
 
 
 @pytest.fixture
 def registered() -> Iterator[None]:
-    laws.register(laws.LawEntry("tbg_pd", PDParams, TBGPD, section="tbg_pd", description="test law"))
+    laws.register(
+        laws.LawEntry("tbg_pd", PDParams, TBGPD, section="tbg_pd", description="test PD law", reference=True)
+    )
     TBGPD.instances = 0
     try:
         yield
@@ -99,3 +104,50 @@ def test_the_registered_laws_parameters_are_validated(
     assert main(["simulate", str(path)]) == 2
     err = capsys.readouterr().err
     assert "tbg_pd.kp" in err and "-1.0" in err
+
+
+_COMPARE = """controllers = ["tbg"]
+[sweep]
+x1_min = 0.0
+x1_max = 20.0
+points = 5
+t_end = 8.0
+[tbg]
+kind = "poly"
+tau_s = 6.0
+[controller]
+"""
+
+
+def _compare(tmp_path: Path, name: str, controller: str, capsys: pytest.CaptureFixture[str]) -> dict:
+    path = tmp_path / f"{name}.toml"
+    path.write_text(_COMPARE + controller, encoding="utf-8")
+    out = tmp_path / name
+    assert main(["compare", str(path), "--out", str(out), "--json", "--no-plot", "--quiet"]) == 0
+    return json.loads(capsys.readouterr().out)["controllers"]["tbg"]
+
+
+def test_a_registered_law_runs_through_compare(
+    registered: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The PD law with kp, kd = 2, 3 is Theorem 3.2's (10) with K_f = [2, 3] written again: compare's
+    "tbg" row must reproduce the built-in "linear" row, point for point, and settle within tau_s."""
+    pd = _compare(tmp_path, "pd", "law = 'tbg_pd'\n[tbg_pd]\nkp = 2.0\nkd = 3.0\n", capsys)
+    assert TBGPD.instances >= 16_000  # 8 s at 0.5 ms: one batched step per Euler step
+    linear = _compare(tmp_path, "linear", "K_f = [2.0, 3.0]\n", capsys)
+    assert pd["gains"] == {"tau_s": 6.0, "law": "tbg_pd", "kp": 2.0, "kd": 3.0, "tbg": "Prop. 3.4"}
+    assert pd["label"] == "TBG (test PD law)" and linear["label"] == "TBG (Theorem 3.2)"
+    assert pd["x1_0"] == [0.0, 5.0, 10.0, 20.0 * 0.75, 20.0]
+    assert pd["settling_time_s"] == linear["settling_time_s"]
+    assert all(T is not None and T <= 6.0 for T in pd["settling_time_s"])
+    np.testing.assert_allclose(pd["max_abs_u"], linear["max_abs_u"], rtol=1e-9)
+
+
+def test_compare_refuses_a_law_that_follows_no_tbg(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(_COMPARE + "law = 'twisting'\n", encoding="utf-8")
+    assert main(["compare", str(path), "--out", str(tmp_path / "o"), "--no-plot", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "controller.law = 'twisting'" in err and "'linear'" in err and "'zuo'" not in err

@@ -62,7 +62,11 @@ def test_laws_are_grouped_by_the_section_their_parameters_live_in(scratch_law: l
     assert [e.name for e in sections["controller"]][:3] == ["linear", "super_twisting", "lemma"]
     assert [e.name for e in sections["polyakov"]] == ["polyakov"]
     assert [e.name for e in sections["scratch"]] == ["scratch"]
-    assert sum(len(v) for v in sections.values()) == len(laws.LAWS)
+    # the baselines have no table (section ""): compare uses their base gains
+    assert sum(len(v) for v in sections.values()) == len([e for e in laws.LAWS.values() if e.section])
+    assert not any(
+        e.section for e in laws.LAWS.values() if e.name in laws.names("baseline") and e.name != "polyakov"
+    )
 
 
 @pytest.mark.parametrize(

@@ -13,13 +13,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from hil.laws.baselines._ops import Array
-from hil.laws.control import Controller
+from hil.laws.control import Law, StatefulLaw
 
 
 class Stacked:
-    """A `Controller` on a batch of shape (sum(sizes), n): rows [o_j, o_j + sizes[j]) go to laws[j]."""
+    """A law on a batch of shape (sum(sizes), n): rows [o_j, o_j + sizes[j]) go to laws[j]."""
 
-    def __init__(self, laws: Sequence[Controller], sizes: Sequence[int]) -> None:
+    def __init__(self, laws: Sequence[Law], sizes: Sequence[int]) -> None:
         if len(laws) != len(sizes) or not laws:
             raise ValueError("Stacked needs one batch size per law (and at least one law)")
         if any(int(s) < 1 for s in sizes):
@@ -38,8 +38,11 @@ class Stacked:
         return out
 
     def reset(self) -> None:
+        """Reset every law that has state (a registered law need not: hil.offline.chains does the same)."""
         for law in self.laws:
-            law.reset()
+            reset = getattr(law, "reset", None)
+            if reset is not None:
+                reset()
 
     def split(self, values: Array) -> list[Array]:
         """Per-law pieces of a (size, ...) result array, in the order of `laws`."""
@@ -47,9 +50,9 @@ class Stacked:
 
 
 class Monitored:
-    """A `Controller` that calls `callback(t)` before each step of `law` (progress bars)."""
+    """A `StatefulLaw` that calls `callback(t)` before each step of `law` (progress bars)."""
 
-    def __init__(self, law: Controller, callback: Callable[[float], None]) -> None:
+    def __init__(self, law: StatefulLaw, callback: Callable[[float], None]) -> None:
         self.law = law
         self.callback = callback
 
