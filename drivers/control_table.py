@@ -9,10 +9,13 @@ Sources: ROBOTIS e-manual "MX-28(2.0)" and "MX-28" (Protocol 1.0) control-table 
 from __future__ import annotations
 
 import math
+import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
+from importlib import resources
 from types import MappingProxyType
+from typing import Any
 
 from drivers.errors import UnsupportedServo
 
@@ -47,6 +50,8 @@ class Register:
     encoding: Encoding = Encoding.UNSIGNED
     scale: float = 1.0
     unit: str = ""
+    lo: int | None = None  # the e-manual's static range, where it gives one (limits set by other
+    hi: int | None = None  # registers, e.g. Goal Current within Current Limit, are not here)
 
     @property
     def writable(self) -> bool:
@@ -139,69 +144,60 @@ def _table(regs: Sequence[Register]) -> Mapping[str, Register]:
 _E, _R = Area.EEPROM, Area.RAM
 _T = Encoding.TWOS
 
-# MX-28(2.0), Protocol 2.0 firmware (v39+). Unit scales convert to SI (s, rad, rad/s, duty, V, degC).
-MX28_P2 = ControlTable(
-    model_number=30,
-    name="MX-28(2.0)",
-    protocol=2,
-    registers=_table(
-        [
-            Register("model_number", 0, 2, _E),
-            Register("model_information", 2, 4, _E),
-            Register("firmware_version", 6, 1, _E),
-            Register("id", 7, 1, _E, "RW"),
-            Register("baud_rate", 8, 1, _E, "RW"),
-            Register("return_delay_time", 9, 1, _E, "RW", scale=2e-6, unit="s"),
-            Register("drive_mode", 10, 1, _E, "RW"),
-            Register("operating_mode", 11, 1, _E, "RW"),
-            Register("secondary_id", 12, 1, _E, "RW"),
-            Register("protocol_type", 13, 1, _E, "RW"),
-            Register("homing_offset", 20, 4, _E, "RW", _T, RAD_PER_TICK, "rad"),
-            Register("moving_threshold", 24, 4, _E, "RW", scale=RAD_S_PER_P2_VEL, unit="rad/s"),
-            Register("temperature_limit", 31, 1, _E, "RW", unit="degC"),
-            Register("max_voltage_limit", 32, 2, _E, "RW", scale=0.1, unit="V"),
-            Register("min_voltage_limit", 34, 2, _E, "RW", scale=0.1, unit="V"),
-            Register("pwm_limit", 36, 2, _E, "RW", scale=1 / PWM_FULL_SCALE, unit="duty"),
-            Register("acceleration_limit", 40, 4, _E, "RW"),
-            Register("velocity_limit", 44, 4, _E, "RW", scale=RAD_S_PER_P2_VEL, unit="rad/s"),
-            Register("max_position_limit", 48, 4, _E, "RW", scale=RAD_PER_TICK, unit="rad"),
-            Register("min_position_limit", 52, 4, _E, "RW", scale=RAD_PER_TICK, unit="rad"),
-            Register("shutdown", 63, 1, _E, "RW"),
-            Register("torque_enable", 64, 1, _R, "RW"),
-            Register("led", 65, 1, _R, "RW"),
-            Register("status_return_level", 68, 1, _R, "RW"),
-            Register("registered_instruction", 69, 1, _R),
-            Register("hardware_error_status", 70, 1, _R),
-            Register("velocity_i_gain", 76, 2, _R, "RW"),
-            Register("velocity_p_gain", 78, 2, _R, "RW"),
-            Register("position_d_gain", 80, 2, _R, "RW"),
-            Register("position_i_gain", 82, 2, _R, "RW"),
-            Register("position_p_gain", 84, 2, _R, "RW"),
-            Register("feedforward_2nd_gain", 88, 2, _R, "RW"),
-            Register("feedforward_1st_gain", 90, 2, _R, "RW"),
-            Register("bus_watchdog", 98, 1, _R, "RW", _T, 0.02, "s"),
-            Register("goal_pwm", 100, 2, _R, "RW", _T, 1 / PWM_FULL_SCALE, "duty"),
-            Register("goal_velocity", 104, 4, _R, "RW", _T, RAD_S_PER_P2_VEL, "rad/s"),
-            Register("profile_acceleration", 108, 4, _R, "RW"),
-            Register("profile_velocity", 112, 4, _R, "RW"),
-            Register("goal_position", 116, 4, _R, "RW", _T, RAD_PER_TICK, "rad"),
-            Register("realtime_tick", 120, 2, _R, scale=1e-3, unit="s"),
-            Register("moving", 122, 1, _R),
-            Register("moving_status", 123, 1, _R),
-            Register("present_pwm", 124, 2, _R, "R", _T, 1 / PWM_FULL_SCALE, "duty"),
-            Register("present_load", 126, 2, _R, "R", _T, 1e-3, "fraction"),
-            Register("present_velocity", 128, 4, _R, "R", _T, RAD_S_PER_P2_VEL, "rad/s"),
-            Register("present_position", 132, 4, _R, "R", _T, RAD_PER_TICK, "rad"),
-            Register("velocity_trajectory", 136, 4, _R, "R", _T, RAD_S_PER_P2_VEL, "rad/s"),
-            Register("position_trajectory", 140, 4, _R, "R", _T, RAD_PER_TICK, "rad"),
-            Register("present_input_voltage", 144, 2, _R, scale=0.1, unit="V"),
-            Register("present_temperature", 146, 1, _R, unit="degC"),
-        ]
-    ),
-    baud_codes=MappingProxyType(
-        {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
-    ),
+# Unit tokens of the model files (the e-manual's LSB) -> (scale to SI, SI unit). "current" is the model's
+# own current unit (e.g. 2.69 mA on the XM430-W350), given by its file.
+UNIT_SCALES: Mapping[str, tuple[float, str]] = MappingProxyType(
+    {
+        "": (1.0, ""),
+        "pulse": (RAD_PER_TICK, "rad"),
+        "0.229rpm": (RAD_S_PER_P2_VEL, "rad/s"),
+        "pwm": (1 / PWM_FULL_SCALE, "duty"),
+        "0.1%": (1e-3, "fraction"),
+        "0.1V": (0.1, "V"),
+        "2us": (2e-6, "s"),
+        "20ms": (0.02, "s"),
+        "1ms": (1e-3, "s"),
+        "degC": (1.0, "degC"),
+    }
 )
+
+
+def table_from_data(data: Mapping[str, Any]) -> ControlTable:
+    """A Protocol 2.0 `ControlTable` from a model file's contents (drivers/models/*.toml)."""
+    current_unit = float(data.get("current_unit_a", 0.0))
+    regs = []
+    for r in data["table"]["registers"]:
+        token = r.get("unit", "")
+        scale, unit = (current_unit, "A") if token == "current" else UNIT_SCALES[token]
+        regs.append(
+            Register(
+                r["name"],
+                int(r["address"]),
+                int(r["size"]),
+                Area(r["area"]),
+                r["access"],
+                Encoding.TWOS if r.get("signed", False) else Encoding.UNSIGNED,
+                scale,
+                unit,
+                r.get("lo"),
+                r.get("hi"),
+            )
+        )
+    bauds = {int(k): int(v) for k, v in data["baud_codes"].items()}
+    return ControlTable(
+        int(data["model_number"]), data["name"], int(data["protocol"]), _table(regs), MappingProxyType(bauds)
+    )
+
+
+def model_data(stem: str) -> Mapping[str, Any]:
+    """The parsed model file drivers/models/<stem>.toml."""
+    text = resources.files("drivers").joinpath("models", f"{stem}.toml").read_text(encoding="utf-8")
+    return tomllib.loads(text)
+
+
+# MX-28(2.0), Protocol 2.0 firmware (v39+): its model file, drivers/models/mx28_2.toml. Unit scales
+# convert to SI (s, rad, rad/s, duty, V, degC).
+MX28_P2 = table_from_data(model_data("mx28_2"))
 
 _B10 = Encoding.BIT10
 
@@ -284,6 +280,8 @@ KNOWN_MODELS: Mapping[int, str] = MappingProxyType(
         1130: "XM540-W150",
         1190: "XL330-M077",
         1200: "XL330-M288",
+        1230: "XC330-M181",
+        1240: "XC330-M288",
     }
 )
 
