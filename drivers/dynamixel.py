@@ -23,7 +23,7 @@ import dynamixel_sdk as sdk
 import serial
 
 from drivers import latency as latency_mod
-from drivers.control_table import MX28_P1, MX28_P2, ControlTable, Register, model_name
+from drivers.control_table import MX28_P1, ControlTable, Register, model_name
 from drivers.errors import (
     CommError,
     CommTimeout,
@@ -35,6 +35,7 @@ from drivers.errors import (
     ServoNotFound,
     UnsupportedServo,
 )
+from drivers.models import MODELS, P2_ANY
 from drivers.ports import SerialPortHandler, port_error
 
 try:  # a pty or adapter that vanished fails tcflush/tcdrain with termios.error, which is no OSError
@@ -105,7 +106,9 @@ class Bus:
         self.round_trip_ms: float | None = None
         self._owns_port = owns_port
         self.name = str(port.getPortName())
-        self.table: ControlTable = MX28_P2 if protocol == 2 else MX28_P1
+        # names resolve in any shipped model's table (their addresses agree); device units per model are
+        # the driver's business (drivers/servo.py keeps each servo's own table)
+        self.table: ControlTable = P2_ANY if protocol == 2 else MX28_P1
         # The SDK calls port.setPacketTimeout(n_bytes) before each wait; route it through our formula.
         port.setPacketTimeout = self._set_packet_timeout
 
@@ -417,7 +420,7 @@ class Bus:
             return
         if int(model) == MX28_P1.model_number:
             raise FirmwareUnsupported(servo_id, found_by_probe=True)  # model 29
-        if int(model) == MX28_P2.model_number:
+        if int(model) in MODELS:  # a 2.0 firmware with Protocol Type 1
             raise ProtocolTypeOne(servo_id, int(model), on_2_0_bus=True)
         raise UnsupportedServo(servo_id, int(model), model_name(int(model)))
 

@@ -185,15 +185,32 @@ class ServoNotFound(BenchError):
 
 
 class UnsupportedServo(BenchError):
-    """The model number is not an MX-28."""
+    """The model number is none of the shipped models (drivers/models/*.toml)."""
 
     def __init__(self, servo_id: int, model_number: int, name: str | None) -> None:
         self.servo_id = servo_id
         self.model_number = model_number
         known = f" ({name})" if name else " (not a known DYNAMIXEL model)"
+        from drivers.models import model_names  # late: drivers.models imports this module
+
         super().__init__(
-            f"servo ID {servo_id} is model number {model_number}{known}: this driver supports the MX-28 "
-            f"only (model 30 with the 2.0 firmware, model 29 read-only); connect an MX-28T"
+            f"servo ID {servo_id} is model number {model_number}{known}: this driver drives "
+            f"{', '.join(sorted(model_names()))} (and reads the MX-28 on 1.0 firmware, model 29); a new "
+            f"model needs its description in drivers/models/"
+        )
+
+
+class ModelMismatch(BenchError):
+    """The servo's Model Number is not the model the configuration names for it."""
+
+    def __init__(self, servo_id: int, expected: str, found: str, model_number: int) -> None:
+        self.servo_id = servo_id
+        self.expected = expected
+        self.found = found
+        super().__init__(
+            f"servo ID {servo_id} is a {found} (model number {model_number}), but the configuration says "
+            f"{expected!r}: fix the joint's `model` key (or remove it to accept what is found), or connect "
+            f"the {expected}"
         )
 
 

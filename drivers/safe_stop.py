@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 from typing import Any
 
-from drivers.control_table import MX28_P2, ControlTable
+from drivers.control_table import ControlTable
 
 
 def _write(bus: Any, sid: int, name: str, value: int, failures: list[str]) -> None:
@@ -40,10 +40,12 @@ def stop_servo(
     bus: Any, table: ControlTable, sid: int, attempts: int, watchdog_armed: bool, failures: list[str]
 ) -> bool:
     """Stop one servo (module docstring); True when Torque Enable read back 0."""
-    p2 = table is MX28_P2
+    p2 = table.protocol == 2
     for attempt in range(1, attempts + 1):
         if p2:
             _write(bus, sid, "goal_pwm", 0, failures)
+            if "goal_current" in table:  # current mode: no current demand either
+                _write(bus, sid, "goal_current", 0, failures)
         _write(bus, sid, "torque_enable", 0, failures)
         got = _read(bus, table, sid, "torque_enable", failures)
         if got == 0:

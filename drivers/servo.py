@@ -1,6 +1,9 @@
-"""TorqueServo: the `JointGroup` seam (drivers/state.py) for one or N MX-28T on one bus.
+"""TorqueServo: the `JointGroup` seam (drivers/state.py) for one or N servos of the shipped models
+(drivers/models) on one bus.
 
-Torque is commanded through PWM mode (Operating Mode 16) and the motor model (drivers/motor_model.py).
+Torque goes through each servo's actuation (drivers/actuation): PWM mode (Operating Mode 16) and the motor
+model (drivers/motor_model.py) on the MX-28 and XL430, current mode (0) on models with current sensing.
+Present Current (126, where measured) comes in the cycle's one read with position and velocity.
 
 Per cycle, exactly one round trip plus one un-acknowledged write:
 - read: one READ (one servo) or one SYNC READ (N servos). Most cycles read Realtime Tick .. Present
@@ -11,12 +14,14 @@ Per cycle, exactly one round trip plus one un-acknowledged write:
   (146). Why not always read 120..146 (27 bytes)? At 1 Mbps that costs 11 B = 110 us per servo on every
   cycle; the widened read costs 37 B once per 100 cycles (0.37 B per cycle on average) and sees the
   watchdog register too. Voltage and temperature change over seconds.
-- write: Goal PWM (100) with Status Return Level 1 (WRITE, no reply) for one servo, SYNC WRITE for N.
+- write: the goal (Goal PWM (100) or Goal Current (102)) with Status Return Level 1 (WRITE, no reply) for
+  one servo, SYNC WRITE for N (one per goal register when PWM and current servos share the bus).
 
 Configuration (torque control, 2.0 firmware), each step read back: torque off -> Bus Watchdog 0 (clears a
-previous trip, which would make Goal PWM read-only) -> Return Delay Time 0 -> Operating Mode 16 -> PWM Limit
--> Status Return Level 1 -> Goal PWM 0 (switching mode sets Goal PWM to PWM Limit) -> Bus Watchdog.
-Torque goes on only in `enable()`, after Goal PWM 0. EEPROM values already right are not rewritten.
+previous trip, which would make the goals read-only) -> Return Delay Time 0 -> Operating Mode (16 or 0) ->
+PWM Limit (and Current Limit) -> Status Return Level 1 -> the hold goal (Goal PWM 0; in current mode Goal
+Current 0 with Goal PWM at PWM Limit) -> Bus Watchdog. Torque goes on only in `enable()`, after the hold
+goal. EEPROM values already right are not rewritten.
 """
 
 from __future__ import annotations
@@ -30,16 +35,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from drivers.actuation import Actuation, PwmActuation
 from drivers.control_table import (
     MX28_P1,
-    MX28_P2,
     PWM_FULL_SCALE,
     RAD_PER_TICK,
     RAD_S_PER_P1_SPEED,
     RAD_S_PER_P2_VEL,
-    ControlTable,
     Register,
-    table_for_model,
 )
 from drivers.dynamixel import Bus
 from drivers.errors import (
@@ -50,13 +53,17 @@ from drivers.errors import (
     DriverError,
     FirmwareUnsupported,
     HardwareError,
+    ModelMismatch,
     ProtocolTypeOne,
     ServoNotFound,
     ServoReset,
     WatchdogTripped,
 )
-from drivers.freshness import TickCheck, stale_watchdog
+from drivers.freshness import stale_watchdog
+from drivers.models import ServoModel, model_by_name, model_by_number
 from drivers.safe_stop import stop_servo
+from drivers.servo_slot import NARROW_LEN, NARROW_START, P1_LEN, WIDE_LEN, WIDE_START
+from drivers.servo_slot import Slot as _Slot
 from drivers.settings import DriverSettings, ServoSettings, watchdog_register
 from drivers.state import (
     Clock,
@@ -68,46 +75,9 @@ from drivers.state import (
     TorqueCommand,
 )
 
-NARROW_START, NARROW_LEN = 120, 16  # Realtime Tick .. Present Position
-WIDE_START, WIDE_LEN = 98, 49  # Bus Watchdog .. Present Temperature
-P1_START, P1_LEN = 36, 8  # Present Position .. Present Temperature (Protocol 1.0)
-GOAL_PWM = 100
-
 _NARROW = struct.Struct("<H2xhhii")  # tick, (Moving, Moving Status), PWM, load, velocity, position
 _SUPPLY = struct.Struct("<HB")  # Present Input Voltage (144), Present Temperature (146)
 _P1 = struct.Struct("<HHHBB")
-
-
-class _Slot:
-    """Per-servo mutable driver state (not crossing module boundaries)."""
-
-    __slots__ = (
-        "duty_limit",
-        "id",
-        "motor",
-        "narrow_pkt",
-        "p1_pkt",
-        "pwm_limit_raw",
-        "state",
-        "temperature",
-        "ticks",
-        "voltage",
-        "wide_pkt",
-    )
-
-    def __init__(self, settings: ServoSettings, bus: Bus) -> None:
-        self.id = settings.id
-        self.motor = settings.motor
-        self.pwm_limit_raw = round(settings.pwm_limit * PWM_FULL_SCALE)
-        self.duty_limit = self.pwm_limit_raw / PWM_FULL_SCALE
-        self.voltage = self.temperature = math.nan  # not measured yet
-        self.state: ServoState | None = None
-        self.ticks = TickCheck()  # Realtime Tick: tells a late reply from this cycle's
-        if bus.protocol == 2:
-            self.narrow_pkt = bus.read_packet(self.id, NARROW_START, NARROW_LEN)
-            self.wide_pkt = bus.read_packet(self.id, WIDE_START, WIDE_LEN)
-        else:  # the packets of the other protocol stay unset: never read
-            self.p1_pkt = bus.read_packet(self.id, P1_START, P1_LEN)
 
 
 class TorqueServo:
@@ -136,7 +106,6 @@ class TorqueServo:
         self._slots = [_Slot(s, bus) for s in items]
         self.ids: tuple[int, ...] = tuple(ids)
         self._sync = len(items) > 1
-        self._table: ControlTable = MX28_P2 if bus.protocol == 2 else MX28_P1
         self._configured = False
         self._enabled = False
         self._failures = 0
@@ -178,9 +147,9 @@ class TorqueServo:
             self._drain()
         return self.bus.read_register(sid, reg)
 
-    def _set(self, sid: int, name: str, value: int, *, skip_if_equal: bool = False) -> None:
+    def _set(self, s: _Slot, name: str, value: int, *, skip_if_equal: bool = False) -> None:
         """Write `name` := value without waiting for an acknowledgement, then verify by reading back."""
-        reg = self._table[name]
+        reg, sid = s.table[name], s.id
         if skip_if_equal and self._read_back(sid, reg) == value:
             return
         self.bus.write_register(sid, reg, value, ack=False)
@@ -190,7 +159,9 @@ class TorqueServo:
             raise ConfigMismatch(sid, name, value, got)
 
     def identify(self) -> None:
-        """Ping every servo and check its model (30, and 29 on a Protocol 1.0 bus; others refused)."""
+        """Ping every servo and check its model: a shipped model (drivers/models) on a Protocol 2.0 bus,
+        the one its settings name if they name one; the MX-28 on 1.0 firmware (29) on a Protocol 1.0 bus.
+        Each servo then gets its model's table and actuation."""
         for s in self._slots:
             for _ in range(2):  # a lost reply is not "not found": 2 tries, then a third whose error stands
                 try:
@@ -200,11 +171,18 @@ class TorqueServo:
                     pass
             else:
                 model = self.bus.require(s.id)
-            table_for_model(model, s.id)
-            if self.bus.protocol == 1 and model != MX28_P1.model_number:
+            if self.bus.protocol == 1:
+                if model == MX28_P1.model_number:
+                    continue
+                model_by_number(model, s.id)  # not a shipped model at all: say so
                 # the 2.0 firmware answers Protocol 1.0 once Protocol Type (13) is 1, but keeps its own
                 # control table: the 1.0 addresses read here (36.. Present Position) would be PWM Limit ..
                 raise ProtocolTypeOne(s.id, model, on_2_0_bus=False)
+            found = model_by_number(model, s.id)
+            want = s.settings.model
+            if want is not None and model_by_name(want) is not found:
+                raise ModelMismatch(s.id, want, found.name, model)
+            s.bind(found)
 
     def configure(self) -> None:
         """Prepare every servo for torque control (module docstring), each write verified by reading back."""
@@ -218,17 +196,20 @@ class TorqueServo:
             except CommTimeout:  # Status Return Level 0: reads are not answered; restore the default
                 self.bus.write_register(sid, "status_return_level", 2, ack=False)
                 self._drain()
-            self._set(sid, "torque_enable", 0)
-            hw = self._read_back(sid, self._table["hardware_error_status"])
+            act = s.act
+            assert act is not None  # a Protocol 2.0 bus: identify() bound every servo's model
+            self._set(s, "torque_enable", 0)
+            hw = self._read_back(sid, s.table["hardware_error_status"])
             if hw:
                 raise HardwareError(sid, hw)
-            self._set(sid, "bus_watchdog", 0)
-            self._set(sid, "return_delay_time", 0, skip_if_equal=True)
-            self._set(sid, "operating_mode", 16, skip_if_equal=True)
-            self._set(sid, "pwm_limit", s.pwm_limit_raw, skip_if_equal=True)
-            self._set(sid, "status_return_level", 1)
-            self._set(sid, "goal_pwm", 0)
-            self._set(sid, "bus_watchdog", self._watchdog_raw)
+            self._set(s, "bus_watchdog", 0)
+            self._set(s, "return_delay_time", 0, skip_if_equal=True)
+            self._set(s, "operating_mode", act.operating_mode, skip_if_equal=True)
+            for name, value in act.limits:
+                self._set(s, name, value, skip_if_equal=True)
+            self._set(s, "status_return_level", 1)
+            self._hold(s)
+            self._set(s, "bus_watchdog", self._watchdog_raw)
             # for a command before the first read; temperature waits for that read (always widened)
             s.voltage = self.bus.read_register(sid, "present_input_voltage") * 0.1
         self._configured = True
@@ -238,14 +219,14 @@ class TorqueServo:
         if not self._configured:
             raise DriverError("TorqueServo.enable() before configure(): call configure() first")
         for s in self._slots:
-            if self._read_back(s.id, self._table["bus_watchdog"]) != self._watchdog_raw:
-                self._set(s.id, "bus_watchdog", 0)  # 0 first: that also clears a trip (e-manual)
-                self._set(s.id, "bus_watchdog", self._watchdog_raw)
-            self._set(s.id, "goal_pwm", 0)
+            if self._read_back(s.id, s.table["bus_watchdog"]) != self._watchdog_raw:
+                self._set(s, "bus_watchdog", 0)  # 0 first: that also clears a trip (e-manual)
+                self._set(s, "bus_watchdog", self._watchdog_raw)
+            self._hold(s)
             self.bus.write_register(s.id, "torque_enable", 1, ack=False)
             self._drain()
-            if self._read_back(s.id, self._table["torque_enable"], 1) != 1:
-                hw = self._read_back(s.id, self._table["hardware_error_status"])
+            if self._read_back(s.id, s.table["torque_enable"], 1) != 1:
+                hw = self._read_back(s.id, s.table["hardware_error_status"])
                 if hw:
                     raise HardwareError(s.id, hw)
                 raise ConfigMismatch(s.id, "torque_enable", 1, 0)
@@ -253,14 +234,24 @@ class TorqueServo:
         self._last_tx_t = self.clock.now()
         self._next_wide = float("-inf")
 
+    def _hold(self, s: _Slot) -> None:
+        """The hold command before torque on, read back: Goal PWM 0 in PWM mode; in current mode Goal
+        Current 0 and Goal PWM back at PWM Limit (outside PWM mode Goal PWM caps the bridge: a safe stop
+        left it 0; switching mode had set it to PWM Limit)."""
+        act = s.act
+        assert act is not None
+        if act.name == "current":
+            self._set(s, "goal_pwm", dict(act.limits)["pwm_limit"])
+        self._set(s, act.goal.name, 0)
+
     def disable(self) -> None:
-        """Goal PWM 0, torque off; verified by reading back Torque Enable."""
+        """Goal 0 (PWM or current), torque off; verified by reading back Torque Enable."""
         for s in self._slots:
-            if self._table is MX28_P2:
-                self.bus.write_register(s.id, "goal_pwm", 0, ack=False)
+            if s.act is not None:
+                self.bus.write_register(s.id, s.act.goal, 0, ack=False)
             self.bus.write_register(s.id, "torque_enable", 0, ack=False)
             self._drain()
-            got = self._read_back(s.id, self._table["torque_enable"], 0)
+            got = self._read_back(s.id, s.table["torque_enable"], 0)
             if got != 0:
                 raise ConfigMismatch(s.id, "torque_enable", 0, got)
         self._enabled = False
@@ -278,7 +269,7 @@ class TorqueServo:
         for s in self._slots:
             # every servo is stopped, even after one that could not be confirmed
             ok = stop_servo(
-                self.bus, self._table, s.id, self.settings.stop_attempts, self._watchdog_raw > 0, failures
+                self.bus, s.table, s.id, self.settings.stop_attempts, self._watchdog_raw > 0, failures
             )
             confirmed = confirmed and ok
         with contextlib.suppress(Exception):
@@ -363,7 +354,7 @@ class TorqueServo:
             if wide:  # a trip or reset first (a reset restarts the tick), confirmed by a fresh read
                 watchdog = struct.unpack_from("<b", data)[0]  # Bus Watchdog (98), signed
                 if self._enabled and (watchdog == -1 or (watchdog == 0 and self._watchdog_raw > 0)):
-                    stale = stale_watchdog(bus, self._table, s.id, watchdog)
+                    stale = stale_watchdog(bus, s.table, s.id, watchdog)
                     if stale is not None:
                         return self._failed(stale)
                     if watchdog == -1:
@@ -376,14 +367,17 @@ class TorqueServo:
             if wide:
                 volts, temp = _SUPPLY.unpack_from(data, 144 - WIDE_START)
                 s.voltage, s.temperature = volts * 0.1, float(temp)
+            # 126 is Present Current on models that measure it, Present Load on the others
+            scale = s.current_scale
             st = ServoState(
                 t,
                 pos * RAD_PER_TICK,
                 vel * RAD_S_PER_P2_VEL,
                 pwm / PWM_FULL_SCALE,
-                load * 1e-3,
+                math.nan if scale else load * 1e-3,
                 s.voltage,
                 s.temperature,
+                current=load * scale if scale else math.nan,
             )
             s.state = st
             out.append(st)
@@ -420,23 +414,21 @@ class TorqueServo:
         self._failures = 0
         return tuple(out)
 
-    def _command(self, s: _Slot, tau: float) -> TorqueCommand:
-        st = s.state
-        omega = st.dtheta if st is not None else 0.0
-        duty = s.motor.duty_for_torque(tau, omega, s.voltage)
-        lim = s.duty_limit
-        saturated = duty > lim or duty < -lim
-        if duty > lim:
-            duty = lim
-        elif duty < -lim:
-            duty = -lim
-        goal = round(duty * PWM_FULL_SCALE)
-        return TorqueCommand(tau, goal / PWM_FULL_SCALE, goal, saturated)
-
     def write(self, tau: np.ndarray | Sequence[float]) -> JointCommand:
-        """Joint torques [N m], shape (m,) in `ids` order -> Goal PWM via the motor model, clamped to the
-        PWM limit; one un-acknowledged WRITE (one servo) or SYNC WRITE (several)."""
+        """Joint torques [N m], shape (m,) in `ids` order -> each servo's goal through its actuation
+        (drivers/actuation: Goal PWM via the motor model, or Goal Current via k_t), clamped to its limits;
+        one un-acknowledged WRITE (one servo) or SYNC WRITE per goal register (several)."""
         return JointCommand.stack(self.command_torques(tau))
+
+    @property
+    def actuations(self) -> tuple[Actuation | None, ...]:
+        """Each servo's actuation (after configure), in `ids` order."""
+        return tuple(s.act for s in self._slots)
+
+    @property
+    def models(self) -> tuple[ServoModel | None, ...]:
+        """Each servo's model (after identify/configure; None = MX-28 on 1.0 firmware), in `ids` order."""
+        return tuple(s.model for s in self._slots)
 
     def command_torques(self, taus: Sequence[float]) -> tuple[TorqueCommand, ...]:
         """One torque per servo (in `ids` order) -> one un-acknowledged write (WRITE or SYNC WRITE)."""
@@ -448,19 +440,28 @@ class TorqueServo:
             raise DriverError("command_torque() before configure(): call configure() and enable() first")
         if len(taus) != len(self._slots):
             raise ValueError(f"expected {len(self._slots)} torques (servos {self.ids}), got {len(taus)}")
-        cmds = tuple(self._command(s, float(tau)) for s, tau in zip(self._slots, taus, strict=True))
-        self._send_goal_pwm(cmds)
-        return cmds
+        goals, cmds = [], []
+        for s, tau in zip(self._slots, taus, strict=True):
+            st = s.state
+            goal, cmd = s.act.command(float(tau), st.dtheta if st is not None else 0.0, s.voltage)  # type: ignore[union-attr]
+            goals.append(goal)
+            cmds.append(cmd)
+        self._send_goals([s.act.goal for s in self._slots], goals)  # type: ignore[union-attr]
+        return tuple(cmds)
 
-    def _send_goal_pwm(self, cmds: Sequence[TorqueCommand]) -> None:
-        """Every servo's Goal PWM (in `ids` order) in one un-acknowledged WRITE (one servo) or SYNC WRITE;
-        2 bytes, little-endian, two's complement."""
+    def _send_goals(self, regs: Sequence[Register], goals: Sequence[int]) -> None:
+        """Every servo's goal (in `ids` order, 2 bytes little-endian two's complement) in one
+        un-acknowledged WRITE (one servo) or one SYNC WRITE per goal register (PWM and current servos on
+        one bus need two)."""
         self._last_tx_t = self.clock.now()
-        data = [[c.goal_pwm & 0xFF, (c.goal_pwm >> 8) & 0xFF] for c in cmds]
-        if self._sync:
-            self.bus.sync_write(GOAL_PWM, 2, list(zip(self.ids, data, strict=True)))
-        else:
-            self.bus.write(self.ids[0], GOAL_PWM, data[0], ack=False)
+        if not self._sync:
+            self.bus.write(self.ids[0], regs[0].address, regs[0].to_bytes(goals[0]), ack=False)
+            return
+        groups: dict[tuple[int, int], list[tuple[int, list[int]]]] = {}
+        for sid, reg, goal in zip(self.ids, regs, goals, strict=True):
+            groups.setdefault((reg.address, reg.size), []).append((sid, reg.to_bytes(goal)))
+        for (address, size), per_id in groups.items():
+            self.bus.sync_write(address, size, per_id)
 
     def write_duty(self, duty: np.ndarray | Sequence[float]) -> JointCommand:
         """Raw PWM duties [-1, 1], shape (m,) in `ids` order, clamped to the PWM limit, without the motor
@@ -470,14 +471,19 @@ class TorqueServo:
             raise DriverError("write_duty() before enable(): call configure() and enable() first")
         if len(duty) != len(self._slots):
             raise ValueError(f"expected {len(self._slots)} duties (servos {self.ids}), got {len(duty)}")
-        cmds = []
+        cmds, goals = [], []
         for s, d in zip(self._slots, duty, strict=True):
-            d, lim = float(d), s.duty_limit
+            act = s.act
+            if not isinstance(act, PwmActuation):
+                raise DriverError(f'servo ID {s.id}: write_duty() needs PWM mode (actuation "pwm")')
+            d, lim = float(d), act.duty_limit
             if not math.isfinite(d):
                 raise ValueError(f"servo ID {s.id}: duty {d} is not finite")
-            goal = round(max(-lim, min(lim, d)) * PWM_FULL_SCALE)
-            cmds.append(TorqueCommand(math.nan, goal / PWM_FULL_SCALE, goal, abs(d) > lim))
-        self._send_goal_pwm(cmds)
+            goal = round(max(-lim, min(lim, d)) * act.full_scale)
+            omega = s.state.dtheta if s.state is not None else 0.0
+            cmds.append(act.describe(math.nan, goal, omega, s.voltage, abs(d) > lim))
+            goals.append(goal)
+        self._send_goals([s.act.goal for s in self._slots], goals)  # type: ignore[union-attr]
         return JointCommand.stack(tuple(cmds))
 
 

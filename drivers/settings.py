@@ -11,11 +11,16 @@ from drivers.motor_model import MotorModel
 
 @dataclass(frozen=True, slots=True)
 class ServoSettings:
-    """One servo: its ID, the PWM limit (duty fraction, written to PWM Limit(36)) and its motor model."""
+    """One servo: its ID, the PWM limit (duty fraction, written to PWM Limit(36)), its motor model (None:
+    the model's own constants, drivers/models), the model it must be (None: whichever shipped model
+    answers; checked against Model Number(0) at connect) and its actuation ("auto": current mode where
+    the model has current sensing, else PWM; "pwm"; "current")."""
 
     id: int = field(default=1, metadata={"lo": 0, "hi": 252})
     pwm_limit: float = field(default=1.0, metadata={"lo": 0, "lo_open": True, "hi": 1.0, "unit": "duty"})
-    motor: MotorModel = field(default_factory=MotorModel)
+    motor: MotorModel | None = None
+    model: str | None = None
+    actuation: str = field(default="auto", metadata={"choices": ("auto", "pwm", "current")})
 
 
 @dataclass(frozen=True, slots=True)

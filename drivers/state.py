@@ -9,7 +9,9 @@ in the group's `ids` order.
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -35,7 +37,8 @@ class ServoState:
 
     t: host clock time of the read [s]; theta [rad] (multi-turn, sign-converted);
     dtheta [rad/s]; duty: Present PWM as a fraction of full scale [-1, 1];
-    load: Present Load as a fraction [-1, 1]; voltage [V]; temperature [deg C];
+    load: Present Load as a fraction [-1, 1] (NaN on models that measure current instead);
+    voltage [V]; temperature [deg C]; current: Present Current [A] (NaN without current sensing);
     hardware_error: the Hardware Error Status bits (0 = none); alert: the status packet's alert bit;
     stale: this read failed (within the driver's failure tolerance) and these are the last good values.
     """
@@ -50,6 +53,7 @@ class ServoState:
     hardware_error: int = 0
     alert: bool = False
     stale: bool = False
+    current: float = math.nan
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -57,8 +61,9 @@ class JointStates:
     """Every joint's state from one bus transaction; arrays of shape (m,), in the group's `ids` order.
 
     t: host clock time of the read [s]; theta [rad] (servo shaft angle, multi-turn); dtheta [rad/s];
-    duty: Present PWM [-1, 1]; load: Present Load [-1, 1]; voltage [V]; temperature [deg C];
-    hardware_error: Hardware Error Status bits (0 = none); stale: the read failed (within the driver's
+    duty: Present PWM [-1, 1]; load: Present Load [-1, 1] (NaN where current is measured); voltage [V];
+    temperature [deg C]; hardware_error: Hardware Error Status bits (0 = none); current: Present Current
+    [A], measured in the same read (NaN without current sensing); stale: the read failed (within the driver's
     failure tolerance) and these are the last good values.
     """
 
@@ -71,6 +76,7 @@ class JointStates:
     temperature: np.ndarray
     hardware_error: np.ndarray
     stale: bool = False
+    current: np.ndarray | None = None
 
     @property
     def m(self) -> int:
@@ -99,37 +105,54 @@ class JointStates:
             temperature=np.array([s.temperature for s in states]),
             hardware_error=np.array([s.hardware_error for s in states], dtype=np.int64),
             stale=any(s.stale for s in states),
+            current=np.array([s.current for s in states]),
         )
 
 
 @dataclass(frozen=True, slots=True)
 class TorqueCommand:
-    """What one servo was sent: the requested joint torque [N m], the duty written [-1, 1], the Goal PWM
-    in device units, and whether the PWM limit clipped it."""
+    """What one servo was sent, in SI: the requested joint torque [N m], the torque the written command
+    should produce by the actuation's model after its limits [N m], the commanded current [A] (NaN in
+    PWM mode), and whether a limit (PWM Limit, Current Limit, the supply) clipped it. `telemetry` holds
+    the actuation's own columns for the recording ((name, value) pairs: duty and Goal PWM counts in PWM
+    mode), opaque to the runtime."""
 
     tau_requested: float
-    duty: float
-    goal_pwm: int
+    tau_commanded: float
+    current: float
     saturated: bool
+    telemetry: tuple[tuple[str, float], ...] = ()
+
+    def telemetry_value(self, name: str) -> float:
+        """One of the actuation's recording columns (NaN when this actuation has none by that name)."""
+        for key, value in self.telemetry:
+            if key == name:
+                return value
+        return math.nan
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class JointCommand:
-    """What `write(tau)` sent, arrays (m,): the requested torques [N m], the duties written [-1, 1], the
-    Goal PWM values in device units and whether the PWM limit clipped each."""
+    """What `write(tau)` sent, arrays (m,): the requested torques [N m], the commanded torques [N m],
+    the commanded currents [A] (NaN where PWM), whether a limit clipped each; `telemetry`: the
+    actuations' recording columns, name -> array (m,) (NaN where a joint's actuation has no such column)."""
 
     tau: np.ndarray
-    duty: np.ndarray
-    goal_pwm: np.ndarray
+    tau_commanded: np.ndarray
+    current: np.ndarray
     saturated: np.ndarray
+    telemetry: Mapping[str, np.ndarray]
 
     @classmethod
     def stack(cls, cmds: tuple[TorqueCommand, ...]) -> JointCommand:
+        names = dict.fromkeys(name for c in cmds for name, _ in c.telemetry)
+        per = [dict(c.telemetry) for c in cmds]
         return cls(
             tau=np.array([c.tau_requested for c in cmds]),
-            duty=np.array([c.duty for c in cmds]),
-            goal_pwm=np.array([c.goal_pwm for c in cmds], dtype=np.int64),
+            tau_commanded=np.array([c.tau_commanded for c in cmds]),
+            current=np.array([c.current for c in cmds]),
             saturated=np.array([c.saturated for c in cmds], dtype=bool),
+            telemetry={n: np.array([d.get(n, np.nan) for d in per]) for n in names},
         )
 
 

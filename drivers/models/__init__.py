@@ -139,6 +139,21 @@ def _load_all() -> Mapping[int, ServoModel]:
 MODELS: Mapping[int, ServoModel] = _load_all()
 
 
+def _union_table() -> ControlTable:
+    """Every Protocol 2.0 register name of the shipped models (their addresses agree; the current
+    registers' scale is one model's): what the bus resolves register names with before it knows the
+    model. SI conversion of model-dependent units uses the model's own table."""
+    regs: dict = {}
+    for m in MODELS.values():
+        for name, r in m.table.registers.items():
+            regs.setdefault(name, r)
+    first = next(iter(MODELS.values())).table
+    return ControlTable(0, "Protocol 2.0 (any shipped model)", 2, MappingProxyType(regs), first.baud_codes)
+
+
+P2_ANY: ControlTable = _union_table()
+
+
 def _key(name: str) -> str:
     return "".join(ch for ch in name.upper() if ch.isalnum())
 
@@ -173,6 +188,7 @@ __all__ = [
     "CURRENT_MODE",
     "MODELS",
     "MX28_P1",
+    "P2_ANY",
     "PWM_MODE",
     "ServoModel",
     "StallPoint",

@@ -180,7 +180,7 @@ class Rig:
             else:
                 if not self.armed:
                     self._arm()
-                written = float(self.group.write_duty([duty]).duty[0])
+                written = float(self.group.write_duty([duty]).telemetry["duty"][0])
             rows.append((t, written, th, dth, float(states.voltage[0])))
             self.on_cycle(self.cycles)
         a = np.array(rows, dtype=float).reshape(-1, 5)

@@ -59,12 +59,8 @@ def run_loop(
         if written is not None:
             written(sent.saturated | verdict.clamped, verdict.tau)
         values.update(cmd.telemetry)
-        values.update(
-            tau=verdict.tau,
-            duty=sent.duty,
-            goal_pwm=sent.goal_pwm,
-            saturated=verdict.clamped | sent.saturated,
-        )
+        values.update(sent.telemetry)  # the actuation's own columns (duty and Goal PWM counts in PWM mode)
+        values.update(tau=verdict.tau, saturated=verdict.clamped | sent.saturated)
         if not log.append(t, cmd.phase, values, (p1 - p0, p2 - p1, p3 - p2)):
             raise StopRun(ExitReason.LIMIT, "recording full (max run time exceeded)")
         timing.record(t, p1 - p0, p2 - p1, p3 - p2, log.last_t_log)

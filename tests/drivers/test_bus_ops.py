@@ -12,7 +12,7 @@ import dynamixel_sdk as sdk
 import pytest
 
 from drivers import latency
-from drivers.control_table import MX28_P1, MX28_P2
+from drivers.control_table import MX28_P1
 from drivers.dynamixel import Bus, PingResult
 from drivers.errors import (
     CommError,
@@ -24,6 +24,7 @@ from drivers.errors import (
     ServoNotFound,
     UnsupportedServo,
 )
+from drivers.models import P2_ANY
 from hil.clock import RealClock, VirtualClock
 from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
 from tests.drivers.wire import TapPort, tapped
@@ -40,7 +41,7 @@ def _bus(protocol: int = 2, ids: tuple[int, ...] = (1,), baud: int = 1_000_000) 
 
 def test_a_bus_on_a_port_object_takes_its_name_table_and_given_timing() -> None:
     _port, bus = _bus()
-    assert bus.name == "emu://bus0" and bus.table is MX28_P2 and bus.protocol == 2
+    assert bus.name == "emu://bus0" and bus.table is P2_ANY and bus.protocol == 2
     assert bus.latency_ms == 0.0 and bus.margin_ms == 1.5 and bus.latency_known
     assert bus.round_trip_ms is None
     p1 = Bus.open(tapped(VirtualClock(), protocol=1), 1_000_000, 1, latency_ms=3.0, margin_ms=0.5)

@@ -109,8 +109,8 @@ def test_protocol_1_firmware_reads_but_refuses_torque_control(rig: RigFactory) -
 
 def test_an_unknown_model_is_refused_with_its_number_and_name(rig: RigFactory) -> None:
     r = rig()
-    r.emu.servo(1).poke("Model Number", 1020)
-    with pytest.raises(UnsupportedServo, match=r"model number 1020 \(XM430-W350\)"):
+    r.emu.servo(1).poke("Model Number", 12)
+    with pytest.raises(UnsupportedServo, match=r"model number 12 \(AX-12A\)"):
         r.servo.configure()
 
 
@@ -133,11 +133,11 @@ def test_torque_command_yields_the_pwm_the_motor_model_predicts(rig: RigFactory)
         coulomb = 0.02 * (w / 0.05 if abs(w) < 0.05 else (1.0 if w > 0 else -1.0))
         duty = (tau + coulomb + 0.004 * w + 1.7 * 2.08 / 9.0 * w) / (1.7 / 9.0 * state.voltage)
         clamped = max(-0.9, min(0.9, duty))
-        assert cmd.goal_pwm == round(clamped * 885)
-        assert emu.register("Goal PWM") == cmd.goal_pwm
+        assert cmd.telemetry_value("goal_pwm") == round(clamped * 885)
+        assert emu.register("Goal PWM") == cmd.telemetry_value("goal_pwm")
         assert cmd.saturated == (abs(duty) > round(0.9 * 885) / 885)
-        assert cmd.duty == pytest.approx(cmd.goal_pwm / 885)
-    assert cmd.saturated and cmd.goal_pwm == round(0.9 * 885)
+        assert cmd.telemetry_value("duty") == pytest.approx(cmd.telemetry_value("goal_pwm") / 885)
+    assert cmd.saturated and cmd.telemetry_value("goal_pwm") == round(0.9 * 885)
 
 
 def test_state_is_in_si_units_and_sign_converted(rig: RigFactory) -> None:
@@ -184,8 +184,12 @@ def test_several_servos_cost_one_sync_read_and_one_sync_write(rig: RigFactory) -
     # Each servo's command goes through its own motor model.
     cmds = r.servo.command_torques((0.3, 0.3))
     for cmd, motor, st in zip(cmds, motors, (s1, s2), strict=True):
-        assert cmd.goal_pwm == round(885 * motor.duty_for_torque(0.3, st.dtheta, st.voltage))
-    assert [r.emu.servo(i).register("Goal PWM") for i in (1, 2)] == [c.goal_pwm for c in cmds]
+        assert cmd.telemetry_value("goal_pwm") == round(
+            885 * motor.duty_for_torque(0.3, st.dtheta, st.voltage)
+        )
+    assert [r.emu.servo(i).register("Goal PWM") for i in (1, 2)] == [
+        c.telemetry_value("goal_pwm") for c in cmds
+    ]
 
 
 # ---------------------------------------------------------------- faults

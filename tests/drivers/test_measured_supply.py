@@ -30,9 +30,9 @@ def test_a_supply_of_11_1_v_is_used_for_the_duty(rig: RigFactory) -> None:
         state = r.servo.read_all()[0]
         assert state.voltage == pytest.approx(11.1, abs=0.05)  # 111 x 0.1 V
         cmd = r.servo.command_torques((tau,))[0]
-        assert cmd.goal_pwm == _goal_pwm(tau, state.dtheta, 11.1)
-        assert cmd.goal_pwm != _goal_pwm(tau, state.dtheta, 12.0)
-        assert r.emu.servo(1).register("Goal PWM") == cmd.goal_pwm
+        assert cmd.telemetry_value("goal_pwm") == _goal_pwm(tau, state.dtheta, 11.1)
+        assert cmd.telemetry_value("goal_pwm") != _goal_pwm(tau, state.dtheta, 12.0)
+        assert r.emu.servo(1).register("Goal PWM") == cmd.telemetry_value("goal_pwm")
 
 
 def test_goal_pwm_follows_a_sag_from_12_to_10_5_v_while_armed(rig: RigFactory) -> None:
@@ -45,8 +45,8 @@ def test_goal_pwm_follows_a_sag_from_12_to_10_5_v_while_armed(rig: RigFactory) -
         r.clock.advance(1e-3)
         state = r.servo.read_all()[0]
         cmd = r.servo.command_torques((0.08,))[0]
-        assert cmd.goal_pwm == _goal_pwm(0.08, state.dtheta, state.voltage)
-        seen.append((state.voltage, cmd.goal_pwm))
+        assert cmd.telemetry_value("goal_pwm") == _goal_pwm(0.08, state.dtheta, state.voltage)
+        seen.append((state.voltage, cmd.telemetry_value("goal_pwm")))
     assert seen[0][0] == pytest.approx(12.0, abs=0.05)
     assert seen[-1][0] == pytest.approx(10.5, abs=0.05)  # the measured supply reached the sagged value
     assert r.emu.servo(1).register("Present Input Voltage") == 105

@@ -96,9 +96,11 @@ def test_torque_servo_over_the_pty(two_servos: str) -> None:
         state = servo.read_all()[0]
         assert 10.0 < state.voltage < 14.0
         cmd = servo.command_torques((5.0,))[0]  # far beyond the limit: saturates at the PWM limit
-        assert cmd.saturated and cmd.goal_pwm == round(0.5 * 885)
+        assert cmd.saturated and cmd.telemetry_value("goal_pwm") == round(0.5 * 885)
         servo.read_all()[0]
-        assert bus.read_register(1, "goal_pwm") == cmd.goal_pwm  # the un-acknowledged write landed
+        assert bus.read_register(1, "goal_pwm") == cmd.telemetry_value(
+            "goal_pwm"
+        )  # the un-acknowledged write landed
         servo.safe_stop()
         assert bus.read_register(1, "goal_pwm") == 0 and bus.read_register(1, "torque_enable") == 0
     finally:

@@ -29,7 +29,7 @@ def test_a_torque_that_needs_exactly_full_duty_is_not_reported_clipped(rig: RigF
     full = K_T / R * volts  # the stall torque at this supply: duty 1 at rest
     for tau, goal, clipped in ((full, 885, False), (-full, -885, False), (full * 1.01, 885, True)):
         cmd = r.servo.command_torques((tau,))[0]
-        assert (cmd.goal_pwm, cmd.saturated) == (goal, clipped)
+        assert (cmd.telemetry_value("goal_pwm"), cmd.saturated) == (goal, clipped)
         assert r.emu.servo(1).register("Goal PWM") == goal
 
 
@@ -38,10 +38,10 @@ def test_a_duty_at_the_pwm_limit_is_not_clipped_and_one_beyond_is(rig: RigFactor
     limit = r.emu.servo(1).register("PWM Limit")
     edge = limit / 885
     cmd = r.servo.write_duty([edge])
-    assert cmd.goal_pwm.tolist() == [limit] and not cmd.saturated[0]
-    assert cmd.duty.tolist() == [limit / 885]
+    assert cmd.telemetry["goal_pwm"].tolist() == [limit] and not cmd.saturated[0]
+    assert cmd.telemetry["duty"].tolist() == [limit / 885]
     cmd = r.servo.write_duty([-edge - 1e-6])
-    assert cmd.goal_pwm.tolist() == [-limit] and cmd.saturated[0]
+    assert cmd.telemetry["goal_pwm"].tolist() == [-limit] and cmd.saturated[0]
 
 
 def test_a_sync_write_carries_each_goal_as_two_little_endian_bytes(rig: RigFactory) -> None:
@@ -49,7 +49,7 @@ def test_a_sync_write_carries_each_goal_as_two_little_endian_bytes(rig: RigFacto
     for duties in ((0.5, -0.75), (-0.3, 0.9)):  # |Goal PWM| above 255: the high byte matters
         cmd = r.servo.write_duty(list(duties))
         want = [round(d * 885) for d in duties]
-        assert cmd.goal_pwm.tolist() == want
+        assert cmd.telemetry["goal_pwm"].tolist() == want
         assert [r.emu.servo(i).register("Goal PWM") for i in (1, 2)] == want
     assert r.emu.counters.received["SYNC_WRITE"] == 2
 

@@ -230,7 +230,7 @@ def test_read_and_write_are_the_joint_group_seam_of_read_all_and_command_torques
     assert js.theta.tolist() == [emu.register("Present Position") * 2 * math.pi / 4096]
     assert js.t == r.clock.now() and js.m == 1
     cmd = r.servo.write(np.array([0.5]))
-    assert cmd.goal_pwm.tolist() == [emu.register("Goal PWM")] and emu.register("Goal PWM") > 0
+    assert cmd.telemetry["goal_pwm"].tolist() == [emu.register("Goal PWM")] and emu.register("Goal PWM") > 0
 
 
 def _late_widened_reply_saying(r: Rig, watchdog: int) -> None:

@@ -111,8 +111,8 @@ def test_two_lost_pings_are_not_not_found_three_are(rig: RigFactory) -> None:
 
 def test_an_unknown_model_is_refused_naming_the_servo(rig: RigFactory) -> None:
     r = rig(ids=(4,))
-    r.emu.servo(4).poke("Model Number", 1020)
-    with pytest.raises(UnsupportedServo, match=r"^servo ID 4 is model number 1020"):
+    r.emu.servo(4).poke("Model Number", 12)
+    with pytest.raises(UnsupportedServo, match=r"^servo ID 4 is model number 12"):
         r.servo.configure()
 
 
@@ -179,7 +179,7 @@ def test_a_command_before_the_first_read_uses_the_supply_measured_at_configure(r
     r.servo.enable()
     cmd = r.servo.command_torques((0.5,))[0]  # no state yet: the joint is taken to be at rest
     duty = 0.5 / (K_T / R * 11.1)
-    assert cmd.goal_pwm == round(duty * 885) == r.emu.servo(1).register("Goal PWM")
+    assert cmd.telemetry_value("goal_pwm") == round(duty * 885) == r.emu.servo(1).register("Goal PWM")
     assert cmd.tau_requested == 0.5
 
 
@@ -388,4 +388,4 @@ def test_a_servo_settings_motor_is_the_one_used(rig: RigFactory) -> None:
     r.servo.configure()
     r.servo.enable()
     cmd = r.servo.command_torques((0.3,))[0]
-    assert cmd.goal_pwm == round(0.3 / (1.5 / 9.5 * 12.0) * 885)
+    assert cmd.telemetry_value("goal_pwm") == round(0.3 / (1.5 / 9.5 * 12.0) * 885)

@@ -21,7 +21,7 @@ def test_write_duty_sets_goal_pwm_in_emanual_units_and_drives_the_bridge(rig):
     r.clock.advance(2e-3)
     emu = r.emu.servo(1)
     assert emu.register("Goal PWM") == round(0.2 * FULL_SCALE) == 177
-    assert cmd.goal_pwm.tolist() == [177] and not cmd.saturated[0] and math.isnan(cmd.tau[0])
+    assert cmd.telemetry["goal_pwm"].tolist() == [177] and not cmd.saturated[0] and math.isnan(cmd.tau[0])
     truth = emu.true_state()
     assert not truth.bridge_open and truth.duty == pytest.approx(177 / FULL_SCALE)
     r.servo.write_duty([-0.05])

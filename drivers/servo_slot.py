@@ -1,0 +1,69 @@
+"""The driver's per-servo state (drivers/servo.py): its settings, model, table, actuation, read packets and
+last state. Mutable, and private to the driver: nothing here crosses a module boundary."""
+
+from __future__ import annotations
+
+import math
+
+from drivers import actuation as actuations
+from drivers.actuation import Actuation
+from drivers.control_table import MX28_P1, MX28_P2, ControlTable
+from drivers.dynamixel import Bus
+from drivers.errors import DriverError
+from drivers.freshness import TickCheck
+from drivers.models import ServoModel
+from drivers.settings import ServoSettings
+from drivers.state import ServoState
+
+NARROW_START, NARROW_LEN = 120, 16  # Realtime Tick .. Present Position
+WIDE_START, WIDE_LEN = 98, 49  # Bus Watchdog .. Present Temperature
+P1_START, P1_LEN = 36, 8  # Present Position .. Present Temperature (Protocol 1.0)
+
+
+class Slot:
+    """Per-servo mutable driver state (not crossing module boundaries)."""
+
+    __slots__ = (
+        "act",
+        "current_scale",
+        "id",
+        "model",
+        "narrow_pkt",
+        "p1_pkt",
+        "settings",
+        "state",
+        "table",
+        "temperature",
+        "ticks",
+        "voltage",
+        "wide_pkt",
+    )
+
+    def __init__(self, settings: ServoSettings, bus: Bus) -> None:
+        self.id = settings.id
+        self.settings = settings
+        # until identify() has read Model Number: the MX-28's table, and no actuation yet
+        self.model: ServoModel | None = None
+        self.table: ControlTable = MX28_P2 if bus.protocol == 2 else MX28_P1
+        self.current_scale = 0.0
+        self.act: Actuation | None = None
+        self.voltage = self.temperature = math.nan  # not measured yet
+        self.state: ServoState | None = None
+        self.ticks = TickCheck()  # Realtime Tick: tells a late reply from this cycle's
+        if bus.protocol == 2:
+            self.narrow_pkt = bus.read_packet(self.id, NARROW_START, NARROW_LEN)
+            self.wide_pkt = bus.read_packet(self.id, WIDE_START, WIDE_LEN)
+        else:  # the packets of the other protocol stay unset: never read
+            self.p1_pkt = bus.read_packet(self.id, P1_START, P1_LEN)
+
+    def bind(self, model: ServoModel) -> None:
+        """This servo's model (read at identify), its table and its actuation."""
+        self.model = model
+        self.table = model.table
+        # Present Current (126) scale [A/LSB] where the model measures current, else 0 (Present Load)
+        self.current_scale = model.current_unit or 0.0
+        st = self.settings
+        try:
+            self.act = actuations.for_model(model, st.actuation, st.motor, st.pwm_limit)
+        except ValueError as exc:
+            raise DriverError(f"servo ID {self.id}: {exc}") from None
