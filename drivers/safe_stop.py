@@ -23,7 +23,7 @@ import math
 import time
 from typing import Any
 
-from drivers.control_table import MX28_P2, ControlTable
+from drivers.control_table import ControlTable
 from drivers.errors import PortError
 
 CONFIRM_S = 0.5  # [s] how long the stop keeps trying to read back Torque Enable 0
@@ -101,7 +101,7 @@ def _confirm(
 ) -> int:
     """Torque off, read back, until it reads 0 or `confirm_s` has passed; the number of tries made, 0 if
     never confirmed. Raises `_Gone` when the port fails."""
-    p2 = table is MX28_P2
+    p2 = table.protocol == 2
     t0 = clock.now()
     tries = math.floor(confirm_s / RETRY_GAP_S + 1e-9) + 1  # a clock that never moves still ends
     log: list[str] = []
@@ -109,6 +109,8 @@ def _confirm(
         _wait_until(clock, t0 + k * RETRY_GAP_S)
         if p2:
             _write(bus, sid, "goal_pwm", 0, log, fatal=True)
+            if "goal_current" in table:  # current mode: no current demand either
+                _write(bus, sid, "goal_current", 0, log, fatal=True)
         _write(bus, sid, "torque_enable", 0, log, fatal=True)
         got = _read(bus, table, sid, "torque_enable", log, fatal=True)
         if got == 0:
@@ -150,7 +152,7 @@ def stop_servo(
             f"{clock.now() - t0:.2f} s (budget {confirm_s:g} s); {armed}"
         )
         return False
-    if table is MX28_P2 and watchdog_armed:
+    if table.protocol == 2 and watchdog_armed:
         _write(bus, sid, "bus_watchdog", 0, failures)
         if _read(bus, table, sid, "goal_pwm", failures) != 0:
             _write(bus, sid, "goal_pwm", 0, failures)
