@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import importlib
 import os
 import re
@@ -97,34 +98,49 @@ def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argpar
     return args
 
 
-def _stdout_is_closed_pipe() -> bool:
-    """True when stdout is a pipe whose reader has gone (Linux poll reports POLLERR on its write end),
-    so that a BrokenPipeError of some socket is not mistaken for `| head`."""
-    try:
-        poller = select.poll()
-        poller.register(sys.stdout.fileno(), select.POLLOUT)
-        return any(ev & select.POLLERR for _fd, ev in poller.poll(0))
-    except (AttributeError, OSError, ValueError):  # no real stdout (captured), or no poll
+def _output_gone(exc: OSError) -> bool:
+    """True when `exc` is the loss of our own output: stdout (or stderr) is a pipe whose reader has gone
+    (`| head`: Linux poll reports POLLERR on its write end) or a terminal that hung up (EIO, POLLHUP), so
+    that a BrokenPipeError of some socket, or a file's I/O error, is not mistaken for it."""
+    if exc.errno not in (errno.EPIPE, errno.EIO, errno.ENXIO):
         return False
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            poller = select.poll()
+            poller.register(stream.fileno(), select.POLLOUT)
+            if any(ev & (select.POLLERR | select.POLLHUP) for _fd, ev in poller.poll(0)):
+                return True
+        except (AttributeError, OSError, ValueError):  # no real stream (captured), or no poll
+            continue
+    return False
 
 
-def _stdout_closed(command: str) -> int:
-    """After `| head` has gone: fd 1 to /dev/null, so that the interpreter's final flush of what is left
-    in sys.stdout's buffer does not fail again at exit; one line on stderr."""
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.stdout.fileno())
-    os.close(devnull)
-    with contextlib.suppress(OSError):  # stderr may be the same closed pipe (`2>&1 | head`)
+def _output_lost(command: str) -> None:
+    """After `| head` has gone or the terminal hung up: fd 1 and 2 to /dev/null where they are dead, so
+    that the interpreter's final flush does not fail again at exit; one line on stderr if it still
+    works."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            stream.flush()
+            continue
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, stream.fileno())
+            os.close(devnull)
+    with contextlib.suppress(OSError, ValueError):
         print(
-            f"tbg-hil {command}: stdout was closed before all output was written (e.g. by `| head`), so "
-            "the rest was dropped; redirect to a file (> out.txt) to keep all of it",
+            f"tbg-hil {command}: the output was closed before all of it was written (e.g. by `| head`, or "
+            "a closed terminal), so the rest was dropped; redirect to a file (> out.txt) to keep all of it",
             file=sys.stderr,
             flush=True,
         )
-    return 2
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The process: parse, dispatch, and the one exit-code rule (hil.runtime.outcome.ProcessOutcome) on
+    whatever the command returned or however its output failed."""
+    from hil.runtime.outcome import PROCESS
+
     parser = build_parser()
     args = parse(parser, argv)
     if not getattr(args, "func", None):
@@ -134,28 +150,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         from hil.runtime.signals import ignore_after_stop, install_process_handlers
 
         install_process_handlers()
+    PROCESS.begin()
     try:
-        return _dispatch(args)
+        return PROCESS.exit_code(_dispatch(args))
     finally:
+        PROCESS.end()
         if argv is None:
             ignore_after_stop()
 
 
 def _dispatch(args: argparse.Namespace) -> int:
+    from hil.runtime.outcome import PROCESS
+
     try:
         return int(args.func(args) or 0)
     except (UserError, BenchError) as exc:
         # one line, whatever the message holds (a file name or a value with a newline in it)
         text = str(exc).replace("\n", "\\n")
-        print(f"tbg-hil {args.command}: error: {text}", file=sys.stderr)
+        with contextlib.suppress(OSError):
+            print(f"tbg-hil {args.command}: error: {text}", file=sys.stderr)
         return exc.exit_code
-    except BrokenPipeError:
+    except OSError as exc:
         # commands print their results after the run (its safe stop) has ended, so this cuts output only
-        if not _stdout_is_closed_pipe():
+        if not _output_gone(exc):
             raise
-        return _stdout_closed(args.command)
+        _output_lost(args.command)
+        return PROCESS.run_code or 2
     except KeyboardInterrupt:
-        print(f"tbg-hil {args.command}: interrupted", file=sys.stderr)
+        with contextlib.suppress(OSError):
+            print(f"tbg-hil {args.command}: interrupted", file=sys.stderr)
         return 130
 
 

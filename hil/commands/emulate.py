@@ -57,8 +57,35 @@ def register(subparsers: Any) -> None:
     p.add_argument("--link", default=None, help="also create this symlink to the device, e.g. /tmp/ttyDXL")
     p.add_argument("--latency-ms", type=float, default=None, help="USB adapter latency (default 1 ms)")
     p.add_argument("--no-wire-timing", action="store_true", help="reply at once, no byte/return-delay time")
+    p.add_argument(
+        "--torque-log",
+        metavar="FILE",
+        default=None,
+        help="append each change of a servo's Torque Enable (time, ID, value) to FILE: when it was armed",
+    )
     add_rerun_option(p)
     p.set_defaults(func=run)
+
+
+def log_torque_enable(bus: Any, path: str) -> Any:
+    """Wrap `bus.receive` so that every change of a servo's Torque Enable, as the instruction that made it
+    is executed, is appended to `path` as one line `t id value` (t: the emulator clock [s]). A bench
+    record of when the servo was armed, independent of what the client says about itself."""
+    out = open(path, "a", encoding="utf-8")  # noqa: SIM115 (open for the emulator's life)
+    last = {s.id: int(s.register("Torque Enable")) for s in bus.servos}
+    receive = bus.receive
+
+    def logged(data: bytes, baud: int, t: float | None = None) -> None:
+        receive(data, baud, t)
+        for s in bus.servos:
+            value = int(s.register("Torque Enable"))
+            if value != last[s.id]:
+                last[s.id] = value
+                out.write(f"{bus.clock.now():.6f} {s.id} {value}\n")
+                out.flush()
+
+    bus.receive = logged
+    return out
 
 
 def load_config(args: argparse.Namespace) -> Any:
@@ -130,6 +157,11 @@ def run(args: argparse.Namespace) -> int:
     spec = rerun_spec(args.rerun)
     check_link(args.link)
     bus = build_bus(config, RealClock())
+    if args.torque_log:
+        try:
+            log_torque_enable(bus, args.torque_log)
+        except OSError as exc:
+            raise UserError(f"--torque-log {args.torque_log}: cannot open it ({exc})") from None
     try:
         server = PtyServer(bus, args.link)
     except OSError as exc:

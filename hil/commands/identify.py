@@ -5,18 +5,19 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from hil import jsonout
 from hil.config.app import load_config
 from hil.config.overrides import looks_like_override
 from hil.errors import UserError
 from hil.identify.experiments import SequenceSpec
 from hil.identify.report import estimates, toml_fragment, warnings
 from hil.identify.session import ANCHORS, IdentifyOptions, identify
+from hil.runtime.outcome import PROCESS
 from hil.telemetry.rerun_spec import add_rerun_argument, parse_rerun_spec
 
 
@@ -93,6 +94,12 @@ def _rerun(spec: Any, result: Any) -> None:
     sink.close()
 
 
+def _print_json(out: dict[str, Any], exit_code: int) -> None:
+    out["exit_code"] = PROCESS.exit_code(exit_code)  # the process's (the one rule), sealed with it
+    PROCESS.seal()
+    print(jsonout.dumps(out), flush=True)
+
+
 def handle(args: argparse.Namespace) -> int:
     config, overrides = args.config, list(args.overrides or [])
     if config is not None and looks_like_override(config) and not Path(config).exists():
@@ -108,6 +115,15 @@ def handle(args: argparse.Namespace) -> int:
         )
         print(f"tbg-hil identify: {cfg.source} on {where}, |duty| <= {args.max_duty:g}", flush=True)
     result = identify(cfg, options)
+    unconfirmed = result.stop is not None and not result.stop.confirmed
+    if unconfirmed:  # loud, on stderr whatever else is printed: the exit code is 4 (PROCESS)
+        print("tbg-hil identify: safe stop NOT CONFIRMED by the servo: CHECK IT NOW; "
+              + "; ".join(result.stop.failures), file=sys.stderr, flush=True)  # fmt: skip
+    if PROCESS.stop_requested and result.model_fit is not None:
+        # the sequence's stop has begun, then a signal: the user wants out; nothing is written
+        print(f"tbg-hil identify: {PROCESS.signal_name} received: the fit is not written or printed",
+              file=sys.stderr)  # fmt: skip
+        return PROCESS.exit_code(0)
     if result.model_fit is None:
         stop = result.stop
         if stop is None:
@@ -117,10 +133,9 @@ def handle(args: argparse.Namespace) -> int:
         print(f"tbg-hil identify: stopped: {result.reason.value}: {result.detail} ({safe})", file=sys.stderr)
         if args.json:
             stopped = None if stop is None else {"confirmed": stop.confirmed, "failures": list(stop.failures)}
-            print(
-                json.dumps(
-                    {"exit_reason": result.reason.value, "detail": result.detail, "safe_stop": stopped}
-                )
+            _print_json(
+                {"exit_reason": result.reason.value, "detail": result.detail, "safe_stop": stopped},
+                result.exit_code or 1,
             )
         return result.exit_code or 1
     ests = estimates(cfg, result, args.anchor)
@@ -152,11 +167,7 @@ def handle(args: argparse.Namespace) -> int:
             "params": args.out,
             "figures": figures,
         }
-        print(
-            json.dumps(
-                out, default=lambda o: None if isinstance(o, float) and not math.isfinite(o) else str(o)
-            )
-        )
+        _print_json(out, 0)
         return 0
     _print_table(ests, result)
     for w in notes:

@@ -8,19 +8,19 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from hil import jsonout
 from hil.config.app import AppConfig, load_config, with_overrides
 from hil.config.overrides import looks_like_override
 from hil.errors import UserError
 from hil.figures import check_plot_target
 from hil.figures.fig4 import plot_fig4, plot_run
 from hil.identify.report import params_overrides
-from hil.runtime.outcome import ExitReason
+from hil.runtime.outcome import PROCESS, ExitReason
 from hil.runtime.run import RunResult
 from hil.telemetry.recorder import check_record_target
 from hil.telemetry.rerun_spec import add_rerun_argument, parse_rerun_spec
@@ -110,7 +110,7 @@ def format_summary(s: dict[str, Any]) -> str:
         *([verdict] if verdict else []),
         *(
             ["safe stop: NOT CONFIRMED by the servo: CHECK IT NOW; " + "; ".join(stop["failures"])]
-            if stop is not None and not stop["confirmed"]
+            if stop is not None and not stop["confirmed"] and stop.get("torque_sent", True)
             else []
         ),
         f"tau_s {_fmt(s.get('tau_s'), '.3f', ' s')}, "
@@ -146,14 +146,6 @@ def _stop_line(stop: dict[str, Any]) -> str:
     steps = stop.get("failures") or []
     tail = f", after {len(steps)} failed step(s): " + "; ".join(steps) if steps else ""
     return "safe stop: confirmed (torque off read back)" + tail
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if hasattr(obj, "item"):
-        return obj.item()
-    return str(obj)
 
 
 def _comparison_options(options: RunOptions, law: str) -> RunOptions:
@@ -211,38 +203,67 @@ def handle(args: argparse.Namespace) -> int:
     result, summary = _execute(cfg, options, args, log, "")
     if result.reason in (ExitReason.INFEASIBLE, ExitReason.SETUP_ERROR):
         if args.json:
-            summary.pop("events", None)
-            print(json.dumps(summary, default=_json_default))
+            _print_json(summary, {}, result.exit_code)
         raise UserError(result.detail)
     if not args.json:
         print(format_summary(summary), flush=True)
     exit_code = result.exit_code
     compared: dict[str, RunResult] = {}
     summaries: dict[str, dict[str, Any]] = {}
-    if exit_code == 0:  # an interrupted or faulty run does not go on to the comparison
-        for law in cfg.comparison.laws:
-            c_cfg = with_overrides(cfg, controller={"law": law})
-            c_res, c_sum = _execute(
-                c_cfg, _comparison_options(options, law), args, log, f" [comparison {law}]"
-            )
-            compared[law], summaries[law] = c_res, c_sum
-            if not args.json and c_res.reason not in (ExitReason.SETUP_ERROR, ExitReason.INFEASIBLE):
-                print(format_summary(c_sum), flush=True)
-            if c_res.exit_code != 0:
-                exit_code = c_res.exit_code
-                if c_res.reason in (ExitReason.SETUP_ERROR, ExitReason.INFEASIBLE):
-                    log(f"comparison {law}: {c_res.detail}")
-                break
+    skipped: list[dict[str, str]] = []
+    for law in cfg.comparison.laws:
+        why = _skip_reason(exit_code)
+        if why is not None:  # an interrupted or faulty run does not go on to the comparison
+            skipped.append({"phase": f"comparison {law}", "reason": why})
+            log(f"comparison {law}: skipped, not armed: {why}")
+            continue
+        c_res, c_sum = _execute(cfg_for(cfg, law), _comparison_options(options, law), args, log,
+                                f" [comparison {law}]")  # fmt: skip
+        if PROCESS.stop_requested and not c_res.torque_sent:  # the request came while it was being built
+            skipped.append({"phase": f"comparison {law}", "reason": _skip_reason(0) or ""})
+            log(f"comparison {law}: skipped, not armed: {_skip_reason(0)}")
+            continue
+        compared[law], summaries[law] = c_res, c_sum
+        if not args.json and c_res.reason not in (ExitReason.SETUP_ERROR, ExitReason.INFEASIBLE):
+            print(format_summary(c_sum), flush=True)
+        if c_res.exit_code != 0:
+            exit_code = c_res.exit_code
+            if c_res.reason in (ExitReason.SETUP_ERROR, ExitReason.INFEASIBLE):
+                log(f"comparison {law}: {c_res.detail}")
+    if skipped:
+        summary["skipped"] = skipped
     if args.plot:
         path = plot_fig4(result, compared, args.plot) if compared else plot_run(result, args.plot)
         summary["figures"] = [str(path)]
         if not args.json:
             print(f"figure: {path}")
     if args.json:
-        summary.pop("events", None)
-        if summaries:
-            summary["comparison"] = {
-                law: {k: v for k, v in s.items() if k != "events"} for law, s in summaries.items()
-            }
-        print(json.dumps(summary, default=_json_default))
+        _print_json(summary, summaries, exit_code)
     return exit_code
+
+
+def cfg_for(cfg: AppConfig, law: str) -> AppConfig:
+    return with_overrides(cfg, controller={"law": law})
+
+
+def _skip_reason(exit_code: int) -> str | None:
+    """Why a later run must not arm: a stop request (a signal, at any moment before), or an earlier run
+    that did not end normally."""
+    if PROCESS.stop_requested:
+        return f"{PROCESS.signal_name} received: a stop request ends the process's motion"
+    if exit_code != 0:
+        return f"an earlier run ended with exit code {exit_code}"
+    return None
+
+
+def _print_json(summary: dict[str, Any], comparisons: dict[str, dict[str, Any]], exit_code: int) -> None:
+    """The one JSON object; its top-level `exit_code` is the process's (the one exit-code rule, sealed
+    here so that a later signal cannot make them differ)."""
+    out = {k: v for k, v in summary.items() if k != "events"}
+    if comparisons:
+        out["comparison"] = {
+            law: {k: v for k, v in s.items() if k != "events"} for law, s in comparisons.items()
+        }
+    out["exit_code"] = PROCESS.exit_code(exit_code)
+    PROCESS.seal()
+    print(jsonout.dumps(out), flush=True)

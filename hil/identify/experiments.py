@@ -137,8 +137,8 @@ class Rig:
 
     def _arm(self) -> None:
         self.group.configure()  # the watchdog again: safe_stop cleared it
-        self.group.enable()
-        self.armed = self.sup.armed = True
+        self.sup.enable(self.group)  # Torque Enable 1 sent: the stop's confirmation matters from here
+        self.armed = True
 
     def torque_off(self) -> None:
         if self.armed:

@@ -99,3 +99,69 @@ def classify(exc: BaseException, armed: bool) -> tuple[ExitReason, str]:
     if isinstance(exc, UserError):
         return ExitReason.CONTROL_ERROR, str(exc)
     return ExitReason.CONTROL_ERROR, f"{type(exc).__name__}: {exc}"
+
+
+class ProcessOutcome:
+    """The one exit-code rule of a `tbg-hil` process, whatever it ran (runs, a comparison, identify) and
+    whatever failed afterwards (a closed stdout, a hung-up terminal):
+
+    1. 4 when any servo this process switched torque on was not confirmed off by its safe stop;
+    2. else the signal's code (130 SIGINT, 143 SIGTERM/SIGHUP/SIGQUIT) once a stop was requested;
+    3. else the command's own code.
+
+    A stop request is latched for the rest of the process (`stop_requested`): no later run arms. Only a
+    session opened by `begin()` (the CLI's `main`) latches, so that an embedding caller (or a test) that
+    runs experiments directly is not affected by a signal of an earlier run. `seal()` freezes the code
+    once the final output has been written: a signal after that changes nothing (there is nothing left
+    to stop), so the printed `exit_code` is the process's.
+    """
+
+    def __init__(self) -> None:
+        self._reset(active=False)
+
+    def _reset(self, active: bool) -> None:
+        self.active = active
+        self.sealed = False
+        self.signal_name = ""
+        self.signal_code = 0
+        self.unconfirmed: list[str] = []
+        self.run_code = 0  # the first non-zero code of a run (for a command whose output was cut short)
+
+    def begin(self) -> None:
+        self._reset(active=True)
+
+    def end(self) -> None:
+        self.active = False
+
+    def seal(self) -> None:
+        self.sealed = True
+
+    @property
+    def stop_requested(self) -> bool:
+        return self.active and bool(self.signal_name)
+
+    def note_signal(self, name: str, interrupt: bool) -> None:
+        """A stop request by signal (the first one names it)."""
+        if not self.active or self.sealed or self.signal_name:
+            return
+        self.signal_name = name
+        self.signal_code = (ExitReason.INTERRUPTED if interrupt else ExitReason.TERMINATED).exit_code
+
+    def note_stop(self, torque_sent: bool, confirmed: bool, detail: str) -> None:
+        """A safe stop's result; its confirmation matters only if this process sent Torque Enable 1."""
+        if self.active and torque_sent and not confirmed:
+            self.unconfirmed.append(detail)
+
+    def note_run(self, code: int) -> None:
+        if self.active and not self.run_code:
+            self.run_code = code
+
+    def exit_code(self, command_code: int) -> int:
+        if self.unconfirmed:
+            return STOP_UNCONFIRMED_EXIT
+        if self.signal_code:
+            return self.signal_code
+        return command_code
+
+
+PROCESS = ProcessOutcome()

@@ -24,7 +24,7 @@ from hil.clock import Clock
 from hil.config.app import LimitsConfig
 from hil.controllers.base import Controller
 from hil.runtime.loop import run_loop
-from hil.runtime.outcome import STOP_UNCONFIRMED_EXIT, ExitReason, StopRun, classify
+from hil.runtime.outcome import PROCESS, STOP_UNCONFIRMED_EXIT, ExitReason, StopRun
 from hil.runtime.pacing import LoopStats, Pacer, TimingLog, realtime_hardening
 from hil.runtime.record import CycleLog, RowLayout
 from hil.runtime.summary import missed_target, run_summary
@@ -61,6 +61,7 @@ class RunResult:
     summary: dict[str, Any] = field(default_factory=dict)
     columns: tuple[str, ...] = ()
     stop_confirmed: bool = True
+    torque_sent: bool = False  # Torque Enable 1 was sent to the servo by this run
 
     @property
     def exit_code(self) -> int:
@@ -128,15 +129,21 @@ class Run:
                 reason, detail = self._arm_and_loop()
             except (StopRun, KeyboardInterrupt, Exception) as exc:  # every exit goes through the safe stop
                 sup.signals.stopping = True  # first: a second Ctrl-C here must not skip the next line
-                reason, detail = classify(exc, sup.armed)
+                reason, detail = sup.classify(exc)
             finally:
                 sup.signals.stopping = True  # nor the stop (from here every signal is deferred)
                 reason, detail, summary = self._stop(reason, detail)
+        result = RunResult(
+            reason, detail, self.cycles.rows(), self._stats(), summary, self.layout.columns,
+            self._confirmed(), self.supervisor.torque_sent,
+        )  # fmt: skip
+        PROCESS.note_run(result.exit_code)
+        return result
+
+    def _confirmed(self) -> bool:
+        """The stop confirmed, or not this run's concern (torque never sent: nothing was armed)."""
         stop = self.outcome.stop if self.outcome is not None else None
-        confirmed = stop is None or stop.confirmed
-        return RunResult(
-            reason, detail, self.cycles.rows(), self._stats(), summary, self.layout.columns, confirmed
-        )
+        return stop is None or stop.confirmed or not self.supervisor.stop_matters
 
     def _setup(self, attempts: int = 3) -> None:
         """connect + configure; a transient communication failure is retried (torque is still off)."""
@@ -193,8 +200,7 @@ class Run:
         sup.approve(plan)
         sup.signals.check()
         self.pacer.wait()
-        group.enable()
-        sup.armed = True
+        sup.enable(group)
         self.pacer.start()  # the deadline grid starts after arming (enable's verified writes take ms)
         self._event("armed: torque on at Goal PWM 0")
         for warning in self.spec.arm_warnings:
@@ -210,7 +216,10 @@ class Run:
         self.outcome = self.supervisor.stop(self.group, reason, detail)
         stop = self.outcome.stop
         if stop is not None and not stop.confirmed:
-            self._event("safe stop NOT confirmed: " + "; ".join(stop.failures), "critical")
+            if self.supervisor.stop_matters:
+                self._event("safe stop NOT confirmed: " + "; ".join(stop.failures), "critical")
+            else:
+                self._event("stop not read back (torque was never switched on by this run)", "info")
         if reason is ExitReason.COMPLETED:  # the plan ran to its end: did it do what it promised?
             miss = missed_target(
                 run_summary(self, reason, detail), self.spec.settle_angle_tol, self.spec.settle_speed_tol
@@ -218,7 +227,7 @@ class Run:
             if miss is not None:
                 reason, detail = ExitReason.MISSED_TARGET, miss
         level = "error" if reason.is_fault and reason.exit_code != 2 else "info"
-        confirmed = stop is None or stop.confirmed
+        confirmed = self._confirmed()
         self._event(f"{'safe stop' if confirmed else 'stop (unconfirmed)'}: {reason.value}: {detail}", level)
         summary = run_summary(self, reason, detail)
         summary["exit_code"] = reason.exit_code if confirmed else STOP_UNCONFIRMED_EXIT

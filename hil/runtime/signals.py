@@ -4,6 +4,10 @@ A handler never interrupts a bus transaction half-way (that would leave the SDK'
 safe stop unable to write): it only sets a flag, and the loop sees it within one period. A second Ctrl-C
 while the loop runs raises KeyboardInterrupt (the user insists: a loop stuck in a read is escaped), but
 once the safe stop has begun every signal is deferred: nothing can interrupt it.
+
+Every signal is also a stop request for the rest of the process (hil.runtime.outcome.PROCESS): a run that
+would start after it (the Fig. 4 comparison, identify's next leg) does not arm, and the process exits with
+the signal's code.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from collections.abc import Iterator
 from types import FrameType
 from typing import Any
 
-from hil.runtime.outcome import ExitReason, StopRun
+from hil.runtime.outcome import PROCESS, ExitReason, StopRun
 
 _NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
 for _name in ("SIGHUP", "SIGQUIT"):  # POSIX only
@@ -31,10 +35,12 @@ class SignalGuard:
         self.signal_name = ""
         self.deferred: list[str] = []  # signals that arrived during the safe stop
         self.stopping = False
+        self.inherited = False  # the request came before this guard (an earlier run of the process)
         self._old: dict[int, Any] = {}
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         name = _NAMES.get(signum, str(signum))
+        PROCESS.note_signal(name, signum == signal.SIGINT)
         if self.stopping:
             self.deferred.append(name)
             return
@@ -49,6 +55,10 @@ class SignalGuard:
         if threading.current_thread() is not threading.main_thread():
             yield self
             return
+        if PROCESS.stop_requested and self.reason is None:  # an earlier signal of this process
+            self.reason = ExitReason.INTERRUPTED if PROCESS.signal_name == "SIGINT" else ExitReason.TERMINATED
+            self.signal_name = PROCESS.signal_name
+            self.inherited = True
         for sig in _NAMES:
             self._old[sig] = signal.signal(sig, self._handler)
         try:
@@ -61,7 +71,8 @@ class SignalGuard:
     def check(self) -> None:
         """StopRun if a stop was requested."""
         if self.reason is not None:
-            raise StopRun(self.reason, f"received {self.signal_name}")
+            when = " earlier in this process: not started" if self.inherited else ""
+            raise StopRun(self.reason, f"received {self.signal_name}{when}")
 
     @contextlib.contextmanager
     def deferred_section(self) -> Iterator[None]:
@@ -76,7 +87,11 @@ _STOP_BEGUN = threading.Event()  # a safe stop has begun in this process
 
 def _process_handler(signum: int, frame: FrameType | None) -> None:
     if _STOP_BEGUN.is_set():
-        return  # the run is over (its stop done or under way): the process only prints and exits
+        # A run's stop is done or under way: never raise into the printing or into the next run's set-up;
+        # the request is latched instead, so that no later run arms and the exit code is the signal's.
+        PROCESS.note_signal(_NAMES.get(signum, str(signum)), signum == signal.SIGINT)
+        return
+    PROCESS.note_signal(_NAMES.get(signum, str(signum)), signum == signal.SIGINT)
     if signum == signal.SIGINT:
         raise KeyboardInterrupt
     raise SystemExit(_EXIT_TERMINATED)
@@ -88,9 +103,9 @@ _EXIT_TERMINATED = ExitReason.TERMINATED.exit_code
 def install_process_handlers() -> None:
     """For the `tbg-hil` process itself (not for a caller that embeds it): outside a run, SIGINT raises
     KeyboardInterrupt and SIGTERM, SIGHUP, SIGQUIT exit 143, as before; once a run's safe stop has begun,
-    all four are ignored for the rest of the process. A second Ctrl-C that arrives after the run restored
-    these handlers (while the summary is printed, or while the interpreter exits) then cannot kill the
-    process by signal or change its exit code. A run installs its own SignalGuard over these."""
+    all four only latch a stop request (PROCESS) for the rest of the process: a Ctrl-C that arrives after
+    the run restored these handlers (while the summary is printed, or the next run is being built) cannot
+    kill the process by signal, and no later run arms. A run installs its own SignalGuard over these."""
     if threading.current_thread() is not threading.main_thread():
         return
     for sig in _NAMES:

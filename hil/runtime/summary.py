@@ -60,6 +60,13 @@ def _worst(joints: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _stop_entry(stop: Any, torque_sent: bool) -> dict[str, Any]:
+    """The safe stop's result; with `torque_sent: false` when it was not confirmed but the run never
+    switched torque on (not an "unconfirmed stop": nothing was armed, e.g. no servo answered)."""
+    entry = {"confirmed": stop.confirmed, "failures": list(stop.failures)}
+    return entry if torque_sent or stop.confirmed else {**entry, "torque_sent": False}
+
+
 def run_summary(run: Run, reason: ExitReason, detail: str) -> dict[str, Any]:
     rows = run.cycles.rows()
     joints = [_joint_report(run, rows, j) for j in range(run.layout.m)]
@@ -76,7 +83,7 @@ def run_summary(run: Run, reason: ExitReason, detail: str) -> dict[str, Any]:
         "t_arm": reports.finite_or_none(sup.t_arm),
         "cycles": run.cycles.n,
         "missed_reads": sup.missed_reads,
-        "safe_stop": None if stop is None else {"confirmed": stop.confirmed, "failures": list(stop.failures)},
+        "safe_stop": None if stop is None else _stop_entry(stop, sup.torque_sent),
         "loop": run._stats().as_dict(),
         "feasibility": run.feasibility,
         "notes": run.notes,

@@ -15,12 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.errors import CommError, DriverError, PortError
+from drivers.errors import CommError, ConfigMismatch, DriverError, PortError
 from drivers.state import JointGroup, JointStates, StopReport
 from hil.config.app import LimitsConfig
 from hil.controllers.base import Command, Plan
 from hil.controllers.feasibility import LimitMonitor, LimitViolation
-from hil.runtime.outcome import ExitReason, StopRun, classify
+from hil.runtime.outcome import PROCESS, ExitReason, StopRun, classify
 from hil.runtime.signals import SignalGuard
 
 
@@ -73,6 +73,7 @@ class Supervisor:
         self.missed_reads = 0
         self._consecutive_missed = 0
         self.armed = False
+        self.torque_sent = False  # Torque Enable 1 was sent (even if its read-back was then lost)
         self.t_arm = math.nan
         self._event = event or (lambda _text, _level: None)
 
@@ -90,6 +91,19 @@ class Supervisor:
         if not self.force:
             raise StopRun(ExitReason.INFEASIBLE, text + "; raise tau_s or pass --force")
         self._event("infeasible plan run anyway (--force): " + text, "warn")
+
+    def enable(self, group: JointGroup) -> None:
+        """Torque on (the group's verified enable). From the moment Torque Enable 1 is sent the run counts
+        as armed for the fault table: a read-back lost after it is not "refused before torque on"."""
+        self.torque_sent = True
+        group.enable()
+        self.armed = True
+
+    def classify(self, exc: BaseException) -> tuple[ExitReason, str]:
+        """The reason for an exception that ended the run: the set-up table only while torque was never
+        sent, or when the enable's read-back itself showed torque still off."""
+        armed = self.armed or (self.torque_sent and not _enable_read_off(exc))
+        return classify(exc, armed)
 
     # -- each cycle ---------------------------------------------------------------------------------
     def admit(self, group: JointGroup) -> JointStates | None:
@@ -171,4 +185,17 @@ class Supervisor:
                     self._event(f"closing the port failed: {exc}", "warn")
         if self.signals.deferred:
             self._event(f"deferred during the safe stop: {', '.join(self.signals.deferred)}", "warn")
+        if report is not None:
+            PROCESS.note_stop(self.torque_sent, report.confirmed, "; ".join(report.failures))
         return Outcome(reason, detail, report)
+
+    @property
+    def stop_matters(self) -> bool:
+        """Whether the stop's confirmation is this run's concern: torque was (maybe) switched on by it. A
+        servo never armed (not found, refused at set-up) is never reported as an unconfirmed stop."""
+        return self.torque_sent
+
+
+def _enable_read_off(exc: BaseException) -> bool:
+    """The enable's read-back answered Torque Enable 0: torque did not go on."""
+    return isinstance(exc, ConfigMismatch) and exc.register == "torque_enable" and exc.read_back == 0
