@@ -22,11 +22,11 @@ from hil import laws
 from hil.clock import RealClock
 from hil.config.app import load_config, with_overrides
 from hil.models.pendulum import computed_torque_scalar
-from hil.wiring.experiment import (
+from hil.wiring import (
     RunOptions,
     TBGCache,
-    _emulator_connect,
     build_experiment,
+    emulator_connect,
     motor_model,
     segments_for,
 )
@@ -61,7 +61,7 @@ def naive(seconds: float) -> dict[str, float]:
     cfg = load_config(None)
     clock = RealClock()
     motor = motor_model(cfg)
-    connect, _emu = _emulator_connect(cfg, clock, motor)
+    connect, _emu = emulator_connect(cfg, clock, motor)
     servo = connect()
     servo.configure()
     st = servo.read_all()[0]

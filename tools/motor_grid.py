@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hil.clock import VirtualClock  # noqa: E402
-from hil.config.app import AppConfig, load_config  # noqa: E402
-from hil.wiring.experiment import RunOptions, build_experiment, with_overrides  # noqa: E402
+from hil.config.app import AppConfig, load_config, with_overrides  # noqa: E402
+from hil.wiring import RunOptions, build_experiment  # noqa: E402
 
 
 def run(cfg: AppConfig, swing_s: float = 0.0) -> tuple[str, float | None]:

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Any
 
 from drivers.dynamixel import PingResult
-from drivers.errors import CommError, PortError, ServoNotFound
 from drivers.state import StopReport
 from hil.clock import Clock, RealClock, VirtualClock
 from hil.config.app import AppConfig, JointConfig
@@ -23,6 +22,8 @@ from hil.errors import UserError
 from hil.identify.experiments import Rig, SequenceRecord, SequenceSpec, run_sequence
 from hil.identify.fit import ModelFit, Stiction, VelocityCheck, fit_model, stiction, velocity_check
 from hil.models.pendulum import PendulumParams
+from hil.runtime.connect import open_group
+from hil.runtime.limits import joint_limits
 from hil.runtime.outcome import ExitReason, StopRun, classify
 from hil.runtime.supervisor import Supervisor
 
@@ -81,68 +82,30 @@ def _joint(cfg: AppConfig, name: str | None) -> JointConfig:
     )
 
 
-def _group(port: Any, cfg: AppConfig, joint: JointConfig, clock: Clock, duty_max: float) -> Any:
-    """The joint's TorqueServo with its PWM Limit at the duty bound: the servo itself refuses more."""
-    from drivers.dynamixel import Bus
-    from drivers.servo import DriverSettings, ServoSettings, TorqueServo
-    from hil.wiring.experiment import _is_pty
-
-    exp = cfg.experiment
-    pty = isinstance(port, str) and _is_pty(port)  # an emulator process the OS may not schedule for ms
-    bus = Bus.open(port, exp.baudrate, exp.protocol, **({"margin_ms": 10.0} if pty else {}))
-    try:
-        return TorqueServo(
-            bus,
-            [ServoSettings(id=joint.id, pwm_limit=duty_max)],
-            clock=clock,
-            settings=DriverSettings(watchdog_s=exp.watchdog_s, failure_tolerance=cfg.limits.max_missed_reads),
-        )
-    except BaseException:
-        bus.close()
-        raise
-
-
 def _connector(cfg: AppConfig, options: IdentifyOptions, joint: JointConfig, clock: Clock):
-    use_hw = options.port is not None or (cfg.experiment.backend == "hardware" and not options.emulator)
-    if options.port is not None and options.emulator:
-        raise UserError("--port and --emulator exclude each other: pick the serial device or the emulator")
-    if use_hw and options.virtual_time:
-        raise UserError("--virtual-time needs the in-process emulator: drop --port (or pass --emulator)")
+    """`connect()` for the one joint's group (hil.wiring), with its PWM Limit at the duty bound: the
+    servo itself refuses more; and the in-process emulator's bus, if that is the backend."""
+    from drivers.servo import ServoSettings
+    from hil import wiring
+
+    use_hw = wiring.use_hardware(cfg, options.port, options.emulator, options.virtual_time)
+    motor = wiring.motor_model(cfg)
+    servos = [ServoSettings(id=joint.id, pwm_limit=options.spec.duty_max)]
     if use_hw:
-        from drivers.latency import ensure_low_latency
-        from hil.wiring.experiment import _is_pty
-
         port = options.port or cfg.experiment.port
-        if not _is_pty(port):
-            lat = ensure_low_latency(port)  # an FTDI adapter at its default 16 ms holds every reply
-            if lat.changed or not lat.ok:
-                print(f"tbg-hil identify: {lat.advice}", file=sys.stderr)
-        return (lambda: _group(port, cfg, joint, clock, options.spec.duty_max)), None
-    from hil.wiring.experiment import _emulator_connect, motor_model
-    from sim_backend.transport import EmulatedPortHandler
-
-    _unused, bus_emu = _emulator_connect(cfg, clock, motor_model(cfg))
-    return (lambda: _group(EmulatedPortHandler(bus_emu), cfg, joint, clock, options.spec.duty_max)), bus_emu
+        advice = wiring.low_latency_advice(port)
+        if advice is not None:
+            print(f"tbg-hil identify: {advice}", file=sys.stderr)
+        return (lambda: wiring.joint_group(port, cfg, motor, clock, servos)), None
+    bus_emu = wiring.emulator_bus(cfg, clock)
+    return (lambda: wiring.joint_group(wiring.emulator_port(bus_emu), cfg, motor, clock, servos)), bus_emu
 
 
-def _setup(connect: Callable[[], Any], sup: Supervisor, attempts: int = 3) -> tuple[Any, PingResult | None]:
-    """connect + configure (torque off), then the servo's model and firmware for the report; a transient
-    communication failure is retried, and a group that failed is stopped and closed before going on."""
-    for attempt in range(1, attempts + 1):
-        sup.signals.check()
-        group = None
-        try:
-            group = connect()
-            group.configure()
-            return group, group.bus.ping_info(group.ids[0])
-        except BaseException as exc:
-            if group is not None:
-                group.safe_stop()
-                group.close()
-            retry = isinstance(exc, CommError | ServoNotFound) and not isinstance(exc, PortError)
-            if not retry or attempt == attempts:
-                raise
-    raise AssertionError("unreachable")
+def _setup(connect: Callable[[], Any], sup: Supervisor, keep: Callable[[Any], None]) -> PingResult | None:
+    """The run's set-up (hil.runtime.connect.open_group: connect + configure, torque off, transient
+    failures retried), then the servo's model and firmware for the report."""
+    group = open_group(connect, sup.signals.check, keep)
+    return group.bus.ping_info(group.ids[0])
 
 
 def identify(
@@ -157,11 +120,7 @@ def identify(
         raise UserError(f"--anchor {options.anchor!r}: use one of {', '.join(ANCHORS)}")
     joint = _joint(cfg, options.joint)
     model = joint.model if joint.model is not None else cfg.model
-    limits = dataclasses.replace(
-        cfg.limits,
-        angle_window=joint.angle_window or cfg.limits.angle_window,
-        speed_max=joint.speed_max or cfg.limits.speed_max,
-    )
+    limits = joint_limits(cfg)[cfg.joint_list().index(joint)]  # [limits] with the joint's own, checked
     if clock is None:
         clock = VirtualClock() if options.virtual_time else RealClock()
     connect, emulator = _connector(cfg, options, joint, clock)
@@ -169,13 +128,20 @@ def identify(
     sup = Supervisor(limits, period, 1)
     group, info, record = None, None, None
     reason, detail = ExitReason.COMPLETED, "identification sequence completed"
+    set_up = False
+
+    def keep(g: Any) -> None:
+        nonlocal group
+        group = g  # from the moment it is open, whatever fails next: the stop below reaches it
+
     with sup.signals.installed():
         try:
-            group, info = _setup(connect, sup)
+            info = _setup(connect, sup, keep)
+            set_up = True
             rig = Rig(group, sup, clock, cfg.experiment.rate_hz, model.mount_angle, on_cycle)
             record = run_sequence(rig, options.spec)
         except (StopRun, KeyboardInterrupt, Exception) as exc:  # every exit goes through the safe stop
-            reason, detail = classify(exc, sup.armed or group is not None)
+            reason, detail = classify(exc, sup.armed or set_up)
             record = None
         finally:
             outcome = sup.stop(group, reason, detail)
@@ -190,7 +156,7 @@ def identify(
 def _fit(cfg: AppConfig, options: IdentifyOptions, result: IdentifyResult, period: float) -> IdentifyResult:
     record, model = result.record, result.model
     assert record is not None and model is not None
-    from hil.wiring.experiment import motor_model
+    from hil.wiring import motor_model
 
     motor = motor_model(cfg)
     vcheck = velocity_check(record.traces, period)

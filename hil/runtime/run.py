@@ -13,21 +13,21 @@ import contextlib
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from drivers.errors import CommError, PortError, ServoNotFound
 from drivers.state import JointGroup, JointStates
 from hil.clock import Clock
 from hil.config.app import LimitsConfig
 from hil.controllers.base import Controller
+from hil.runtime.connect import open_group
 from hil.runtime.loop import run_loop
 from hil.runtime.outcome import STOP_UNCONFIRMED_EXIT, ExitReason, StopRun, classify
 from hil.runtime.pacing import LoopStats, Pacer, TimingLog, realtime_hardening
 from hil.runtime.record import CycleLog, RowLayout
-from hil.runtime.summary import missed_target, run_summary
+from hil.runtime.summary import RunRecord, joint_reports, missed_target, run_summary, target_view
 from hil.runtime.supervisor import Outcome, Supervisor
 from hil.telemetry.schema import Phase
 
@@ -140,25 +140,10 @@ class Run:
 
     def _setup(self, attempts: int = 3) -> None:
         """connect + configure; a transient communication failure is retried (torque is still off)."""
-        for attempt in range(1, attempts + 1):
-            self.supervisor.signals.check()
-            self._event("connect")
-            try:
-                self.group = self.connect()
-                self.supervisor.signals.check()
-                self._event("configure")
-                self.group.configure()
-                self.supervisor.signals.check()
-                return
-            except (CommError, ServoNotFound) as exc:
-                if attempt == attempts or isinstance(exc, PortError):  # a missing port stays missing
-                    raise
-                self._event(f"set-up attempt {attempt} failed ({exc}); retrying", "warn")
-                if self.group is not None:
-                    self.group.safe_stop()
-                    with contextlib.suppress(Exception):
-                        self.group.close()
-                    self.group = None
+        open_group(self.connect, self.supervisor.signals.check, self._keep, self._event, attempts)
+
+    def _keep(self, group: JointGroup | None) -> None:
+        self.group = group
 
     def _first_valid_read(self) -> JointStates:
         assert self.group is not None
@@ -211,16 +196,16 @@ class Run:
         stop = self.outcome.stop
         if stop is not None and not stop.confirmed:
             self._event("safe stop NOT confirmed: " + "; ".join(stop.failures), "critical")
+        record = self.record()
+        joints = joint_reports(record)  # the rows are final: their settling is computed once
         if reason is ExitReason.COMPLETED:  # the plan ran to its end: did it do what it promised?
-            miss = missed_target(
-                run_summary(self, reason, detail), self.spec.settle_angle_tol, self.spec.settle_speed_tol
-            )
+            miss = missed_target(target_view(joints), self.spec.settle_angle_tol, self.spec.settle_speed_tol)
             if miss is not None:
                 reason, detail = ExitReason.MISSED_TARGET, miss
         level = "error" if reason.is_fault and reason.exit_code != 2 else "info"
         confirmed = stop is None or stop.confirmed
         self._event(f"{'safe stop' if confirmed else 'stop (unconfirmed)'}: {reason.value}: {detail}", level)
-        summary = run_summary(self, reason, detail)
+        summary = run_summary(replace(record, events=tuple(self.events)), reason, detail, joints)
         summary["exit_code"] = reason.exit_code if confirmed else STOP_UNCONFIRMED_EXIT
         with contextlib.suppress(Exception):
             self.sink.close()
@@ -233,3 +218,24 @@ class Run:
 
     def _stats(self) -> LoopStats:
         return self.timing.stats(self.period, self.pacer.overruns, self.pacer.t0)
+
+    def record(self) -> RunRecord:
+        """The run as it stands, frozen for hil.runtime.summary (rows, segments, supervisor, stop, events)."""
+        sup = self.supervisor
+        return RunRecord(
+            rows=self.cycles.rows(),
+            layout=self.layout,
+            segment_log=tuple(self.controller.segment_log),
+            settle_angle_tol=self.spec.settle_angle_tol,
+            settle_speed_tol=self.spec.settle_speed_tol,
+            period=self.period,
+            tau_max=tuple(float(x) for x in sup.tau_max),
+            t_arm=sup.t_arm,
+            cycles=self.cycles.n,
+            missed_reads=sup.missed_reads,
+            stop=self.outcome.stop if self.outcome is not None else None,
+            loop=self._stats(),
+            feasibility=tuple(self.feasibility),
+            notes=tuple(self.notes),
+            events=tuple(self.events),
+        )

@@ -1,31 +1,64 @@
 """The summary of a finished run (the JSON `--json` prints and `--record` writes), per joint and overall.
 
 For one joint the keys are those of v1 (settling_time, settled_within_tau_s, final_error, ...); with
-several, each joint has its entry under `joints` and the top level reports the worst joint.
+several, each joint has its entry under `joints` and the top level reports the worst joint. The summary
+reads a `RunRecord`, the frozen account of the run that hil.runtime.run.Run hands over when it has
+stopped, not the Run itself.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from hil.runtime import settling as reports
 from hil.runtime.outcome import ExitReason
+from hil.runtime.pacing import LoopStats
+from hil.runtime.record import RowLayout
 
-if TYPE_CHECKING:
-    from hil.runtime.run import Run
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What a run did, as the summary needs it: the rows (layout `layout`), the controller's segment log,
+    the settling tolerances [rad, rad/s] and the period [s]; the supervisor's torque clamp (m,) [N m],
+    arming time [s], cycle count and missed reads; the safe stop's report (None: no group to stop), the
+    loop's timing figures, the feasibility checks, the notes and the events (t, text, level)."""
+
+    rows: np.ndarray
+    layout: RowLayout
+    segment_log: tuple[dict[str, Any], ...]
+    settle_angle_tol: float
+    settle_speed_tol: float
+    period: float
+    tau_max: tuple[float, ...]
+    t_arm: float
+    cycles: int
+    missed_reads: int
+    stop: Any  # drivers' StopReport: confirmed, failures
+    loop: LoopStats
+    feasibility: tuple[dict[str, Any], ...] = ()
+    notes: tuple[str, ...] = ()
+    events: tuple[tuple[float, str, str], ...] = ()
 
 
-def _joint_report(run: Run, rows: Any, j: int) -> dict[str, Any]:
-    lay, spec = run.layout, run.spec
+def joint_reports(record: RunRecord) -> list[dict[str, Any]]:
+    """Per joint: its MOVE/HOLD segments' settling, final error and peak torque (the summary's `joints`)."""
+    return [_joint_report(record, j) for j in range(record.layout.m)]
+
+
+def _joint_report(record: RunRecord, j: int) -> dict[str, Any]:
+    lay, rows = record.layout, record.rows
     i_t = lay.index["t"]
     i_q, i_dq = int(lay.joint_index["theta"][j]), int(lay.joint_index["dtheta"][j])
     segments = reports.segment_reports(
         rows,
-        run.controller.segment_log,
-        spec.settle_angle_tol,
-        spec.settle_speed_tol,
-        run.period,
+        list(record.segment_log),
+        record.settle_angle_tol,
+        record.settle_speed_tol,
+        record.period,
         cols=(i_t, i_q, i_dq),
         joint=j,
     )
@@ -42,7 +75,7 @@ def _joint_report(run: Run, rows: Any, j: int) -> dict[str, Any]:
     }
 
 
-def _worst(joints: list[dict[str, Any]]) -> dict[str, Any]:
+def worst_joint(joints: list[dict[str, Any]]) -> dict[str, Any]:
     """The top-level figures: the latest settling, the largest errors (for one joint, its own figures:
     the keys and values of v1)."""
     times = [j["settling_time"] for j in joints]
@@ -60,27 +93,34 @@ def _worst(joints: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def run_summary(run: Run, reason: ExitReason, detail: str) -> dict[str, Any]:
-    rows = run.cycles.rows()
-    joints = [_joint_report(run, rows, j) for j in range(run.layout.m)]
-    top = _worst(joints)
-    sup = run.supervisor
-    stop = run.outcome.stop if run.outcome is not None else None
-    tau_max = [reports.finite_or_none(float(x)) for x in sup.tau_max]
+def target_view(joints: list[dict[str, Any]]) -> dict[str, Any]:
+    """What `missed_target` reads of the joints' reports, as the summary has it: for one joint its
+    figures at the top level (no name), for several each under `joints`."""
+    return {"joints": joints} if len(joints) > 1 else worst_joint(joints)
+
+
+def run_summary(
+    record: RunRecord, reason: ExitReason, detail: str, joints: list[dict[str, Any]] | None = None
+) -> dict[str, Any]:
+    """The summary of `record` ended for `reason` (`joints`: its `joint_reports`, if computed already)."""
+    joints = joints if joints is not None else joint_reports(record)
+    top = worst_joint(joints)
+    stop = record.stop
+    tau_max = [reports.finite_or_none(float(x)) for x in record.tau_max]
     out: dict[str, Any] = {
         "exit_reason": reason.value,
         "detail": detail,
         "exit_code": reason.exit_code,
         **top,
         "torque_clamp": tau_max[0] if len(tau_max) == 1 else tau_max,
-        "t_arm": reports.finite_or_none(sup.t_arm),
-        "cycles": run.cycles.n,
-        "missed_reads": sup.missed_reads,
+        "t_arm": reports.finite_or_none(record.t_arm),
+        "cycles": record.cycles,
+        "missed_reads": record.missed_reads,
         "safe_stop": None if stop is None else {"confirmed": stop.confirmed, "failures": list(stop.failures)},
-        "loop": run._stats().as_dict(),
-        "feasibility": run.feasibility,
-        "notes": run.notes,
-        "events": [{"t": t, "text": text, "level": level} for t, text, level in run.events],
+        "loop": record.loop.as_dict(),
+        "feasibility": list(record.feasibility),
+        "notes": list(record.notes),
+        "events": [{"t": t, "text": text, "level": level} for t, text, level in record.events],
     }
     if len(joints) > 1:
         out["joints"] = joints

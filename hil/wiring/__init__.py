@@ -1,1 +1,52 @@
-"""Config -> port or emulator -> joint group -> controller: the one public way to build a run."""
+"""Config -> port or emulator -> joint group -> controller: the one public way to build a run, used by
+`run` (hil.commands.run), `identify` (hil.identify.session), the benchmarks and the tools.
+
+- `build_experiment(cfg, options)`: everything a run needs, wired, nothing started;
+- `use_hardware`, `low_latency_advice`, `is_pty`: which backend, and the serial port's preparation;
+- `emulator_bus`, `emulator_port`, `emulator_connect`: the in-process emulator sharing the clock;
+- `joint_group`: the driver's joint group on a port (any servo settings);
+- `motor_model`, `driver_motor_model`, `friction_compensation`, `segments_for`, `TBGCache`,
+  `build_controller`, `prepare_law`: the pieces of a run's controller and driver.
+"""
+
+from hil.wiring.experiment import (
+    Experiment,
+    RunOptions,
+    TBGCache,
+    build_controller,
+    build_experiment,
+    driver_motor_model,
+    emulator_bus,
+    emulator_connect,
+    emulator_port,
+    friction_compensation,
+    is_pty,
+    joint_group,
+    low_latency_advice,
+    motor_model,
+    prepare_law,
+    run_experiment,
+    segments_for,
+    use_hardware,
+)
+
+__all__ = [
+    "Experiment",
+    "RunOptions",
+    "TBGCache",
+    "build_controller",
+    "build_experiment",
+    "driver_motor_model",
+    "emulator_bus",
+    "emulator_connect",
+    "emulator_port",
+    "friction_compensation",
+    "is_pty",
+    "joint_group",
+    "low_latency_advice",
+    "motor_model",
+    "prepare_law",
+    "run_experiment",
+    "segments_for",
+    "use_hardware",
+]

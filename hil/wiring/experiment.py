@@ -137,41 +137,58 @@ def friction_compensation(cfg: AppConfig) -> FrictionCompensation | None:
     )
 
 
-def _emulator_connect(
-    cfg: AppConfig, clock: Clock, motor: MotorModel
-) -> tuple[Callable[[], JointGroup], Any]:
-    """The in-process emulator: its bus shares `clock`, so virtual time advances its physics. Without an
-    `ids` key it serves exactly the configured joints."""
+def emulator_bus(cfg: AppConfig, clock: Clock) -> Any:
+    """The in-process emulator's bus (sim_backend): it shares `clock`, so virtual time advances its
+    physics. Without an `ids` key it serves exactly the configured joints."""
     from hil.config.emulator import emulator_config
     from sim_backend import build_bus
-    from sim_backend.transport import EmulatedPortHandler
 
     table = dict(cfg.emulator)
     table.setdefault("baud", cfg.experiment.baudrate)  # a config without [emulator] still connects
     table.setdefault("ids", [j.id for j in cfg.joint_list()])
     ecfg = emulator_config(table, f"{cfg.source} [emulator]")
     # Virtual time is lock step: replies are ready at once (no wire time against a clock that jumps).
-    bus_emu = build_bus(ecfg, clock, wire_timing=False if isinstance(clock, VirtualClock) else None)
+    return build_bus(ecfg, clock, wire_timing=False if isinstance(clock, VirtualClock) else None)
+
+
+def emulator_port(bus_emu: Any) -> Any:
+    """A dynamixel_sdk port onto the in-process emulator's bus."""
+    from sim_backend.transport import EmulatedPortHandler
+
+    return EmulatedPortHandler(bus_emu)
+
+
+def emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[Callable[[], JointGroup], Any]:
+    """`connect()` for the run's joint group on the in-process emulator (`emulator_bus`), and its bus."""
+    bus_emu = emulator_bus(cfg, clock)
 
     def connect() -> JointGroup:
-        return _joint_group(EmulatedPortHandler(bus_emu), cfg, motor, clock)
+        return joint_group(emulator_port(bus_emu), cfg, motor, clock)
 
     return connect, bus_emu
 
 
-def _joint_group(port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock) -> JointGroup:
+def joint_group(
+    port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock, servos: Sequence[Any] | None = None
+) -> JointGroup:
+    """The joint group on `port` (a device path or an SDK port object): a TorqueServo on a Bus at the
+    config's baud rate and protocol, with `servos` (drivers.servo.ServoSettings; default: every joint
+    with the driver's motor model `motor`), the Bus Watchdog and the missed-read tolerance of the config.
+    The bus is closed again if the group cannot be built."""
     from drivers.dynamixel import Bus
     from drivers.servo import DriverSettings, ServoSettings, TorqueServo
 
     exp = cfg.experiment
     # A pty's peer is an emulator process that the OS may not schedule for several ms: a wider reply
     # margin turns those waits into late cycles instead of lost replies.
-    margin = {"margin_ms": 10.0} if isinstance(port, str) and _is_pty(port) else {}
+    margin = {"margin_ms": 10.0} if isinstance(port, str) and is_pty(port) else {}
+    if servos is None:
+        servos = [ServoSettings(id=j.id, motor=motor) for j in cfg.joint_list()]
     bus = Bus.open(port, exp.baudrate, exp.protocol, **margin)
     try:
         return TorqueServo(
             bus,
-            [ServoSettings(id=j.id, motor=motor) for j in cfg.joint_list()],
+            list(servos),
             clock=clock,
             settings=DriverSettings(watchdog_s=exp.watchdog_s, failure_tolerance=cfg.limits.max_missed_reads),
         )
@@ -268,18 +285,36 @@ def build_controller(
     return controller, tbgs
 
 
+def low_latency_advice(port: str) -> str | None:
+    """Set the serial adapter's latency timer to 1 ms (not for a pty); the advice to print if it changed
+    or could not be set, else None. An FTDI adapter at its default 16 ms holds every reply that long."""
+    if is_pty(port):
+        return None
+    from drivers.latency import ensure_low_latency
+
+    lat = ensure_low_latency(port)
+    return lat.advice if lat.changed or not lat.ok else None
+
+
+def use_hardware(cfg: AppConfig, port: str | None, emulator: bool, virtual_time: bool) -> bool:
+    """Whether a command's run goes to a device (`--port`, or backend = "hardware" without `--emulator`)
+    rather than the in-process emulator; conflicting flags are a UserError."""
+    use_hw = port is not None or (cfg.experiment.backend == "hardware" and not emulator)
+    if port is not None and emulator:
+        raise UserError("--port and --emulator exclude each other: pick the serial device or the emulator")
+    if use_hw and virtual_time:
+        raise UserError("--virtual-time needs the in-process emulator: drop --port (or pass --emulator)")
+    return use_hw
+
+
 def _hardware_connect(cfg: AppConfig, options: RunOptions, clock: Clock, motor: MotorModel, notes: list[str]):
     port = options.port or cfg.experiment.port
-    if not _is_pty(port):
-        from drivers.latency import ensure_low_latency
-
-        # an FTDI adapter at its default 16 ms holds every reply that long: 1 kHz needs 1 ms
-        lat = ensure_low_latency(port)
-        if lat.changed or not lat.ok:
-            notes.append(lat.advice)
+    advice = low_latency_advice(port)  # 1 kHz needs the 1 ms latency timer
+    if advice is not None:
+        notes.append(advice)
 
     def connect() -> JointGroup:
-        return _joint_group(port, cfg, motor, clock)
+        return joint_group(port, cfg, motor, clock)
 
     return connect
 
@@ -311,11 +346,7 @@ def build_experiment(
     """Everything wired but nothing started: no port is opened until `execute()`."""
     options = options or RunOptions()
     exp = cfg.experiment
-    use_hw = options.port is not None or (exp.backend == "hardware" and not options.emulator)
-    if options.port is not None and options.emulator:
-        raise UserError("--port and --emulator exclude each other: pick the serial device or the emulator")
-    if use_hw and options.virtual_time:
-        raise UserError("--virtual-time needs the in-process emulator: drop --port (or pass --emulator)")
+    use_hw = use_hardware(cfg, options.port, options.emulator, options.virtual_time)
     if clock is None:
         clock = VirtualClock() if options.virtual_time else RealClock()
     motor = driver_motor_model(cfg)
@@ -325,7 +356,7 @@ def build_experiment(
     if use_hw:
         connect = _hardware_connect(cfg, options, clock, motor, notes)
     else:
-        connect, emulator = _emulator_connect(cfg, clock, motor)
+        connect, emulator = emulator_connect(cfg, clock, motor)
     prepared = prepare_law(cfg, cfg.controller.law)
     controller, _tbgs = build_controller(cfg, motor, prepared)
 
@@ -335,7 +366,7 @@ def build_experiment(
         return np.array([stall_torque(full_motor, float(v)) for v in states.voltage])
 
     realtime = exp.realtime and not options.virtual_time
-    if realtime and use_hw and _is_pty(options.port or exp.port):
+    if realtime and use_hw and is_pty(options.port or exp.port):
         # The SDK busy-polls for replies: at SCHED_FIFO it would starve an emulator process serving the
         # pty on the same CPU until every read timed out.
         realtime = False
@@ -376,7 +407,8 @@ def build_experiment(
     return Experiment(cfg, options, clock, run, emulator, recorder, prepared)
 
 
-def _is_pty(port: str) -> bool:
+def is_pty(port: str) -> bool:
+    """Whether the device path is a pseudo-terminal (a `tbg-hil emulate` process on this machine)."""
     real = os.path.realpath(port)
     return real.startswith("/dev/pts/") or real.startswith("/dev/pty")
 
@@ -394,9 +426,16 @@ __all__ = [
     "build_controller",
     "build_experiment",
     "driver_motor_model",
+    "emulator_bus",
+    "emulator_connect",
+    "emulator_port",
     "friction_compensation",
+    "is_pty",
+    "joint_group",
+    "low_latency_advice",
     "prepare_law",
     "run_experiment",
     "segments_for",
+    "use_hardware",
     "with_overrides",
 ]

@@ -21,7 +21,7 @@ from hil.clock import VirtualClock
 from hil.config.app import AppConfig, load_config, with_overrides
 from hil.runtime.outcome import ExitReason
 from hil.runtime.run import RunResult
-from hil.runtime.summary import _worst, missed_target, run_summary
+from hil.runtime.summary import missed_target, run_summary, worst_joint
 from hil.wiring.experiment import Experiment, RunOptions, build_experiment
 from tests.e2e.conftest import ROOT
 
@@ -106,7 +106,7 @@ def _final(q: np.ndarray, dq: np.ndarray, target: float) -> dict[str, float]:
 
 def test_a_completed_run_reports_its_reason_and_the_settling_of_its_rows(one) -> None:
     exp, res = one
-    s = run_summary(exp.run, ExitReason.COMPLETED, "move and hold completed")
+    s = run_summary(exp.run.record(), ExitReason.COMPLETED, "move and hold completed")
     assert (s["exit_reason"], s["detail"], s["exit_code"]) == ("completed", "move and hold completed", 0)
     t, q, dq = _col(res, "t"), _col(res, "theta"), _col(res, "dtheta")
     seg = exp.run.controller.segment_log[0]
@@ -124,15 +124,15 @@ def test_a_completed_run_reports_its_reason_and_the_settling_of_its_rows(one) ->
 
 def test_the_reason_given_is_the_reason_reported(one) -> None:
     exp, _res = one
-    s = run_summary(exp.run, ExitReason.INTERRUPTED, "received SIGINT")
+    s = run_summary(exp.run.record(), ExitReason.INTERRUPTED, "received SIGINT")
     assert (s["exit_reason"], s["detail"], s["exit_code"]) == ("interrupted", "received SIGINT", 130)
-    s = run_summary(exp.run, ExitReason.LIMIT, "speed limit")
+    s = run_summary(exp.run.record(), ExitReason.LIMIT, "speed limit")
     assert (s["exit_reason"], s["exit_code"]) == ("limit", 1)
 
 
 def test_the_run_state_is_reported_as_it_was(one) -> None:
     exp, res = one
-    s = run_summary(exp.run, ExitReason.COMPLETED, "")
+    s = run_summary(exp.run.record(), ExitReason.COMPLETED, "")
     assert s["torque_clamp"] == pytest.approx(STALL_12V, rel=1e-3)  # one joint: a number, not a list
     t, q = _col(res, "t"), _col(res, "theta")
     assert s["cycles"] == res.rows.shape[0]
@@ -151,7 +151,7 @@ def test_the_run_state_is_reported_as_it_was(one) -> None:
 
 def test_the_run_missed_no_target_and_a_tighter_tolerance_says_by_how_much(one) -> None:
     exp, res = one
-    s = run_summary(exp.run, ExitReason.COMPLETED, "")
+    s = run_summary(exp.run.record(), ExitReason.COMPLETED, "")
     assert missed_target(s, ANGLE_TOL, SPEED_TOL) is None
     fe = _final(_col(res, "theta"), _col(res, "dtheta"), 0.3)
     assert fe["angle"] > 1e-6  # the true plant is off the model: not exactly on target
@@ -167,7 +167,7 @@ def test_the_run_missed_no_target_and_a_tighter_tolerance_says_by_how_much(one) 
 
 def test_each_joint_reports_its_own_rows_and_the_top_level_its_worst(two) -> None:
     exp, res = two
-    s = run_summary(exp.run, ExitReason.COMPLETED, "move and hold completed")
+    s = run_summary(exp.run.record(), ExitReason.COMPLETED, "move and hold completed")
     assert [j["name"] for j in s["joints"]] == ["left", "right"]
     t = _col(res, "t")
     seg = exp.run.controller.segment_log[0]
@@ -204,7 +204,7 @@ def test_the_worst_of_several_joints_is_null_when_any_joint_has_no_figure() -> N
 
     a = joint(0.9, True, {"angle": 0.002, "speed": 0.03}, 0.5)
     b = joint(0.7, False, {"angle": 0.004, "speed": 0.01}, 0.8)
-    w = _worst([a, b])
+    w = worst_joint([a, b])
     assert w == {
         "tau_s": 1.0,
         "settling_time": 0.9,
@@ -213,10 +213,10 @@ def test_the_worst_of_several_joints_is_null_when_any_joint_has_no_figure() -> N
         "peak_torque": 0.8,
         "segments": [{"index": 0}],
     }
-    w = _worst([a, joint(None, None, None, 0.1)])
+    w = worst_joint([a, joint(None, None, None, 0.1)])
     assert (w["settling_time"], w["settled_within_tau_s"], w["final_error"]) == (None, None, None)
     assert w["peak_torque"] == 0.5
-    assert _worst([joint(None, True, None, 0.1), a])["settled_within_tau_s"] is True
+    assert worst_joint([joint(None, True, None, 0.1), a])["settled_within_tau_s"] is True
 
 
 # ---------------------------------------------------------------- runs that never moved
@@ -226,7 +226,7 @@ def test_a_refused_plan_reports_no_move_and_no_arming() -> None:
     exp = _experiment(_cfg(tau_s=0.06))  # 0.3 rad in 0.06 s: beyond the servo (min_tau_s 0.13 s)
     res = exp.execute()
     assert res.reason is ExitReason.INFEASIBLE
-    s = run_summary(exp.run, res.reason, res.detail)
+    s = run_summary(exp.run.record(), res.reason, res.detail)
     assert (s["tau_s"], s["settling_time"], s["settled_within_tau_s"]) == (None, None, None)
     assert s["t_arm"] is None and s["segments"] == [] and s["exit_code"] == 2
     assert s["cycles"] == res.rows.shape[0] >= 1 and s["missed_reads"] == 0
@@ -236,7 +236,7 @@ def test_a_refused_plan_reports_no_move_and_no_arming() -> None:
 
 def test_a_run_never_started_reports_nulls() -> None:
     exp = _experiment(_cfg())
-    s = run_summary(exp.run, ExitReason.SETUP_ERROR, "no servo")
+    s = run_summary(exp.run.record(), ExitReason.SETUP_ERROR, "no servo")
     assert s["safe_stop"] is None and s["t_arm"] is None and s["torque_clamp"] is None
     assert (s["cycles"], s["missed_reads"], s["final_error"], s["peak_torque"]) == (0, 0, None, 0.0)
     assert s["segments"] == [] and s["events"] == [] and s["exit_code"] == 2
