@@ -7,17 +7,22 @@ import csv
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from hil.config.simulate import SimulationConfig, build_law, load_simulation
+from hil import laws
+from hil.config.simulate import SimulationConfig, build_law, build_tbg, initial_error, load_simulation
 from hil.errors import UserError
 from hil.figures import check_plot_target
 from hil.figures.fig3 import plot_fig3
-from hil.offline import disturbances as dist
+from hil.models import disturbances as dist
 from hil.offline.chains import check_step_count, simulate_chain
 from hil.telemetry.offline import add_rerun_option, rerun_spec
+
+Reference = Callable[[float], tuple[Any, Any]]  # t -> (e_ref, u_ff)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -74,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_simulation(config, overrides)
     _check_work(cfg, args, str(config or "<defaults>"))
     law = build_law(cfg)
+    ref = reference_of(cfg, law)
     sim = cfg.simulation
     rerun = rerun_spec(args.rerun)  # before the run: a typo fails at once
     # The CSV, the figure and the Rerun plots share one trajectory, every 10 ms.
@@ -103,10 +109,10 @@ def run(args: argparse.Namespace) -> int:
         "dt": sim.dt,
     }
     if args.save:
-        _save_csv(args.save, law, res)
+        _save_csv(args.save, ref, res)
     if args.plot:
         t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[union-attr]
-        plot_fig3(args.plot, t, e, _references(law, t)[0], u, summary)
+        plot_fig3(args.plot, t, e, _references(ref, t)[0], u, summary)
     if args.json:
         print(json.dumps({k: _finite(v) if isinstance(v, float) else v for k, v in summary.items()}))
     else:
@@ -120,21 +126,32 @@ def run(args: argparse.Namespace) -> int:
         print(f"  max |u| = {summary['max_abs_u']:.4g}")
     if rerun:  # last: `serve` keeps the process alive until Ctrl-C, after the results are out
         sys.stdout.flush()
-        _rerun(rerun, law, res, summary)
+        _rerun(rerun, ref, res, summary)
     return 0
 
 
-def _references(law: object, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    ref = [law.reference(float(tt)) for tt in t]  # type: ignore[attr-defined]
+def reference_of(cfg: SimulationConfig, law: Any) -> Reference:
+    """t -> (e_ref, u_ff): the law's own reference if its registry entry declares one, else (a TBG law
+    without one, Lemma 3.1's) the TBG's H(t) e_i and K_t(t) e_i, (8)-(9)."""
+    if laws.get(cfg.controller.law).reference:
+        return law.reference
+    tbg, e_i = build_tbg(cfg), initial_error(cfg)
+    return lambda t: tbg.reference(t, e_i)
+
+
+def _references(
+    reference: Callable[[float], tuple[Any, Any]], t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    ref = [reference(float(tt)) for tt in t]
     return np.array([r[0] for r in ref]).reshape(len(t), -1), np.array([r[1] for r in ref]).reshape(len(t))
 
 
-def _rerun(spec: object, law: object, res: object, summary: dict) -> None:
+def _rerun(spec: object, reference: Any, res: object, summary: dict) -> None:
     """The stored trajectory (the CSV's rows) as Rerun plots on `sim_time`."""
     from hil.telemetry.offline import finish, log_simulation, open_rerun
 
     t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[attr-defined]
-    e_ref, u_ff = _references(law, t)
+    e_ref, u_ff = _references(reference, t)
     lines = [f"**TBG {summary['law']} law**, order {summary['order']}, tau_s = {summary['tau_s']} s", ""]
     lines += [f"- {k}: {v}" for k, v in summary.items()]
     sink = open_rerun(spec, "tbg-hil-simulate")
@@ -144,10 +161,10 @@ def _rerun(spec: object, law: object, res: object, summary: dict) -> None:
         finish(sink)
 
 
-def _save_csv(path: Path, law: object, res: object) -> None:
+def _save_csv(path: Path, reference: Any, res: object) -> None:
     t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[attr-defined]
     n = e.shape[1]
-    e_ref, u_ff = _references(law, t)
+    e_ref, u_ff = _references(reference, t)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)

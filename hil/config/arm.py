@@ -29,9 +29,9 @@ from hil.config.overrides import apply_overrides
 from hil.config.schema import from_mapping, read_toml, rng
 from hil.config.vocabulary import TBGConfig
 from hil.errors import ConfigError
-from hil.models.rigid_body import PA10_URDF, RigidBodyModel
+from hil.models.rigid_body import RigidBodyModel
+from hil.models.robots import urdf_path
 
-PACKAGED = {"pa10": PA10_URDF}
 _ANGLE = re.compile(r"^\s*([+-])?\s*(\d+(?:\.\d*)?|\.\d+)?\s*(\*?\s*pi)?\s*(?:/\s*(\d+(?:\.\d*)?))?\s*$")
 
 
@@ -141,9 +141,7 @@ def load_arm(path: Path, overrides: list[str] = ()) -> ArmConfig:  # type: ignor
     controller, params = vocabulary.controller_section(data, where, ArmLawKeys, use="arm")
     vocabulary.check_law(controller.law, params[controller.law], 2, where)
     tbg = vocabulary.tbg_section(data, where, TBGConfig)
-    urdf = PACKAGED.get(spec.urdf) or Path(spec.urdf)
-    if not urdf.is_absolute():
-        urdf = Path(path).resolve().parent / urdf
+    urdf = urdf_path(spec.urdf, Path(path).resolve().parent)
     if not urdf.is_file():
         raise ConfigError(where, "arm.urdf", spec.urdf, f'no such file {urdf}; use "pa10" or a URDF path')
     _check_times(spec, where)

@@ -25,7 +25,7 @@ from hil.config.vocabulary import TBGConfig
 from hil.errors import ConfigError
 from hil.laws.control import Law, Sampling
 from hil.laws.tbg import TBG
-from hil.offline import disturbances as dist
+from hil.models import disturbances as dist
 
 
 @dataclass(frozen=True)
@@ -131,17 +131,22 @@ def build_tbg(cfg: SimulationConfig) -> TBG:
     return cfg.tbg.build(cfg.system.order, cfg.tbg.tau_s, cfg.tbg.t_i)
 
 
+def initial_error(cfg: SimulationConfig) -> np.ndarray:
+    """The e_i the law starts from: tbg.e_i, default the true initial state."""
+    return np.asarray(cfg.tbg.e_i if cfg.tbg.e_i is not None else cfg.simulation.x0, dtype=float)
+
+
 def build_law(cfg: SimulationConfig) -> Law:
     """The configured registered law, started from tbg.e_i (default: the true initial state)."""
     n, c = cfg.system.order, cfg.controller
-    e_i = np.asarray(cfg.tbg.e_i if cfg.tbg.e_i is not None else cfg.simulation.x0, dtype=float)
+    e_i = initial_error(cfg)
     entry = laws.get(c.law, use="simulate")
     plant = c.sampling
     if plant == "auto":
         plant = "euler" if cfg.simulation.method == "euler" else "zoh"
     sampling = None if plant == "none" else Sampling(cfg.simulation.dt, plant)
     tbg = build_tbg(cfg) if entry.uses_tbg else None
-    return entry.build(cfg.law_params[entry.name], laws.LawContext(n, tbg, e_i, sampling))  # type: ignore[return-value]
+    return entry.build(cfg.law_params[entry.name], laws.LawContext(n, tbg, e_i, sampling))
 
 
 def with_defaults(cfg: SimulationConfig, **simulation: Any) -> SimulationConfig:

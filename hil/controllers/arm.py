@@ -37,9 +37,7 @@ from hil.laws.registry import Law, LawContext
 from hil.laws.tbg import TBG
 from hil.models.pendulum import FrictionCompensation
 from hil.models.rigid_body import RigidBodyModel
-
-ARM2_URDF = Path(__file__).resolve().parent.parent / "data" / "arm2.urdf"
-PACKAGED = {"arm2": ARM2_URDF}
+from hil.models.robots import urdf_path
 
 
 @dataclass(frozen=True, slots=True)
@@ -225,9 +223,7 @@ def arm_model(cfg: Any) -> tuple[RigidBodyModel, ArmModelConfig, np.ndarray]:
                 "(Fig. 2): simulate it, or give `tbg-hil run` [[joint]] tables with theta_d",
             )  # fmt: skip
     spec = from_mapping(ArmModelConfig, cfg.arm, where, prefix="arm.")
-    path = PACKAGED.get(spec.urdf) or Path(spec.urdf)
-    if not path.is_absolute():
-        path = Path(where.split(" (with overrides")[0]).resolve().parent / path
+    path = urdf_path(spec.urdf, Path(where.split(" (with overrides")[0]).resolve().parent)
     if not path.is_file():
         raise ConfigError(where, "arm.urdf", spec.urdf, f'no such file {path}; use "arm2" or a URDF path')
     model = RigidBodyModel(path, gravity=spec.gravity)

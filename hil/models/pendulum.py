@@ -43,8 +43,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hil.config.schema import rng
-
 G_STANDARD = 9.80665  # m/s^2
 
 
@@ -52,12 +50,12 @@ G_STANDARD = 9.80665  # m/s^2
 class PendulumParams:
     """The controller's model of the pendulum, in SI units. Defaults: the paper's Sec. IV.B rig."""
 
-    mass: float = field(default=0.11, metadata=rng(lo=0.0, lo_open=True, hi=5.0, unit="kg"))
-    length: float = field(default=0.20, metadata=rng(lo=0.0, lo_open=True, hi=2.0, unit="m"))
-    damping: float = field(default=0.11, metadata=rng(lo=0.0, hi=100.0, unit="kg/s"))
-    rotor_inertia: float = field(default=3.24e-3, metadata=rng(lo=0.0, hi=1.0, unit="kg m^2"))
-    gravity: float = field(default=G_STANDARD, metadata=rng(lo=0.0, hi=20.0, unit="m/s^2"))
-    mount_angle: float = field(default=0.0, metadata=rng(lo=-4 * math.pi, hi=4 * math.pi, unit="rad"))
+    mass: float = field(default=0.11, metadata={"lo": 0.0, "lo_open": True, "hi": 5.0, "unit": "kg"})
+    length: float = field(default=0.20, metadata={"lo": 0.0, "lo_open": True, "hi": 2.0, "unit": "m"})
+    damping: float = field(default=0.11, metadata={"lo": 0.0, "hi": 100.0, "unit": "kg/s"})
+    rotor_inertia: float = field(default=3.24e-3, metadata={"lo": 0.0, "hi": 1.0, "unit": "kg m^2"})
+    gravity: float = field(default=G_STANDARD, metadata={"lo": 0.0, "hi": 20.0, "unit": "m/s^2"})
+    mount_angle: float = field(default=0.0, metadata={"lo": -4 * math.pi, "hi": 4 * math.pi, "unit": "rad"})
 
     @property
     def inertia(self) -> float:

@@ -33,10 +33,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hil.errors import UserError
+from hil.models.robots import PA10_URDF
 
 FloatArray = NDArray[np.float64]
-
-PA10_URDF = Path(__file__).resolve().parent.parent / "data" / "pa10.urdf"
 
 
 @dataclass(frozen=True)

@@ -1,1 +1,1 @@
-"""Offline simulations: integrator chains, disturbances, the PA10 arm, the comparison, Polyakov tuning."""
+"""Offline simulations: integrator chains, the PA10 arm, the comparison (Fig. 1), the time-scale tuning."""

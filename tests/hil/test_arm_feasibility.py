@@ -7,9 +7,10 @@ from __future__ import annotations
 import numpy as np
 
 from drivers.motor_model import MotorModel
-from hil.controllers.arm import ARM2_URDF, check_coupled, coupled_demand
+from hil.controllers.arm import check_coupled, coupled_demand
 from hil.laws.tbg import tbg_poly
 from hil.models.rigid_body import RigidBodyModel
+from hil.models.robots import ARM2_URDF
 from sim_backend.coupled import TwoLinkParams
 
 ARMATURE = 3.24e-3

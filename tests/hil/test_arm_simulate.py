@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from hil.cli import main
-from hil.models.rigid_body import PA10_URDF
+from hil.models.robots import PA10_URDF
 from tests.hil.urdf_chain import Chain
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "pa10_fig2.toml"

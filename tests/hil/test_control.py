@@ -16,8 +16,8 @@ from hil.laws.control import (
     gains_from_poles,
 )
 from hil.laws.tbg import tbg_optimal, tbg_poly
+from hil.models.disturbances import Constant, Expression
 from hil.offline.chains import simulate_chain
-from hil.offline.disturbances import Constant, Expression
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hil.offline.disturbances import Constant, Expression, Sine, Sum, from_spec
+from hil.models.disturbances import Constant, Expression, Sine, Sum, from_spec
 
 
 def test_expression_matches_the_paper_disturbance() -> None:

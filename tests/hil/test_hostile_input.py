@@ -278,8 +278,8 @@ def test_a_disturbance_infinite_between_the_checked_samples_stops_the_simulation
 
     from hil.laws.control import TBGLinear
     from hil.laws.tbg import tbg_poly
+    from hil.models.disturbances import DisturbanceError, Expression, check_finite
     from hil.offline.chains import simulate_chain
-    from hil.offline.disturbances import DisturbanceError, Expression, check_finite
 
     # a pole at 1/4 + 2^-13, exactly the first step time from t0 = 1/4 at dt = 2^-13 (all dyadic: exact)
     rho = Expression("1/(t - 0.2501220703125)")
@@ -558,7 +558,7 @@ def _assert_finite_or_user_error(rho: Callable[[object], object]) -> None:
 @given(_exprs | _pathological | st.text(max_size=60))
 def test_fuzz_disturbance_expression_parser(text: str) -> None:
     from hil.errors import UserError
-    from hil.offline.disturbances import Expression
+    from hil.models.disturbances import Expression
 
     try:
         rho = Expression(text)
@@ -584,7 +584,7 @@ def test_fuzz_disturbance_specs(spec: object, t0: float, span: float) -> None:
     """The config forms of rho (numbers, strings, tables, lists): a clean error or a finite rho, also
     through the pre-run check over a horizon."""
     from hil.errors import UserError
-    from hil.offline.disturbances import check_finite, from_spec
+    from hil.models.disturbances import check_finite, from_spec
 
     try:
         rho = from_spec(spec)

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from hil.errors import UserError
-from hil.models.rigid_body import PA10_URDF, RigidBodyModel
+from hil.models.rigid_body import RigidBodyModel
+from hil.models.robots import PA10_URDF
 from tests.hil.urdf_chain import Chain
 
 G = 9.81
