@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -82,14 +83,17 @@ class ControllerConfig:
 @dataclass(frozen=True, slots=True)
 class ComparisonConfig:
     """Laws to repeat the same experiment with, each a separate run (connect .. safe stop) on the same
-    backend; `--plot` overlays them (Fig. 4(b) and (c)). Only "polyakov" is available."""
+    backend; `--plot` overlays them (Fig. 4(b) and (c)). Available: the registered run laws that follow
+    no TBG (Polyakov's)."""
 
     laws: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        available = [n for n in laws.names("run") if not laws.LAWS[n].uses_tbg]
         for law in self.laws:
-            if law != "polyakov":
-                raise ValueError(f'comparison law {law!r} is not available: use laws = ["polyakov"]')
+            if law not in available:
+                use = json.dumps(available)
+                raise ValueError(f"comparison law {law!r} is not available: use laws = {use}")
 
 
 @dataclass(frozen=True, slots=True)

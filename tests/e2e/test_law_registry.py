@@ -151,3 +151,21 @@ def test_compare_refuses_a_law_that_follows_no_tbg(
     assert main(["compare", str(path), "--out", str(tmp_path / "o"), "--no-plot", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "controller.law = 'twisting'" in err and "'linear'" in err and "'zuo'" not in err
+
+
+def test_a_tbg_law_without_a_reference_of_its_own_saves_the_tbgs(tmp_path: Path) -> None:
+    """Lemma 3.1's law declares no reference (its entry): simulate --save writes the TBG's H(t) e_i and
+    K_t(t) e_i for it, the same columns as Theorem 3.2's law on the same TBG and e_i."""
+    columns = {}
+    for law in ("lemma", "linear"):
+        path = tmp_path / f"{law}.toml"
+        path.write_text(
+            f"[system]\norder = 2\n[tbg]\nkind = 'poly'\ntau_s = 3.0\n[controller]\nlaw = '{law}'\n"
+            "[simulation]\nx0 = [1.0, 0.0]\nt_end = 4.0\ndt = 0.001\n",
+            encoding="utf-8",
+        )
+        assert main(["simulate", str(path), "--save", str(tmp_path / f"{law}.csv")]) == 0
+        rows = np.genfromtxt(tmp_path / f"{law}.csv", delimiter=",", names=True)
+        columns[law] = np.stack([rows["e1_ref"], rows["e2_ref"], rows["u_ff"]])
+    assert columns["lemma"].shape[1] >= 300 and abs(columns["lemma"][0, 0] - 1.0) < 1e-12  # e_ref(0) = e_1(0)
+    np.testing.assert_array_equal(columns["lemma"], columns["linear"])
