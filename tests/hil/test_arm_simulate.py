@@ -202,3 +202,21 @@ def test_first_version_arm_keys_name_their_new_place(tmp_path: Path, capsys, old
     err = capsys.readouterr().err.strip()
     key = "arm." + old.split(" ")[0]
     assert len(err.splitlines()) == 1 and key in err and f"moved to {now}" in err
+
+
+def test_the_arms_law_is_built_by_the_registry() -> None:
+    """[controller] law takes any registered law that follows a TBG (built by its entry, one chain of order
+    2 per joint); one that follows none is refused with the laws that fit."""
+    from hil.config.arm import load_arm
+    from hil.errors import ConfigError
+    from hil.laws.control import TBGLinear, TBGSuperTwisting
+    from hil.offline.arm import build_law
+
+    q_i, q_d = np.zeros(7), np.full(7, 0.1)
+    cfg = load_arm(CONFIG)
+    assert cfg.law == "linear" and isinstance(build_law(cfg, q_i, q_d), TBGLinear)
+    st = load_arm(CONFIG, ['controller.law="super_twisting"', "controller.k1=4.0"])
+    law = build_law(st, q_i, q_d)
+    assert isinstance(law, TBGSuperTwisting) and np.shape(law.step(0.0, np.zeros((7, 2)))) == (7,)
+    with pytest.raises(ConfigError, match=r"controller.law = 'twisting'.*'linear'"):
+        load_arm(CONFIG, ['controller.law="twisting"'])
