@@ -17,8 +17,6 @@ from importlib import resources
 from types import MappingProxyType
 from typing import Any
 
-from drivers.errors import UnsupportedServo
-
 
 class Area(Enum):
     EEPROM = "EEPROM"  # non-volatile; writable only with Torque Enable = 0
@@ -288,14 +286,6 @@ KNOWN_MODELS: Mapping[int, str] = MappingProxyType(
 
 def model_name(model_number: int) -> str | None:
     return KNOWN_MODELS.get(model_number)
-
-
-def table_for_model(model_number: int, servo_id: int = -1) -> ControlTable:
-    """The MX-28 table for `model_number` (29 or 30); any other model raises `UnsupportedServo`."""
-    table = TABLES.get(model_number)
-    if table is None:
-        raise UnsupportedServo(servo_id, model_number, model_name(model_number))
-    return table
 
 
 def baud_rate_for_code(protocol: int, code: int) -> int | None:

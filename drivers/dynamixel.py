@@ -35,7 +35,7 @@ from drivers.errors import (
     ServoNotFound,
     UnsupportedServo,
 )
-from drivers.models import MODELS, P2_ANY
+from drivers.models import MODELS, P2_ANY, model_names
 from drivers.ports import SerialPortHandler, port_error
 
 try:  # a pty or adapter that vanished fails tcflush/tcdrain with termios.error, which is no OSError
@@ -422,7 +422,7 @@ class Bus:
             raise FirmwareUnsupported(servo_id, found_by_probe=True)  # model 29
         if int(model) in MODELS:  # a 2.0 firmware with Protocol Type 1
             raise ProtocolTypeOne(servo_id, int(model), on_2_0_bus=True)
-        raise UnsupportedServo(servo_id, int(model), model_name(int(model)))
+        raise UnsupportedServo(servo_id, int(model), model_name(int(model)), model_names())
 
     def calibrate(self, servo_id: int, pings: int = CALIBRATION_PINGS) -> float:
         """Measure the PING round trip (the slowest of `pings`) and set `latency_ms` so that every reply

@@ -199,15 +199,13 @@ class ServoNotFound(BenchError):
 class UnsupportedServo(BenchError):
     """The model number is none of the shipped models (drivers/models/*.toml)."""
 
-    def __init__(self, servo_id: int, model_number: int, name: str | None) -> None:
+    def __init__(self, servo_id: int, model_number: int, name: str | None, shipped: tuple[str, ...]) -> None:
         self.servo_id = servo_id
         self.model_number = model_number
         known = f" ({name})" if name else " (not a known DYNAMIXEL model)"
-        from drivers.models import model_names  # late: drivers.models imports this module
-
         super().__init__(
             f"servo ID {servo_id} is model number {model_number}{known}: this driver drives "
-            f"{', '.join(sorted(model_names()))} (and reads the MX-28 on 1.0 firmware, model 29); a new "
+            f"{', '.join(sorted(shipped))} (and reads the MX-28 on 1.0 firmware, model 29); a new "
             f"model needs its description in drivers/models/"
         )
 

@@ -165,7 +165,7 @@ def model_by_number(model_number: int, servo_id: int = -1) -> ServoModel:
     if model is None:
         from drivers.control_table import model_name
 
-        raise UnsupportedServo(servo_id, int(model_number), model_name(int(model_number)))
+        raise UnsupportedServo(servo_id, int(model_number), model_name(int(model_number)), model_names())
     return model
 
 

@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers import latency
-from drivers.control_table import MX28_P1, MX28_P2, TABLES, table_for_model
+from drivers.control_table import MX28_P1, MX28_P2, TABLES
 from drivers.errors import (
     BenchError,
     FirmwareUnsupported,
@@ -19,6 +19,7 @@ from drivers.errors import (
     UnsupportedServo,
     decode_hardware_error,
 )
+from drivers.models import model_by_number
 from drivers.motor_model import MotorModel
 from hil.config.schema import from_mapping
 from hil.errors import ConfigError
@@ -94,12 +95,14 @@ def test_encode_refuses_values_that_do_not_fit() -> None:
 
 
 def test_models_are_recognized_by_number() -> None:
-    assert table_for_model(30) is MX28_P2
-    assert table_for_model(29) is MX28_P1
-    with pytest.raises(UnsupportedServo, match=r"model number 1020 \(XM430-W350\)"):
-        table_for_model(1020, servo_id=3)
-    with pytest.raises(UnsupportedServo, match="not a known DYNAMIXEL"):
-        table_for_model(4242)
+    assert model_by_number(30).name == "MX-28(2.0)"
+    assert model_by_number(30).table.registers == MX28_P2.registers
+    assert model_by_number(1020, 3).name == "XM430-W350"
+    with pytest.raises(
+        UnsupportedServo,
+        match=r"model number 4242 \(not a known DYNAMIXEL model\): this driver drives MX-106",
+    ):
+        model_by_number(4242, 3)
 
 
 def test_baud_codes() -> None:
