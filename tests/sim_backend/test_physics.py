@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -216,9 +215,9 @@ def test_pendulum_rests_at_its_mount_angle():
     assert s.theta == pytest.approx(0.3, abs=1e-12) and s.omega == pytest.approx(0.0, abs=1e-12)
 
 
-def test_friction_holds_a_pendulum_below_breakaway_without_chatter():
-    """Gravity torque below the Coulomb level: the smoothed friction holds it (a slow creep under v_eps,
-    documented), and omega does not flip sign from one 0.1 ms step to the next."""
+def test_friction_holds_a_pendulum_below_breakaway_without_chatter_or_creep():
+    """Gravity torque below the Coulomb level: the joint stays exactly where it is (exact sticking, no tanh
+    creep), and the state the duty source sees never has a speed."""
     p = PhysicsParams(
         load=PendulumLoad(mount_angle=0.0), friction=FrictionParams(coulomb=0.03, viscous=0.005)
     )
@@ -230,10 +229,8 @@ def test_friction_holds_a_pendulum_below_breakaway_without_chatter():
 
     plant = ServoPhysics(p, theta0=0.1)
     s = plant.advance_to(1.0, record)
-    flips = sum(1 for a, b in itertools.pairwise(omegas) if a * b < 0)
-    assert flips <= 1
-    assert max(abs(w) for w in omegas[100:]) < 5e-3  # after the first 10 ms: below the smoothing velocity
-    assert abs(s.theta - 0.1) < 5e-3
+    assert len(omegas) == 10000 and set(omegas) == {0.0}
+    assert s.theta == 0.1 and s.omega == 0.0
 
 
 @pytest.mark.parametrize("duty", [1.0, 0.5, -0.7, 0.2])
