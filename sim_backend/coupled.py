@@ -34,7 +34,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, _clip_duty, _new_state
+from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, clip_duty, new_state
 from sim_backend.stepper import Coefficients
 
 _GRID_SNAP = 1e-9
@@ -174,7 +174,7 @@ class CoupledArm:
             if callable(src) or callable(held):
                 if src != held:
                     return False
-            elif _clip_duty(src) != d:
+            elif clip_duty(src) != d:
                 return False
         return True
 
@@ -188,7 +188,7 @@ class CoupledArm:
         out: list[float | None] = []
         for j, src in enumerate(sources):
             out.append(
-                _clip_duty(
+                clip_duty(
                     src(self._joint_state(j, self._t_c, self._x, self._duty_prev)) if callable(src) else src
                 )
             )
@@ -257,7 +257,7 @@ class CoupledArm:
         th, om, temp = x[2 * j], x[2 * j + 1], x[4 + j]
         dj = d[j]
         i = 0.0 if dj is None else (dj * self._v[j] - self._c.ke * om) * self._c.inv_r
-        return _new_state(t, th, om, i, self._c.kt * i, self._v[j], temp)
+        return new_state(t, th, om, i, self._c.kt * i, self._v[j], temp)
 
     def state(self, j: int) -> PhysicsState:
         return self._joint_state(j, self._t_last, self._x_last, self._d_last)

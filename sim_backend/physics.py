@@ -83,7 +83,9 @@ __all__ = [
     "PhysicsParams",
     "PhysicsState",
     "ServoPhysics",
+    "clip_duty",
     "equations_of_motion",
+    "new_state",
     "position_ticks",
     "velocity_units",
 ]
@@ -101,7 +103,7 @@ _GRID_SNAP = 1e-9
 DutySource = Callable[["PhysicsState"], float | None] | float | None
 
 
-def _clip_duty(d: float | None) -> float | None:
+def clip_duty(d: float | None) -> float | None:
     """A duty as the bridge applies it: a float clipped to [-1, 1], or None (open); NaN is refused."""
     if d is None:
         return None
@@ -149,7 +151,7 @@ _SET_T, _SET_THETA, _SET_OMEGA, _SET_I, _SET_TAU, _SET_V, _SET_TEMP = (
 )
 
 
-def _new_state(t: float, th: float, om: float, i: float, tau: float, v: float, temp: float) -> PhysicsState:
+def new_state(t: float, th: float, om: float, i: float, tau: float, v: float, temp: float) -> PhysicsState:
     """PhysicsState(...) at half the cost: the frozen __init__ pays object.__setattr__ per field, and a duty
     callback needs one state per 0.1 ms step. Writes the slots directly; the result is identical."""
     obj = object.__new__(PhysicsState)
@@ -330,7 +332,7 @@ class ServoPhysics:
             return True
         if callable(duty) or callable(self._source):
             return duty == self._source
-        return _clip_duty(duty) == self._duty_step
+        return clip_duty(duty) == self._duty_step
 
     def _commit_partial(self) -> None:
         """Make the state last reported (inside grid step k) the start of the rest of that step."""
@@ -342,9 +344,9 @@ class ServoPhysics:
         if self._duty_known:
             return self._duty_step
         if callable(duty):
-            d = _clip_duty(duty(self._make_state(self._t_c, self._x, self._duty_prev)))
+            d = clip_duty(duty(self._make_state(self._t_c, self._x, self._duty_prev)))
         else:
-            d = _clip_duty(duty)
+            d = clip_duty(duty)
         self._duty_step, self._source = d, duty
         self._duty_known = True
         return d
@@ -353,7 +355,7 @@ class ServoPhysics:
         c = self._c
         motor_speed = x[4] if self._backlash else x[1]
         i = 0.0 if d is None else (d * self._voltage - c.ke * motor_speed) * c.inv_r
-        return _new_state(t, x[0], x[1], i, c.kt * i, self._voltage, x[2])
+        return new_state(t, x[0], x[1], i, c.kt * i, self._voltage, x[2])
 
     def _run_rigid(
         self, x: tuple[float, ...], n: int, h: float, decay: float, d: float | None
