@@ -268,3 +268,28 @@ def test_the_quadratic_term_acts_only_when_motor_and_load_torques_oppose():
     assert stays(0.1, -0.18)
     # and it is the smaller side that is squared: 10 * 0.1^2, not 10 * 0.25^2 (which would hold 0.15)
     assert not stays(0.1, -0.25)
+
+
+@pytest.mark.parametrize(
+    ("params", "theta0"),
+    [
+        (
+            PhysicsParams(
+                load=PendulumLoad(mount_angle=0.0), friction=FrictionParams(backlash=math.radians(0.33))
+            ),
+            0.1,
+        ),
+        (preset_params("bam-mx64-m6", load=BENCH, backlash=math.radians(0.33)), 0.15),
+    ],
+    ids=["mx28-default", "mx64-m6"],
+)
+def test_with_backlash_a_joint_held_by_the_gear_friction_stays_within_a_tick_for_10_s(params, theta0):
+    """Gravity below the gear's budget, torque off: the load falls through the play onto the gear (and
+    knocks it a little: the first second), then the gear sticks and the load rests on the contact, not
+    drifting by one tick over the next 10 s (the contact spring's ringing decays in place)."""
+    plant = ServoPhysics(params, theta0=theta0)
+    settled = plant.advance_to(1.0, None).theta
+    assert abs(plant.gear_angle - settled) > params.friction.backlash / 2  # in contact, not floating
+    worst = max(abs(plant.advance_to(1.0 + k * 1e-3, None).theta - settled) for k in range(1, 10001))
+    assert worst < RAD_PER_TICK
+    assert abs(settled - theta0) < 0.05  # held well off the bottom
