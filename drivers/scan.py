@@ -25,7 +25,7 @@ import dynamixel_sdk as sdk
 import serial
 
 from drivers.dynamixel import Bus, PingResult
-from drivers.errors import CommError, PortError, ServoNotFound, rate_text
+from drivers.errors import BenchError, CommError, PortError, ServoNotFound, rate_text
 
 # Common rates first: 57600 is the factory default, 1 M and 3 M what setups use (facts file, addr 8).
 SCAN_BAUDRATES: tuple[int, ...] = (57600, 1_000_000, 3_000_000, 115200, 2_000_000, 4_000_000, 4_500_000, 9600)
@@ -42,6 +42,7 @@ class Conflict:
     baudrate: int
     protocol: int
     detail: str
+    two_replies: bool = False  # two valid status packets for one ID (not just a corrupt one)
 
     def message(self) -> str:
         who = f"ID {self.servo_id}" if self.servo_id is not None else "the broadcast ping"
@@ -157,7 +158,7 @@ def broadcast_ping(bus: Bus, max_id: int = 252) -> tuple[dict[int, tuple[int, in
         if len(params) != 3:
             continue
         if sid in found:
-            conflicts.append(Conflict(sid, bus.baudrate, 2, "two status packets for one ID"))
+            conflicts.append(Conflict(sid, bus.baudrate, 2, "two status packets for one ID", True))
             continue
         found[sid] = (params[0] | (params[1] << 8), params[2])
     if frames.corrupt:
@@ -175,7 +176,8 @@ def ping_one(bus: Bus, servo_id: int) -> tuple[bool, Conflict | None]:
         frames = parse_status1(_exchange(bus, tx, bus.reply_timeout_ms(6 + 2 * P1_PING_STATUS)))
     mine = [params for sid, params in frames.valid if sid == servo_id]
     if len(mine) > 1:
-        return True, Conflict(servo_id, bus.baudrate, bus.protocol, f"{len(mine)} status packets for one ID")
+        detail = f"{len(mine)} status packets for one ID"
+        return True, Conflict(servo_id, bus.baudrate, bus.protocol, detail, True)
     if frames.corrupt:
         return bool(mine), Conflict(servo_id, bus.baudrate, bus.protocol, "a corrupt status packet")
     return bool(mine), None
@@ -282,10 +284,14 @@ def answers_at(bus: Bus, servo_id: int, baudrates: Sequence[int] = SCAN_BAUDRATE
             bus.set_baudrate(own)
 
 
-def not_found_here(bus: Bus, servo_id: int) -> ServoNotFound:
+def not_found_here(bus: Bus, servo_id: int) -> BenchError:
     """The error for `servo_id` silent at the bus's rate, saying where it does answer, if anywhere: a run
     before `tbg-hil setup` meets a new servo at the factory rate (57600), the config at 3 Mbps."""
     elsewhere = answers_at(bus, servo_id) if bus.protocol == 2 else None
+    if elsewhere is None and bus.protocol == 2:
+        firmware = _protocol1_at(bus, servo_id, FACTORY_BAUD)
+        if firmware is not None:
+            return firmware
     here = rate_text(bus.baudrate)
     setup = f"`tbg-hil setup --port {bus.name} --id {servo_id} --baud {bus.baudrate}`"
     if elsewhere is not None:
@@ -300,3 +306,34 @@ def not_found_here(bus: Bus, servo_id: int) -> ServoNotFound:
             f"LED blinks at power-up) and cable, and `tbg-hil scan --port {bus.name}` finds ID and rate"
         )
     return ServoNotFound(bus.name, servo_id, bus.baudrate, bus.protocol, hint=hint)
+
+
+def id_conflict(bus: Bus, servo_id: int, tries: int = 3) -> Conflict | None:
+    """Whether two servos answer `servo_id` (two factory-new servos are both ID 1), from up to `tries`
+    PINGs: two status packets in one reply window (servos that take turns) on any of them, or a corrupt
+    packet (a collision) on every one of them; a corrupt packet once may be line noise. None when one servo
+    (or none) answers cleanly."""
+    corrupt: list[Conflict] = []
+    for _ in range(tries):
+        _answered, clash = ping_one(bus, servo_id)
+        if clash is None:
+            continue
+        if clash.two_replies:
+            return clash
+        corrupt.append(clash)
+    return corrupt[-1] if len(corrupt) == tries else None
+
+
+def _protocol1_at(bus: Bus, servo_id: int, baud: int) -> BenchError | None:
+    """The error a Protocol 1.0 answer at `baud` calls for (the 1.0 firmware, or a 2.0 servo set to
+    Protocol 1.0), None when nothing answers it; the bus is back at its own rate afterwards."""
+    own = bus.baudrate
+    try:
+        bus.set_baudrate(baud)
+        bus._probe_protocol1(servo_id)
+    except BenchError as exc:  # FirmwareUnsupported, ProtocolTypeOne, UnsupportedServo: each names its fix
+        return exc
+    finally:
+        with contextlib.suppress(CommError):
+            bus.set_baudrate(own)
+    return None

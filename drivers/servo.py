@@ -30,6 +30,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from drivers.angle_frame import require_factory_frame
 from drivers.control_table import (
     MX28_P1,
     MX28_P2,
@@ -229,6 +230,7 @@ class TorqueServo:
                 self.bus.write_register(sid, "status_return_level", 2, ack=False)
                 self._drain()
             self._set(sid, "torque_enable", 0)
+            require_factory_frame(self.bus, sid)  # Homing Offset 0, normal direction (drivers/angle_frame.py)
             hw = self._read_back(sid, self._table["hardware_error_status"])
             if hw:
                 raise HardwareError(sid, hw)

@@ -1,6 +1,7 @@
-"""`tbg-hil scan | doctor | setup`: find servos, check a servo's settings for 1 kHz torque control, set ID
-and baud rate. Every user mistake (missing or busy port, no servo, wrong baud rate or protocol, the 1.0
-firmware) becomes a `UserError`: one line, exit 2. Without `--port`, the only U2D2 present is used."""
+"""`tbg-hil scan | doctor | setup`: find servos, check a servo's settings for 1 kHz torque control
+(hil/commands/doctor.py), set ID and baud rate. Every user mistake (missing or busy port, no servo, wrong
+baud rate or protocol, the 1.0 firmware) becomes a `UserError`: one line, exit 2. Without `--port`, the
+only U2D2 present is used."""
 
 from __future__ import annotations
 
@@ -10,8 +11,9 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
+from drivers.angle_frame import REVERSE_BIT, read_frame
 from drivers.control_table import MX28_P1, MX28_P2
 from drivers.dynamixel import Bus, PingResult
 from drivers.errors import (
@@ -20,10 +22,8 @@ from drivers.errors import (
     CorruptReply,
     DriverError,
     FirmwareUnsupported,
-    decode_hardware_error,
 )
-from drivers.latency import ensure_low_latency
-from drivers.scan import SCAN_BAUDRATES, ScanReport, count_steps, scan
+from drivers.scan import SCAN_BAUDRATES, ScanReport, count_steps, id_conflict, scan
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
 
@@ -129,182 +129,31 @@ def cmd_scan(args: argparse.Namespace) -> int:
     return 0
 
 
-# ---------------------------------------------------------------- doctor
-
-
-@dataclass(frozen=True, slots=True)
-class Check:
-    name: str
-    value: str
-    ok: bool
-    fix: str = ""
-    status: str = ""  # "?" for what could not be checked (shown as such, never as OK)
-
-
-def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
-    sid = info.servo_id
-    checks: list[Check] = []
-    if info.model_number == MX28_P1.model_number:
-        raise FirmwareUnsupported(sid)
-    if info.model_number != MX28_P2.model_number:
-        checks.append(Check("model", info.model_name, False, "this tool drives the MX-28(2.0) only"))
-        return checks
-    checks.append(Check("firmware", f"MX-28(2.0) v{info.firmware}", True))
-
-    def reg(name: str) -> int:
-        return _read(bus, sid, name)
-
-    baud_ok = info.baudrate >= RECOMMENDED_MIN_BAUD
-    checks.append(
-        Check(
-            "baud rate",
-            f"{info.baudrate} bps",
-            baud_ok,
-            ""
-            if baud_ok
-            else f"1 kHz needs >= 1 Mbps: `tbg-hil setup --port {bus.name} --id {sid} --baud 3000000`",
-        )
-    )
-    rd = reg("return_delay_time")
-    checks.append(
-        Check(
-            "return delay",
-            f"{rd * 2} us",
-            rd == 0,
-            ""
-            if rd == 0
-            else "set to 0 (`tbg-hil setup` or `configure()` does it); each reply waits this long",
-        )
-    )
-    srl = reg("status_return_level")
-    checks.append(
-        Check(
-            "status return level",
-            str(srl),
-            srl in (1, 2),
-            "" if srl in (1, 2) else "0 answers pings only: the driver restores it when configuring",
-        )
-    )
-    mode = reg("operating_mode")
-    names = {1: "velocity", 3: "position", 4: "extended position", 16: "PWM"}
-    checks.append(
-        Check(
-            "operating mode",
-            f"{mode} ({names.get(mode, '?')})",
-            True,
-            "" if mode == 16 else "the driver switches it to 16 (PWM) when the loop configures",
-        )
-    )
-    pwm = reg("pwm_limit")
-    checks.append(
-        Check(
-            "PWM limit", f"{pwm} ({100 * pwm / 885:.0f} %)", pwm > 0, "" if pwm > 0 else "0 blocks all torque"
-        )
-    )
-    wd = reg("bus_watchdog")
-    checks.append(
-        Check(
-            "bus watchdog",
-            "tripped (-1)" if wd == -1 else f"{wd * 20} ms" if wd else "off",
-            wd != -1,
-            "" if wd != -1 else "the host went silent with torque on; configuring clears it (writes 0)",
-        )
-    )
-    return checks + _health_checks(bus, sid)
-
-
-def _health_checks(bus: Bus, sid: int) -> list[Check]:
-    """Supply voltage, temperature and latched hardware errors (MX-28(2.0) e-manual, addr 144, 146, 70)."""
-    checks: list[Check] = []
-
-    def reg(name: str) -> int:
-        return _read(bus, sid, name)
-
-    v = reg("present_input_voltage") * 0.1
-    vmin, vmax = reg("min_voltage_limit") * 0.1, reg("max_voltage_limit") * 0.1
-    v_ok = vmin <= v <= vmax and v >= 11.0
-    checks.append(
-        Check(
-            "voltage",
-            f"{v:.1f} V",
-            v_ok,
-            ""
-            if v_ok
-            else f"supply 11.1-14.8 V (limits {vmin:.1f}-{vmax:.1f} V); the motor model expects ~12 V",
-        )
-    )
-    temp = reg("present_temperature")
-    tlim = reg("temperature_limit")
-    t_ok = temp < tlim - 10
-    checks.append(
-        Check(
-            "temperature",
-            f"{temp} degC (limit {tlim})",
-            t_ok,
-            "" if t_ok else "let it cool; reduce duty",
-        )
-    )
-    hw = reg("hardware_error_status")
-    checks.append(
-        Check(
-            "hardware errors",
-            ", ".join(decode_hardware_error(hw)) or "none",
-            hw == 0,
-            ""
-            if hw == 0
-            else f"remove the cause, then clear it: `tbg-hil reboot --port {bus.name} --id {sid}`",
-        )
-    )
-    return checks
-
-
-def _latency_check(port: str, bus: Bus, servo_id: int) -> Check:
-    """The adapter's latency timer where it can be read (Linux); elsewhere "unknown", with the measured
-    round trip and the platform's fix, never OK."""
-    lat = ensure_low_latency(port)
-    if lat.status == "unknown":
-        bus.latency_known = False
-        rtt = bus.calibrate(servo_id)
-        return Check("latency timer", f"unknown (PING round trip {rtt:.1f} ms)", False, lat.advice, "?")
-    value = "none (no adapter)" if lat.status == "none" else f"{lat.value_ms} ms"
-    return Check("latency timer", value, lat.ok, lat.advice)
-
-
-def cmd_doctor(args: argparse.Namespace) -> int:
-    args.port = resolve_port(args.port)
-    if args.id is None:
-        found = _scan(args, list(range(253))).found
-        if not found:
-            raise UserError(f"no servo answered on {args.port}: check power and cable")
-        info = found[0]
-    else:
-        info = _locate(args, args.id)
-    with Bus.open(args.port, info.baudrate, info.protocol, margin_ms=args.reply_margin_ms) as bus:
-        checks = [_latency_check(args.port, bus, info.servo_id)]
-        checks += _doctor_checks(bus, info)
-    print(f"servo ID {info.servo_id} on {args.port}, {info.baudrate} bps, protocol {info.protocol}")
-    for c in checks:
-        status = c.status or ("OK " if c.ok else "FIX")
-        line = f"  {status} {c.name:<20} {c.value}"
-        if c.fix and not c.ok:
-            line += f"  -> {c.fix}"
-        elif c.fix:
-            line += f"  ({c.fix})"
-        print(line)
-    return 0 if all(c.ok or c.status == "?" for c in checks) else 1
-
-
 # ---------------------------------------------------------------- setup
 
 
+def refuse_shared_id(bus: Bus, sid: int) -> None:
+    """Two servos answering one ID (two factory-new servos are both ID 1): reads return either one's bytes
+    or a collision, and a write changes both. Refused (drivers/scan.py `id_conflict`)."""
+    clash = id_conflict(bus, sid)
+    if clash is not None:
+        raise UserError(
+            f"servo ID {sid} on {bus.name} at {bus.baudrate} bps: {clash.detail}: two servos answer this ID; "
+            f"connect them one at a time and give each its own: `tbg-hil setup --port {bus.name} --id {sid} "
+            f"--new-id N` with only one of them on the bus"
+        )
+
+
 def _read(bus: Bus, sid: int, name: str) -> int:
-    """A register, retried: a lost reply here is noise, not a verdict."""
+    """A register, retried: a lost reply here is noise, not a verdict. After a failed try the late reply
+    is waited out and dropped (`_settle`), so that it cannot pass for the next try's (issue 25 item 1)."""
     for attempt in range(RETRIES):
         try:
-            return bus.read_register(sid, name)
+            return bus.read_register(sid, name, retries=0)
         except (CommTimeout, CorruptReply):
             if attempt == RETRIES - 1:
                 raise
+            _settle(bus)
     raise AssertionError("unreachable")
 
 
@@ -351,6 +200,7 @@ def cmd_setup(args: argparse.Namespace) -> int:
         raise UserError(f"--baud {new_baud}: {exc}") from None
     sid = info.servo_id
     with Bus.open(args.port, info.baudrate, 2, margin_ms=args.reply_margin_ms) as bus:
+        refuse_shared_id(bus, sid)
         if new_id != sid and _ping(bus, new_id) is not None:
             raise UserError(f"ID {new_id} is already taken on {args.port}: choose another --new-id")
         # Every write goes out unacknowledged and is verified by reading back: that works whatever the
@@ -359,6 +209,7 @@ def cmd_setup(args: argparse.Namespace) -> int:
         _write(bus, sid, "torque_enable", 0)  # EEPROM is locked while torque is on
         if _read(bus, sid, "return_delay_time") != 0:
             _write(bus, sid, "return_delay_time", 0)
+        changes = _factory_frame(bus, sid)
         if new_id != sid:
             _write(bus, sid, "id", new_id, verify_id=new_id)
         if new_baud != info.baudrate:
@@ -378,9 +229,23 @@ def cmd_setup(args: argparse.Namespace) -> int:
             _verify(bus, new_id, "baud_rate", baud_code)
     print(
         f"servo ID {new_id} on {args.port}: {new_baud} bps (code {baud_code}), return delay 0 us, "
-        f"protocol 2: verified"
+        f"protocol 2{''.join(f', {c}' for c in changes)}: verified"
     )
     return 0
+
+
+def _factory_frame(bus: Bus, sid: int) -> list[str]:
+    """Homing Offset 0 and Drive Mode's Reverse bit cleared (drivers/angle_frame.py), each verified; what
+    was changed, in words (another program's calibration is overwritten: say so)."""
+    frame = read_frame(bus, sid)
+    changes = []
+    if frame.homing_offset:
+        _write(bus, sid, "homing_offset", 0)
+        changes.append(f"homing offset {frame.offset_text()} -> 0")
+    if frame.reverse:
+        _write(bus, sid, "drive_mode", frame.drive_mode & ~REVERSE_BIT)
+        changes.append("drive mode reverse -> normal")
+    return changes
 
 
 def _guard(func):  # type: ignore[no-untyped-def]
@@ -437,6 +302,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p = subparsers.add_parser("doctor", help="check a servo's settings for 1 kHz torque control")
     _common(p, with_id=False)
     p.add_argument("--id", type=int, default=None, help="servo ID (default: the first found)")
+    from hil.commands.doctor import cmd_doctor  # doctor builds on this module's helpers
+
     p.set_defaults(func=_guard(cmd_doctor))
 
     p = subparsers.add_parser("setup", help="set a servo's ID, baud rate and return delay, verified")

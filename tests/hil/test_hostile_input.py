@@ -24,7 +24,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-HANG_GUARD_S = 10.0
+# A hang guard, not a time bound: `tbg-hil --help` alone took 9.8 s of wall time (1.3 s of CPU) at load
+# 12.9 on the shared 2-core VM, so 10 s failed a healthy CLI on a busy host (issue 25 item 12).
+HANG_GUARD_S = 60.0
 # `python -c` with matplotlib made unimportable (a None entry in sys.modules makes `import` raise
 # ImportError, exactly as when it is not installed), then the real CLI
 NO_MATPLOTLIB = (

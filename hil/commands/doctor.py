@@ -1,0 +1,241 @@
+"""`tbg-hil doctor`: one servo's settings for 1 kHz torque control, each OK, FIX with its fix, or ? (what
+this platform cannot check). The registers come from one block READ (`read_block`)."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+from drivers.angle_frame import AngleFrame
+from drivers.control_table import MX28_P1, MX28_P2
+from drivers.dynamixel import Bus, PingResult
+from drivers.errors import CommTimeout, CorruptReply, FirmwareUnsupported, decode_hardware_error
+from drivers.latency import ensure_low_latency
+from hil.commands.hardware import (
+    RECOMMENDED_MIN_BAUD,
+    RETRIES,
+    _locate,
+    _scan,
+    _settle,
+    refuse_shared_id,
+)
+from hil.commands.ports import resolve_port
+from hil.errors import UserError
+
+
+@dataclass(frozen=True, slots=True)
+class Check:
+    name: str
+    value: str
+    ok: bool
+    fix: str = ""
+    status: str = ""  # "?" for what could not be checked (shown as such, never as OK)
+
+
+DOCTOR_REGISTERS = (
+    "return_delay_time",
+    "drive_mode",
+    "operating_mode",
+    "homing_offset",
+    "temperature_limit",
+    "max_voltage_limit",
+    "min_voltage_limit",
+    "pwm_limit",
+    "status_return_level",
+    "hardware_error_status",
+    "bus_watchdog",
+    "present_input_voltage",
+    "present_temperature",
+)
+
+
+def read_block(bus: Bus, sid: int, names: tuple[str, ...]) -> dict[str, int]:
+    """The registers `names`, all from ONE block READ spanning them (retried as a whole). A Protocol 2.0
+    status packet carries no address: after a lost reply, a late reply to an earlier read of the same
+    length would pass for another register's value (issue 25 item 1). A block's reply has a length no
+    other read here has, and every value in it comes from the same instant."""
+    regs = [bus.table[n] for n in names]
+    start = min(r.address for r in regs)
+    length = max(r.address + r.size for r in regs) - start
+    for attempt in range(RETRIES):
+        try:
+            reply = bus.read(sid, start, length, f"READ {start}+{length} (doctor's registers)")
+            break
+        except (CommTimeout, CorruptReply):
+            if attempt == RETRIES - 1:
+                raise
+            _settle(bus)  # a late reply to this attempt must not meet the next one
+    return {r.name: r.decode(r.from_bytes(reply.data, start)) for r in regs}
+
+
+def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
+    sid = info.servo_id
+    checks: list[Check] = []
+    if info.model_number == MX28_P1.model_number:
+        raise FirmwareUnsupported(sid)
+    if info.model_number != MX28_P2.model_number:
+        checks.append(Check("model", info.model_name, False, "this tool drives the MX-28(2.0) only"))
+        return checks
+    checks.append(Check("firmware", f"MX-28(2.0) v{info.firmware}", True))
+    values = read_block(bus, sid, DOCTOR_REGISTERS)
+
+    def reg(name: str) -> int:
+        return values[name]
+
+    baud_ok = info.baudrate >= RECOMMENDED_MIN_BAUD
+    checks.append(
+        Check(
+            "baud rate",
+            f"{info.baudrate} bps",
+            baud_ok,
+            ""
+            if baud_ok
+            else f"1 kHz needs >= 1 Mbps: `tbg-hil setup --port {bus.name} --id {sid} --baud 3000000`",
+        )
+    )
+    rd = reg("return_delay_time")
+    checks.append(
+        Check(
+            "return delay",
+            f"{rd * 2} us",
+            rd == 0,
+            ""
+            if rd == 0
+            else "set to 0 (`tbg-hil setup` or `configure()` does it); each reply waits this long",
+        )
+    )
+    srl = reg("status_return_level")
+    checks.append(
+        Check(
+            "status return level",
+            str(srl),
+            srl in (1, 2),
+            "" if srl in (1, 2) else "0 answers pings only: the driver restores it when configuring",
+        )
+    )
+    mode = reg("operating_mode")
+    names = {1: "velocity", 3: "position", 4: "extended position", 16: "PWM"}
+    checks.append(
+        Check(
+            "operating mode",
+            f"{mode} ({names.get(mode, '?')})",
+            True,
+            "" if mode == 16 else "the driver switches it to 16 (PWM) when the loop configures",
+        )
+    )
+    pwm = reg("pwm_limit")
+    checks.append(
+        Check(
+            "PWM limit", f"{pwm} ({100 * pwm / 885:.0f} %)", pwm > 0, "" if pwm > 0 else "0 blocks all torque"
+        )
+    )
+    wd = reg("bus_watchdog")
+    checks.append(
+        Check(
+            "bus watchdog",
+            "tripped (-1)" if wd == -1 else f"{wd * 20} ms" if wd else "off",
+            wd != -1,
+            "" if wd != -1 else "the host went silent with torque on; configuring clears it (writes 0)",
+        )
+    )
+    return checks + _frame_checks(bus, sid, values) + _health_checks(bus, sid, values)
+
+
+def _frame_checks(bus: Bus, sid: int, values: dict[str, int]) -> list[Check]:
+    """Homing Offset and Drive Mode (drivers/angle_frame.py): `run` refuses anything but the factory frame."""
+    frame = AngleFrame(values["homing_offset"], values["drive_mode"], bus.table["homing_offset"].scale)
+    fix = f"`tbg-hil setup --port {bus.name} --id {sid}` writes 0 and the normal direction; `run` refuses it"
+    mode = values["drive_mode"]
+    return [
+        Check("homing offset", frame.offset_text(), frame.homing_offset == 0, fix),
+        Check(
+            "drive mode",
+            f"{mode} ({'reverse' if frame.reverse else 'normal'}"
+            + (", time-based profile" if mode & 0x04 else "")
+            + ")",
+            not frame.reverse,
+            fix,
+        ),
+    ]
+
+
+def _health_checks(bus: Bus, sid: int, values: dict[str, int]) -> list[Check]:
+    """Supply voltage, temperature and latched hardware errors (MX-28(2.0) e-manual, addr 144, 146, 70)."""
+    checks: list[Check] = []
+
+    def reg(name: str) -> int:
+        return values[name]
+
+    v = reg("present_input_voltage") * 0.1
+    vmin, vmax = reg("min_voltage_limit") * 0.1, reg("max_voltage_limit") * 0.1
+    v_ok = vmin <= v <= vmax and v >= 11.0
+    checks.append(
+        Check(
+            "voltage",
+            f"{v:.1f} V",
+            v_ok,
+            ""
+            if v_ok
+            else f"supply 11.1-14.8 V (limits {vmin:.1f}-{vmax:.1f} V); the motor model expects ~12 V",
+        )
+    )
+    temp = reg("present_temperature")
+    tlim = reg("temperature_limit")
+    t_ok = temp < tlim - 10
+    checks.append(
+        Check(
+            "temperature",
+            f"{temp} degC (limit {tlim})",
+            t_ok,
+            "" if t_ok else "let it cool; reduce duty",
+        )
+    )
+    hw = reg("hardware_error_status")
+    checks.append(
+        Check(
+            "hardware errors",
+            ", ".join(decode_hardware_error(hw)) or "none",
+            hw == 0,
+            ""
+            if hw == 0
+            else f"remove the cause, then clear it: `tbg-hil reboot --port {bus.name} --id {sid}`",
+        )
+    )
+    return checks
+
+
+def _latency_check(port: str, bus: Bus, servo_id: int) -> Check:
+    """The adapter's latency timer where it can be read (Linux); elsewhere "unknown", with the measured
+    round trip and the platform's fix, never OK."""
+    lat = ensure_low_latency(port)
+    if lat.status == "unknown":
+        bus.latency_known = False
+        rtt = bus.calibrate(servo_id)
+        return Check("latency timer", f"unknown (PING round trip {rtt:.1f} ms)", False, lat.advice, "?")
+    value = "none (no adapter)" if lat.status == "none" else f"{lat.value_ms} ms"
+    return Check("latency timer", value, lat.ok, lat.advice)
+
+
+def cmd_doctor(args: argparse.Namespace) -> int:
+    args.port = resolve_port(args.port)
+    if args.id is None:
+        found = _scan(args, list(range(253))).found
+        if not found:
+            raise UserError(f"no servo answered on {args.port}: check power and cable")
+        info = found[0]
+    else:
+        info = _locate(args, args.id)
+    with Bus.open(args.port, info.baudrate, info.protocol, margin_ms=args.reply_margin_ms) as bus:
+        refuse_shared_id(bus, info.servo_id)
+        checks = [_latency_check(args.port, bus, info.servo_id)]
+        checks += _doctor_checks(bus, info)
+    print(f"servo ID {info.servo_id} on {args.port}, {info.baudrate} bps, protocol {info.protocol}")
+    for c in checks:
+        status = c.status or ("OK " if c.ok else "FIX")
+        line = f"  {status} {c.name:<20} {c.value}"
+        if c.fix and not c.ok:
+            line += f"  -> {c.fix}"
+        elif c.fix:
+            line += f"  ({c.fix})"
+        print(line)
+    return 0 if all(c.ok or c.status == "?" for c in checks) else 1
