@@ -36,6 +36,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from drivers.actuation import Actuation, PwmActuation
+from drivers.angle_frame import require_factory_frame
 from drivers.control_table import (
     MX28_P1,
     PWM_FULL_SCALE,
@@ -209,6 +210,8 @@ class TorqueServo:
             act = s.act
             assert act is not None  # a Protocol 2.0 bus: identify() bound every servo's model
             self._set(s, "torque_enable", 0)
+            # Homing Offset 0, normal direction (drivers/angle_frame.py)
+            require_factory_frame(self.bus, sid, s.table)
             hw = self._read_back(sid, s.table["hardware_error_status"])
             if hw:
                 raise HardwareError(sid, hw)
