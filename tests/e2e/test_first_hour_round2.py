@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from hil.cli import main
-from hil.config import AppConfig
+from hil.config.app import AppConfig
 from hil.runtime.outcome import STOP_UNCONFIRMED_EXIT, ExitReason
 from tests.e2e.conftest import ROOT, CycleHook, virtual_experiment
 
