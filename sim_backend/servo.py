@@ -158,36 +158,21 @@ class EmulatedServo:
         return self.memory.mem
 
     @property
-    def cache(self) -> FirmwareCache:
-        """The decoded registers the firmware loop runs on (mode, goals, limits, direction, ...)."""
+    def cache(self) -> FirmwareCache:  # the decoded registers the firmware loop runs on
         return self._c
-
-    @property
-    def boot_time(self) -> float:
-        """When the servo last powered up or rebooted [s] (Realtime Tick counts from there)."""
-        return self._boot_t
-
-    @property
-    def duty_applied(self) -> float:
-        """The duty on the bridge, servo frame [-1, 1] (0 when open)."""
-        return self._duty_applied
-
-    @property
-    def bridge_open(self) -> bool:
-        return self._bridge_open
 
     # ---- lifecycle -------------------------------------------------------------------------------------
     def power_up(self) -> None:
         """Power-up / REBOOT: RAM to defaults, EEPROM kept, errors cleared, multi-turn count re-based."""
         self.memory.power_up()
-        self._boot_t = self._t
+        self.boot_time = self._t  # Realtime Tick counts from here
         self._last_packet_t = self._t
         self._wd_tripped = False
         self._hw_latched = 0
         self._conditions = 0
         self._stall_time = 0.0
-        self._duty_applied = 0.0
-        self._bridge_open = True
+        self.duty_applied = 0.0  # on the bridge, servo frame [-1, 1]; 0 when open
+        self.bridge_open = True
         self._prev_step_t = self._t
         self._registered: tuple[int, bytes] | None = None
         self._turn_offset = 0
@@ -256,8 +241,7 @@ class EmulatedServo:
         self._c = decode_p2(self._get) if self.protocol == 2 else decode_p1(self._get)
 
     # ---- physics and firmware loop ----------------------------------------------------------------------
-    def position_fw(self, theta: float) -> int:
-        """Present Position for the joint angle theta: direction, multi-turn count and Homing Offset."""
+    def position_fw(self, theta: float) -> int:  # Present Position: direction, turns, Homing Offset
         return self._c.sign * position_ticks(theta) + self._turn_offset + self._c.homing
 
     def _present_loop_pos(self, theta: float) -> int:
@@ -295,14 +279,14 @@ class EmulatedServo:
         self._prev_step_t = s.t
         self._supervise(s)  # first: a latched error opens the bridge within the same step
         if not c.torque:
-            self._duty_applied, self._bridge_open, self._stall_time = 0.0, True, 0.0
+            self.duty_applied, self.bridge_open, self._stall_time = 0.0, True, 0.0
             return None
-        self._bridge_open = False
+        self.bridge_open = False
         if c.wd_timeout and not self._wd_tripped and s.t - self._last_packet_t > c.wd_timeout:
             self._wd_tripped = True
             self.mem[self.table["Bus Watchdog"].addr] = 0xFF
         if self._wd_tripped:
-            self._duty_applied, self._stall_time = 0.0, 0.0
+            self.duty_applied, self._stall_time = 0.0, 0.0
             return 0.0
         p2 = self.protocol == 2
         limit = min(c.pwm_limit, abs(c.goal_pwm)) if p2 else c.torque_limit * 885 // 1023
@@ -313,8 +297,8 @@ class EmulatedServo:
             self._stall_time += dt
         else:
             self._stall_time = 0.0
-        self._duty_applied = c.sign * duty_fw
-        return self._duty_applied
+        self.duty_applied = c.sign * duty_fw
+        return self.duty_applied
 
     def _held_duty(self, t: float) -> object:
         """The duty to hold over (self._t, t] when the firmware's output is constant, else _PER_STEP."""
@@ -331,14 +315,13 @@ class EmulatedServo:
         duty_fw = max(-limit, min(limit, c.goal_pwm)) / PWM_FULL
         if abs(duty_fw) >= self.fw.overload_duty:
             return _PER_STEP
-        self._duty_applied = c.sign * duty_fw
-        self._bridge_open = False
-        return self._duty_applied
+        self.duty_applied = c.sign * duty_fw
+        self.bridge_open = False
+        return self.duty_applied
 
     def duty_source(self, t: float) -> DutySource:
         """What the firmware drives over (its last update, t]: the duty it holds (None: bridge open), or its
-        per-step loop (a callable the physics asks at every step). The coupled plant asks this of a servo
-        whose joint another servo's packet advances."""
+        per-step loop (a callable the physics asks at every step)."""
         held = self._held_duty(t)
         return self._duty if held is _PER_STEP else held  # type: ignore[return-value]
 
@@ -346,12 +329,9 @@ class EmulatedServo:
         """Integrate physics (and the firmware loop) up to `t` and refresh the present-value registers."""
         if t > self._t:
             held = self.duty_source(t)
-            if callable(held):
-                s = self.physics.advance_to(t, held)
-            else:
-                # The firmware output cannot change before t: the physics' cheap held-duty path, then the
-                # supervision on the end state (voltage and temperature move slowly against a packet gap).
-                s = self.physics.advance_to(t, held)
+            s = self.physics.advance_to(t, held)
+            if not callable(held):
+                # A held output: supervise on the end state (voltage, temperature move slowly in a gap).
                 self._prev_step_t = s.t
                 self._duty(s)
             self._t = t
@@ -373,8 +353,8 @@ class EmulatedServo:
             current=s.current,
             voltage=s.voltage,
             temperature=s.temperature,
-            duty=self._duty_applied,
-            bridge_open=self._bridge_open,
+            duty=self.duty_applied,
+            bridge_open=self.bridge_open,
             torque_enable=bool(self._get("Torque Enable")),
             hardware_error=self._hw_latched,
             operating_mode=self._c.mode,
@@ -416,7 +396,7 @@ class EmulatedServo:
             self._hw_latched = 0
         self._refresh_cache()
         if not self._c.torque:
-            self._bridge_open, self._duty_applied = True, 0.0
+            self.bridge_open, self.duty_applied = True, 0.0
         theta = self.physics.state.theta
         if (self._c.torque and not old_torque) or self._c.mode != old_mode or "Operating Mode" in names:
             # torque on or any mode change (2.0 Operating Mode, 1.0 angle limits): loops start afresh
