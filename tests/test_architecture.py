@@ -27,7 +27,6 @@ SCANNED = (*PACKAGES, "benchmarks", "tools")  # for private names
 # Tolerated while the doctor split of issue 25 is finished on its branch (merge in progress); never added to.
 KNOWN_CYCLES = {
     frozenset({"hil.commands.doctor", "hil.commands.hardware"}),
-    frozenset({"sim_backend.instructions", "sim_backend.present", "sim_backend.servo"}),
 }
 KNOWN_PRIVATE = {
     "hil/commands/doctor.py: from hil.commands.hardware import _locate",
@@ -146,7 +145,9 @@ _CYCLES = """
 import json, sys
 import grimp
 
-graph = grimp.build_graph(*sys.argv[1:], cache_dir=None)
+# run-time imports: an annotation-only import under TYPE_CHECKING (present.py and instructions.py name
+# EmulatedServo in their signatures) is no edge at run time
+graph = grimp.build_graph(*sys.argv[1:], cache_dir=None, exclude_type_checking_imports=True)
 index, low, stack, on, out = {}, {}, [], set(), []
 for root in sorted(graph.modules):  # Tarjan's strongly connected components, iteratively
     if root in index:
@@ -195,8 +196,8 @@ def _cycles(root: Path) -> set[frozenset[str]]:
 
 
 def test_no_import_cycles() -> None:
-    """Module by module over hil/, drivers/ and sim_backend/ (grimp's graph: every import, also those
-    inside functions)."""
+    """Module by module over hil/, drivers/ and sim_backend/ (grimp's graph: every import executed at run
+    time, also those inside functions; annotation-only imports under TYPE_CHECKING are not edges)."""
     assert _cycles(ROOT) - KNOWN_CYCLES == set()
 
 
