@@ -93,6 +93,16 @@ def _fmt(x: Any, spec: str, unit: str = "") -> str:
     return f"{x:{spec}}{unit}"
 
 
+def _hold_line(h: dict[str, Any] | None) -> list[str]:
+    if not h:
+        return []
+    return [
+        f"hold, last {h['window_s']:.2f} s: tau {h['tau_pp'] * 1e3:.2f} mN m and PWM "
+        f"{_fmt(h.get('pwm_pp'), '.0f')} counts peak to peak, per-cycle torque step p99 "
+        f"{h['tau_step_p99'] * 1e3:.2f} mN m (max {h['tau_step_max'] * 1e3:.2f})"
+    ]
+
+
 def format_summary(s: dict[str, Any]) -> str:
     """The readable summary printed at the end of a run."""
     loop = s.get("loop", {})
@@ -119,6 +129,7 @@ def format_summary(s: dict[str, Any]) -> str:
         f"final error {_fmt(fe.get('angle'), '.4f', ' rad')}, {_fmt(fe.get('speed'), '.4f', ' rad/s')}",
         f"peak torque {_fmt(s.get('peak_torque'), '.3f', ' N m')} "
         f"(clamp {_fmt(s.get('torque_clamp'), '.2f', ' N m')})",
+        *_hold_line(s.get("hold")),
         f"loop: {loop.get('cycles', 0)} cycles, period p50 {_fmt(loop.get('period_p50_us'), '.0f')} us, "
         f"p99 {_fmt(loop.get('period_p99_us'), '.0f')} us, max {_fmt(loop.get('period_max_us'), '.0f')} us, "
         f"overruns {loop.get('overruns', 0)}",

@@ -204,7 +204,27 @@ class TBGSuperTwisting(_TrackingLaw):
     with eps = e - H(t) e_i. The reduced chain (16), eps_{n-1}' = -K_fr eps_{1:n-1}, must be Hurwitz
     (checked). For n = 1, K_fr is empty and s = eps. v is integrated by explicit Euler with
     dt = t - t_prev, from v = 0 (`reset`). Robust to a matched disturbance rho with bounded derivative
-    for suitable k1, k2 (see the paper's (15) and its reference [19])."""
+    for suitable k1, k2 (see the paper's (15) and its reference [19]; `hil.laws.gains` sizes them).
+
+    Gains scheduled with the reference's demand (`floor` < 1): k2 sigma(t) and k1 sqrt(sigma(t)), with
+    sigma(t) = max(floor, (|de_2,ref| / max |de_2,ref| + |u_ff| / max |u_ff|) / 2) over the planned move
+    (sigma = floor from t_f on). The matched disturbance of a model error grows with the reference's speed
+    and acceleration, and Levant's condition (hil.laws.gains) is homogeneous of degree one in (k1^2, k2, M):
+    gains meeting it for the move's bound M meet it for sigma M, so the law keeps its margin where the
+    demand is high and stops driving the integral at full rate into backlash and static friction where
+    the reference comes to rest. The floor bounds what remains at rest (back-EMF and friction errors).
+
+    The hold (`hold_band` > 0, `K_hold`): past t_f the reference is 0 and (15) keeps switching sign(s)
+    at the sample rate; against backlash and static friction its integral v then pumps a limit cycle
+    (the hold hunts). Once |e_1| < hold_band and |s| < S_0 hold_band (S_0 = K_fr[0], 1 for n = 1: the
+    surface's own speed scale), the law hands over to Theorem 3.2's regulation u = v - K_hold e with
+    v = 0: what v estimated in the move (errors of the back-EMF, inertia and viscous terms, all in
+    proportion to the speed and acceleration) is gone at rest, and no integral acts in the band. The
+    band is sized from what the sensor cannot resolve (half the backlash plus one encoder count): inside
+    it static friction holds the joint and any further correction only pushes the gear across its play.
+    A static model error (the gravity term off the upright target) is then held by K_hold's stiffness.
+    The super-twisting law resumes, from v = 0, once |e_1| exceeds 2 hold_band (hysteresis: no toggling
+    at the edge)."""
 
     def __init__(
         self,
@@ -214,6 +234,9 @@ class TBGSuperTwisting(_TrackingLaw):
         K_fr: ArrayLike,
         e_i: ArrayLike,
         sampling: Sampling | None = None,
+        hold_band: float = 0.0,
+        K_hold: ArrayLike | None = None,
+        floor: float = 1.0,
     ) -> None:
         if not (k1 > 0 and k2 > 0):
             raise ValueError(f"k1 = {k1!r}, k2 = {k2!r}: the super-twisting gains must both be > 0")
@@ -226,26 +249,70 @@ class TBGSuperTwisting(_TrackingLaw):
         self.k1, self.k2 = float(k1), float(k2)
         super().__init__(tbg, e_i, sampling)
         self._S = np.append(self.K_fr, 1.0)  # s = [K_fr, 1] eps
+        if not (np.isfinite(hold_band) and hold_band >= 0):
+            raise ValueError(f"hold_band = {hold_band!r}: the hold band must be >= 0 [rad] (0 = off)")
+        self.hold_band = float(hold_band)
+        if self.hold_band > 0:
+            if K_hold is None:
+                raise ValueError("hold_band > 0 needs K_hold, the gains of the hold's Theorem 3.2 regulation")
+            self.K_hold = check_hurwitz(K_hold, "K_hold")
+            if self.K_hold.size != tbg.n:
+                raise ValueError(f"K_hold has {self.K_hold.size} gains, the TBG has order n = {tbg.n}")
+        self._s_band = self.hold_band * float(self._S[0])
+        if not 0.0 < floor <= 1.0:
+            raise ValueError(f"floor = {floor!r}: the gain schedule's floor must be in (0, 1] (1 = off)")
+        self.floor = float(floor)
+        self._demand_scale = self._peak_demand(tbg, np.asarray(e_i, dtype=float)) if floor < 1.0 else None
         self.reset()
+
+    @staticmethod
+    def _peak_demand(tbg: TBG, e_i: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """max |e_n,ref| and max |u_ff| over the move (one vectorized evaluation, at segment start)."""
+        ref, u_ff = tbg.reference(np.linspace(tbg.t_i, tbg.t_f, 513), e_i)
+        tiny = np.finfo(float).tiny
+        return np.maximum(np.abs(ref[..., -1]).max(axis=0), tiny), np.maximum(np.abs(u_ff).max(axis=0), tiny)
+
+    def schedule(self, r: FloatArray) -> FloatArray | float:
+        """sigma(t) from the reference row r = [H(t) e_i, K_t(t) e_i] (1 when the schedule is off)."""
+        if self._demand_scale is None:
+            return 1.0
+        d_n, d_u = self._demand_scale
+        return np.maximum(self.floor, 0.5 * (np.abs(r[..., -2]) / d_n + np.abs(r[..., -1]) / d_u))
 
     def reset(self) -> None:
         self.v: FloatArray | float = 0.0
         self._s_prev: FloatArray | float = 0.0
         self._t_prev: float | None = None
         self.windup: FloatArray | float = 0.0  # sign of a saturated output (anti-windup), 0: not saturated
+        self._sigma: FloatArray | float = 1.0
+        self.held: FloatArray | bool = False  # inside the hold band (see the class docstring)
 
     def step(self, t: float, e: FloatArray) -> FloatArray:
         if self._t_prev is not None:
-            dv = -self.k2 * np.sign(self._s_prev) * (t - self._t_prev)
+            dv = -self.k2 * self._sigma * np.sign(self._s_prev) * (t - self._t_prev)
             # Anti-windup (conditional integration): while the actuator saturates in direction `windup`,
             # v may only move back toward the unsaturated range, never further into saturation.
-            self.v = self.v + np.where(np.sign(dv) * self.windup > 0, 0.0, dv)
+            dv = np.where(np.sign(dv) * self.windup > 0, 0.0, dv)
+            self.v = self.v + (np.where(self.held, 0.0, dv) if self.hold_band > 0 else dv)
         self._t_prev = t
         r = self._ref(t)
         eps = e - r[..., :-1]
         s = eps @ self._S
         self._s_prev = s
-        return r[..., -1] - eps[..., 1:] @ self.K_fr - self.k1 * np.sqrt(np.abs(s)) * np.sign(s) + self.v
+        self._sigma = self.schedule(r)
+        k1 = self.k1 * np.sqrt(self._sigma) if self._demand_scale is not None else self.k1
+        u = r[..., -1] - eps[..., 1:] @ self.K_fr - k1 * np.sqrt(np.abs(s)) * np.sign(s) + self.v
+        if self.hold_band > 0 and t >= self.tbg.t_f:
+            return self._hold(e, s, u)
+        return u
+
+    def _hold(self, e: FloatArray, s: FloatArray, u: FloatArray) -> FloatArray:
+        """Past t_f: enter, keep or leave the hold band; inside it u = -K_hold e (v = 0, frozen)."""
+        a = np.abs(e[..., 0])
+        enter = (a < self.hold_band) & (np.abs(s) < self._s_band)
+        self.held = enter | (self.held & (a <= 2.0 * self.hold_band))
+        self.v = np.where(self.held, 0.0, self.v)
+        return np.where(self.held, -(e @ self.K_hold), u)
 
 
 class TBGLemma:

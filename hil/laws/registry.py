@@ -102,6 +102,9 @@ class SuperTwistingParams:
     k1: float = field(default=5.0, metadata={"lo": 0.0, "lo_open": True})
     k2: float = field(default=3.0, metadata={"lo": 0.0, "lo_open": True})
     K_fr: tuple[float, ...] | None = None
+    hold_band: float = field(default=0.0, metadata={"lo": 0.0, "unit": "rad"})  # 0 = off (the paper's (12))
+    K_hold: tuple[float, ...] | None = None  # the hold's Theorem 3.2 regulation (default: poles -1..-n)
+    schedule_floor: float = field(default=1.0, metadata={"lo": 0.0, "lo_open": True, "hi": 1.0})  # 1 = off
 
 
 def default_K_f(n: int, K_f: tuple[float, ...] | None) -> np.ndarray:
@@ -120,7 +123,10 @@ def _build_super_twisting(p: SuperTwistingParams, ctx: LawContext) -> Law:
     assert ctx.tbg is not None
     n = ctx.n
     K_fr = p.K_fr if p.K_fr is not None else gains_from_poles(-np.arange(2.0, n + 1))
-    return TBGSuperTwisting(ctx.tbg, p.k1, p.k2, K_fr, ctx.e_i, ctx.sampling)
+    K_hold = default_K_f(n, p.K_hold) if p.hold_band > 0 else None
+    return TBGSuperTwisting(
+        ctx.tbg, p.k1, p.k2, K_fr, ctx.e_i, ctx.sampling, p.hold_band, K_hold, p.schedule_floor
+    )
 
 
 def _build_lemma(p: LinearParams, ctx: LawContext) -> Law:

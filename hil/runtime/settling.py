@@ -105,3 +105,30 @@ def peak_torque(rows: np.ndarray, col: int | None = None) -> float:
 
 def finite_or_none(x: float) -> float | None:
     return x if math.isfinite(x) else None
+
+
+def hold_report(
+    rows: np.ndarray, cols: tuple[int, int, int, int, int], window: float = 1.0
+) -> dict[str, Any] | None:
+    """How still the hold is over its last `window` seconds (cols: t, state, tau, goal_pwm, theta):
+    peak to peak of tau [N m], Goal PWM [counts] and theta [rad], and the per-cycle torque step
+    |tau_k - tau_(k-1)| (p99 and max) [N m], the chatter a geared servo makes audible. None without a
+    HOLD phase (or without two valid cycles in it)."""
+    i_t, i_state, i_tau, i_pwm, i_q = cols
+    hold = rows[rows[:, i_state] == Phase.HOLD]
+    hold = hold[np.isfinite(hold[:, i_tau]) & np.isfinite(hold[:, i_q])]
+    if hold.shape[0] < 2:
+        return None
+    w = hold[hold[:, i_t] > hold[-1, i_t] - window]
+    if w.shape[0] < 2:
+        return None
+    tau, pwm, q = w[:, i_tau], w[:, i_pwm], w[:, i_q]
+    step = np.abs(np.diff(tau))
+    return {
+        "window_s": float(w[-1, i_t] - w[0, i_t]),
+        "tau_pp": float(np.ptp(tau)),
+        "pwm_pp": float(np.nanmax(pwm) - np.nanmin(pwm)) if np.any(np.isfinite(pwm)) else None,
+        "theta_pp": float(np.ptp(q)),
+        "tau_step_p99": float(np.percentile(step, 99)),
+        "tau_step_max": float(step.max()),
+    }

@@ -20,6 +20,7 @@ def _joint_report(run: Run, rows: Any, j: int) -> dict[str, Any]:
     lay, spec = run.layout, run.spec
     i_t = lay.index["t"]
     i_q, i_dq = int(lay.joint_index["theta"][j]), int(lay.joint_index["dtheta"][j])
+    i_tau, i_pwm = int(lay.joint_index["tau"][j]), int(lay.joint_index["goal_pwm"][j])
     segments = reports.segment_reports(
         rows,
         run.controller.segment_log,
@@ -39,6 +40,7 @@ def _joint_report(run: Run, rows: Any, j: int) -> dict[str, Any]:
         "final_error": reports.final_error(rows, target, (i_q, i_dq)),
         "peak_torque": reports.peak_torque(rows, int(lay.joint_index["tau"][j])),
         "segments": segments,
+        "hold": reports.hold_report(rows, (i_t, lay.index["state"], i_tau, i_pwm, i_q)),
     }
 
 
@@ -84,6 +86,8 @@ def run_summary(run: Run, reason: ExitReason, detail: str) -> dict[str, Any]:
     }
     if len(joints) > 1:
         out["joints"] = joints
+    else:  # the hold's stillness (settling.hold_report); with several joints each has its own
+        out["hold"] = joints[0]["hold"]
     return out
 
 
