@@ -17,6 +17,7 @@ from hil.figures import check_plot_target
 from hil.figures.fig3 import plot_fig3
 from hil.offline import disturbances as dist
 from hil.offline.chains import check_step_count, simulate_chain
+from hil.offline.condition import gain_condition
 from hil.telemetry.offline import add_rerun_option, rerun_spec
 
 
@@ -102,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
         "method": sim.method,
         "dt": sim.dt,
     }
+    condition = gain_condition(cfg)
+    if condition is not None:
+        summary["gain_condition"] = condition
     if args.save:
         _save_csv(args.save, law, res)
     if args.plot:
@@ -118,10 +122,34 @@ def run(args: argparse.Namespace) -> int:
         at_tf = "n/a (the run ends before t_f)" if etf is None else f"{etf:.3e}"
         print(f"  ||e(t_f)|| = {at_tf}, final ||e|| = {summary['final_error']:.3e}")
         print(f"  max |u| = {summary['max_abs_u']:.4g}")
+        if condition is not None:
+            print("\n".join(_condition_lines(condition)))
     if rerun:  # last: `serve` keeps the process alive until Ctrl-C, after the results are out
         sys.stdout.flush()
         _rerun(rerun, law, res, summary)
     return 0
+
+
+def _fmt_e(x: float | None) -> str:
+    return "n/a (the run ends before t_f)" if x is None else f"{x:.2e}"
+
+
+def _condition_lines(c: dict) -> list[str]:
+    """Theorem 3.3's gain condition and the residuals after t_f (hil.offline.condition)."""
+    ok = "meets" if c["levant"] else ("FAILS (k2 <= M)" if not c["k2_above_M"] else "fails")
+    r = c["run"]
+    lines = [
+        f"  gains: M = max |rho'| = {c['M']:.4g}; k1 = {c['k1']:g}, k2 = {c['k2']:g} {ok} Levant's condition "
+        f"(k2 > M, k1^2 >= 4 M (k2 + M)/(k2 - M); they cover M up to {c['covers_M_up_to']:.3g})",
+        f"  after t_f: max |s| = {_fmt_e(r['max_abs_s_after_tf'])}, final ||e|| = {r['final_error']:.2e}",
+    ]
+    if "corrected" in c:
+        f = c["corrected"]
+        lines.append(
+            f"  corrected, k2 = {f['k2']:g} > M: max |s| = {_fmt_e(f['max_abs_s_after_tf'])}, "
+            f"final ||e|| = {f['final_error']:.2e}"
+        )
+    return lines
 
 
 def _references(law: object, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
