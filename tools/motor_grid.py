@@ -7,7 +7,8 @@ For each of the 16 corners k_t, k_e, R at +-12 % and friction (Coulomb, viscous)
 three virtual-time runs through the real driver and emulator: the default start, a moving start
 (theta0 0.6 rad released 0.15 s before the first read) and a true bob mass and damping +20 %. Prints
 each run's exit reason and settling time, then the count that did not complete. About 3 minutes.
-This is how the shipped super-twisting gains were chosen (docs/testing.md, "The shipped gains").
+The shipped gains now come from `tbg-hil gains` (docs/gains.md); this grid checks them (docs/testing.md).
+With backlash: add emulator.plant.friction.backlash=0.00576.
 """
 
 from __future__ import annotations

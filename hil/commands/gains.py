@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.config.app import load_config
+from hil.config.app import AppConfig, load_config
 from hil.errors import UserError
 from hil.laws.gains import covered_bound, design_gains, levant_condition
 from hil.models.disturbance import CORNER_NAMES, MotorNominal, SlopeBound, Uncertainty, slope_bound
@@ -75,17 +75,28 @@ def _starts(arg: str | None) -> list[np.ndarray]:
 
 def compute(args: argparse.Namespace) -> dict[str, Any]:
     cfg = load_config(args.config, list(args.overrides))
-    unc = parse_uncertainty(args.uncertainty)
+    return design_for(cfg, parse_uncertainty(args.uncertainty), args.margin, args.ratio, args.e0)
+
+
+def design_for(
+    cfg: AppConfig,
+    unc: Uncertainty | None = None,
+    margin: float = 0.2,
+    ratio: float = 2.0,
+    e0: str | None = None,
+) -> dict[str, Any]:
+    """The bound M of the config's move and the gains for it (the command's JSON object)."""
+    unc = unc if unc is not None else Uncertainty()
     m = cfg.motor
     motor = MotorNominal(m["k_t"], m["k_e"], m["R"], m["friction_coulomb"], m["friction_viscous"])
     tau_s, theta_d = cfg.experiment.tau_s, cfg.experiment.theta_d
     tbg = cfg.tbg.build(2, tau_s, 0.0, cfg.source)
     bounds: list[tuple[SlopeBound, np.ndarray]] = [
-        (slope_bound(cfg.model, motor, unc, tbg, e_i, theta_d), e_i) for e_i in _starts(args.e0)
+        (slope_bound(cfg.model, motor, unc, tbg, e_i, theta_d), e_i) for e_i in _starts(e0)
     ]
     bound, e_i = max(bounds, key=lambda b: b[0].M)
     try:
-        g = design_gains(bound.M, args.margin, args.ratio)
+        g = design_gains(bound.M, margin, ratio)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     st = cfg.law_params["super_twisting"]

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from hil.commands.gains import design_for
 from hil.config.app import AppConfig, LimitsConfig, load_config, with_overrides
 from hil.controllers.base import Command
 from hil.laws.control import TBGSuperTwisting
@@ -75,7 +76,12 @@ def _at_min_tau_s(cfg: AppConfig) -> None:
     feas = first.summary["feasibility"][0]
     min_tau = feas["min_tau_s"]
     assert feas["feasible"] and 0.3 < min_tau < cfg.experiment.tau_s - 1.0  # about 1.2 s
-    at_min = virtual_experiment(with_overrides(cfg, experiment={"tau_s": min_tau})).execute()
+    fast = with_overrides(cfg, experiment={"tau_s": min_tau})
+    # the shipped k1, k2 are designed for tau_s = 3 s (M = 32); the faster move has its own bound (M ~ 136),
+    # and the procedure's gains for it (docs/gains.md: `tbg-hil gains CONFIG experiment.tau_s=...`)
+    g = design_for(fast)
+    fast = with_overrides(fast, controller={"k1": math.ceil(g["k1"] * 10) / 10, "k2": math.ceil(g["k2"])})
+    at_min = virtual_experiment(fast).execute()
     assert at_min.reason is ExitReason.COMPLETED, at_min.detail
     assert at_min.summary["settled_within_tau_s"] is True
     assert at_min.summary["feasibility"][0]["peak_duty"] <= feas["margin"]
