@@ -4,7 +4,8 @@ ones, the TOML fragment ([motor], [model], [controller] velocity_truncated) and 
 
 Mapping (hil.identify.fit's groups to the config's keys; l, g and k_t are fixed, from the config):
 m = m g l / (g l); rotor_inertia = J - m l^2; damping k = (b - friction_viscous) / l^2 (the gear's
-viscous friction is kept from the config: at the joint it is indistinguishable from the drag);
+viscous friction is kept from the config: at the joint it is indistinguishable from the drag; when the
+fitted b is below it, the whole b goes to friction_viscous and k = 0, so no negative drag is written);
 R = k_t / a; mount_angle wrapped to (-pi, pi].
 """
 
@@ -46,6 +47,11 @@ class Estimate:
     def fixed(self) -> bool:
         return self.source.startswith("fixed")
 
+    @property
+    def constrained(self) -> bool:
+        """Set by a physical bound (a drag of 0), not estimated: no interval."""
+        return self.source.startswith("constrained")
+
 
 def _propagate(fit: Any, f: Callable[[dict[str, float]], float]) -> tuple[float, float]:
     """f(params) and its 95 % half-width by linear propagation of the fit's covariance."""
@@ -80,15 +86,24 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     else:
         add("motor.R", lambda p: kt / p["a"], "ohm")
     add("motor.friction_coulomb", lambda p: p["coulomb"], "N m")
-    out.append(
-        Estimate("motor.friction_viscous", fv, 0.0, "N m s/rad", "fixed: config (not separable from damping)")
-    )
+    b, b_hw = _propagate(fit, lambda p: p["b"])
+    drag_free = b < fv  # the joint's whole viscous term is below the config's gear share: no room for a drag
+    if drag_free:
+        # only b = k l^2 + b_f is observable: keep it whole in the gear's term, never a negative drag
+        note = "fit: the joint's whole viscous term b (below the config's friction_viscous, so k = 0)"
+        out.append(Estimate("motor.friction_viscous", max(b, 0.0), b_hw, "N m s/rad", note))
+    else:
+        kept = "fixed: config (not separable from damping)"
+        out.append(Estimate("motor.friction_viscous", fv, 0.0, "N m s/rad", kept))
     if anchor == "mass":
         out.append(Estimate("model.mass", model.mass, 0.0, "kg", scale))
     else:
         add("model.mass", lambda p: p["mgl"] / (g * l), "kg")
     out.append(Estimate("model.length", l, 0.0, "m", "fixed: config (measure it)"))
-    add("model.damping", lambda p: (p["b"] - fv) / l**2, "kg/s")
+    if drag_free:
+        out.append(Estimate("model.damping", 0.0, 0.0, "kg/s", "constrained: 0 (see motor.friction_viscous)"))
+    else:
+        add("model.damping", lambda p: (p["b"] - fv) / l**2, "kg/s")
     add("model.rotor_inertia", lambda p: p["J"] - p["mgl"] * l / g, "kg m^2")
     add("model.mount_angle", lambda p: math.remainder(p["mount"], 2 * math.pi), "rad")
     return out
@@ -99,7 +114,7 @@ def warnings(ests: list[Estimate], result: Any) -> list[str]:
     residual far above the quantization's (the model does not explain the data)."""
     out = []
     for e in ests:
-        if e.fixed or e.key == "model.mount_angle":
+        if e.fixed or e.constrained or e.key == "model.mount_angle":
             continue
         if e.value <= 0:
             out.append(f"{e.key} = {e.value:.4g} {e.unit} is not physical: the model does not fit this rig")
@@ -150,7 +165,7 @@ def toml_fragment(
     sections: dict[str, list[str]] = {"motor": [], "model": []}
     for e in ests:
         section, key = e.key.split(".", 1)
-        hw = "fixed" if e.fixed else f"+- {e.half_width:.3g} (95 %)"
+        hw = "fixed" if e.fixed else ("at its bound" if e.constrained else f"+- {e.half_width:.3g} (95 %)")
         sections[section].append(f"{key} = {_toml_value(e.value)}  # [{e.unit}] {hw}; {e.source}")
     for name, rows in sections.items():
         lines += ["", f"[{name}]", *rows]

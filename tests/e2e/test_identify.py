@@ -181,3 +181,35 @@ def test_mass_anchor_recovers_the_resistance_when_the_stall_torque_is_off_the_da
     assert got["model.damping"]["value"] == pytest.approx(TRUE["damping"], rel=0.05)
     assert got["motor.k_e"]["value"] == pytest.approx(TRUE["k_e"], rel=0.05)
     assert rrd.stat().st_size > 10_000  # --rerun save: the fit against the data as time series
+
+
+def test_a_plant_with_less_viscous_loss_than_the_config_writes_no_negative_drag_and_run_accepts_it(
+    tmp_path: Path,
+) -> None:
+    """Issue 24's reproduction: the true joint's viscous term (k l^2 + b_f = 0.002 + 0.002 N m s/rad) is
+    below the config's friction_viscous (0.005). Only the sum is observable: identify writes it whole as
+    the gear's term with the drag at 0, and `run --params` accepts the file."""
+    out = tmp_path / "a.toml"
+    plant = [
+        "emulator.plant.pendulum.mass=0.08",
+        "emulator.plant.pendulum.damping=0.05",
+        "emulator.plant.friction.coulomb=0.02",
+        "emulator.plant.friction.viscous=0.002",
+    ]
+    pendulum = str(ROOT / "configs" / "pendulum.toml")
+    argv = ["identify", pendulum, "--emulator", "--virtual-time", "--json", "--out", str(out), *plant]
+    code, _, err = _cli(argv)
+    assert code == 0, err
+    frag = tomllib.loads(out.read_text())
+    assert frag["model"]["damping"] == 0.0
+    b_true = 0.05 * 0.2**2 + 0.002
+    assert frag["motor"]["friction_viscous"] == pytest.approx(b_true, rel=0.1)
+    assert all(v >= 0 for v in (frag["model"]["mass"], frag["model"]["rotor_inertia"], frag["motor"]["R"]))
+    cfg = load_config(pendulum, [*session_params(out), *plant])  # what `run --params` does
+    assert cfg.model.damping == 0.0
+
+
+def session_params(path: Path) -> list[str]:
+    from hil.identify.report import params_overrides
+
+    return params_overrides(path)
