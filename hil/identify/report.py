@@ -79,18 +79,23 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
         out.append(Estimate(key, value, hw, unit, source))
 
     scale = "fixed: datasheet stall torque k_t/R" if anchor == "motor" else "fixed: [model] mass (weighed)"
+    # Without the mass anchor the torque scale k_t/R is assumed, not observed: every torque-derived value
+    # scales with its error (a 10 % k_t error moves mass, inertia, friction and drag by 10 %), which no
+    # interval below contains. Say so on each of them instead of a bare "fit".
+    torque = "fit; scales with the assumed k_t/R (unobservable without --anchor mass)"
+    torque = torque if anchor == "motor" else "fit"
     out.append(Estimate("motor.k_t", kt, 0.0, "N m/A", "fixed: config (only k_t/R is observable)"))
     add("motor.k_e", lambda p: p["k_e"], "V s/rad")
     if anchor == "motor":
         out.append(Estimate("motor.R", motor.R, 0.0, "ohm", scale))
     else:
         add("motor.R", lambda p: kt / p["a"], "ohm")
-    add("motor.friction_coulomb", lambda p: p["coulomb"], "N m")
+    add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque)
     b, b_hw = _propagate(fit, lambda p: p["b"])
     drag_free = b < fv  # the joint's whole viscous term is below the config's gear share: no room for a drag
     if drag_free:
         # only b = k l^2 + b_f is observable: keep it whole in the gear's term, never a negative drag
-        note = "fit: the joint's whole viscous term b (below the config's friction_viscous, so k = 0)"
+        note = f"{torque}; the joint's whole viscous term b (below the config's friction_viscous: k = 0)"
         out.append(Estimate("motor.friction_viscous", max(b, 0.0), b_hw, "N m s/rad", note))
     else:
         kept = "fixed: config (not separable from damping)"
@@ -98,13 +103,13 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     if anchor == "mass":
         out.append(Estimate("model.mass", model.mass, 0.0, "kg", scale))
     else:
-        add("model.mass", lambda p: p["mgl"] / (g * l), "kg")
+        add("model.mass", lambda p: p["mgl"] / (g * l), "kg", torque)
     out.append(Estimate("model.length", l, 0.0, "m", "fixed: config (measure it)"))
     if drag_free:
         out.append(Estimate("model.damping", 0.0, 0.0, "kg/s", "constrained: 0 (see motor.friction_viscous)"))
     else:
-        add("model.damping", lambda p: (p["b"] - fv) / l**2, "kg/s")
-    add("model.rotor_inertia", lambda p: p["J"] - p["mgl"] * l / g, "kg m^2")
+        add("model.damping", lambda p: (p["b"] - fv) / l**2, "kg/s", torque)
+    add("model.rotor_inertia", lambda p: p["J"] - p["mgl"] * l / g, "kg m^2", torque)
     add("model.mount_angle", lambda p: math.remainder(p["mount"], 2 * math.pi), "rad")
     return out
 

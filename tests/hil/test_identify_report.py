@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from hil.config.app import load_config
@@ -59,3 +60,40 @@ def test_a_fragment_with_anything_else_is_one_clear_error(tmp_path: Path, text: 
     with pytest.raises(UserError, match="--params") as err:
         params_overrides(frag)
     assert says in str(err.value)
+
+
+def _fit_result(b: float) -> tuple[object, SimpleNamespace]:
+    from hil.models.pendulum import PendulumParams
+
+    cfg = load_config(ROOT / "configs" / "pendulum.toml")
+    params = {"k_e": 2.1, "a": 1.79 / 8.6, "coulomb": 0.02, "mgl": 0.08 * 9.80665 * 0.2, "b": b,
+              "J": 0.08 * 0.04 + 3.2e-3, "mount": 0.0}  # fmt: skip
+    fit = SimpleNamespace(params=params, free=list(params), cov=np.diag([1e-10] * len(params)), s2=1.0)
+    return cfg, SimpleNamespace(model_fit=fit, model=PendulumParams(), velocity=SimpleNamespace(runs=3))
+
+
+def test_a_joint_viscous_term_below_the_gear_share_is_written_whole_with_no_negative_drag() -> None:
+    from hil.identify.report import estimates
+
+    cfg, result = _fit_result(b=0.004)  # the config's friction_viscous is 0.005
+    got = {e.key: e for e in estimates(cfg, result, "motor")}  # type: ignore[arg-type]
+    assert got["model.damping"].value == 0.0 and got["model.damping"].constrained
+    assert got["motor.friction_viscous"].value == pytest.approx(0.004)
+    assert got["motor.friction_viscous"].half_width > 0  # a fitted value, with its interval
+    assert not any("damping" in w for w in warnings(list(got.values()), result))  # type: ignore[arg-type]
+    cfg2, result2 = _fit_result(b=0.009)  # above it: the drag takes the rest, k = (b - b_f) / l^2
+    got2 = {e.key: e for e in estimates(cfg2, result2, "motor")}  # type: ignore[arg-type]
+    assert got2["model.damping"].value == pytest.approx((0.009 - 0.005) / 0.2**2)
+    assert got2["motor.friction_viscous"].fixed
+
+
+def test_torque_derived_values_say_they_scale_with_the_assumed_torque_constant() -> None:
+    from hil.identify.report import estimates
+
+    cfg, result = _fit_result(b=0.009)
+    got = {e.key: e for e in estimates(cfg, result, "motor")}  # type: ignore[arg-type]
+    for key in ("model.mass", "model.rotor_inertia", "model.damping", "motor.friction_coulomb"):
+        assert "unobservable without --anchor mass" in got[key].source, key
+    assert "unobservable" not in got["motor.k_e"].source  # a voltage-side value: not scaled
+    anchored = {e.key: e for e in estimates(cfg, result, "mass")}  # type: ignore[arg-type]
+    assert "unobservable" not in anchored["model.rotor_inertia"].source
