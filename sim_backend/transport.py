@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import serial
 from dynamixel_sdk import PortHandler
 
+from sim_backend.chain import ChainParams, ChainPlant
 from sim_backend.clock import Clock
 from sim_backend.control_table import code_from_baud
 from sim_backend.coupled import CoupledArm, TwoLinkParams
@@ -372,12 +373,17 @@ class EmulatorConfig:
     supply: SupplyConfig = field(default_factory=SupplyConfig)
     theta0: float = 0.0
     arm: TwoLinkParams | None = None
+    chain: ChainParams | None = None  # any URDF serial chain, one servo per joint (sim_backend.chain)
 
     def __post_init__(self) -> None:
         if not self.ids:
             raise ValueError("ids: give at least one servo ID, e.g. ids = [1]")
         if self.arm is not None and len(self.ids) != 2:
             raise ValueError("ids: the coupled arm spans two servos: give ids = [shoulder, elbow]")
+        if self.arm is not None and self.chain is not None:
+            raise ValueError(
+                "chain: give [emulator.arm] (the two-link closed form) or [emulator.chain], not both"
+            )
         hi = 252 if self.protocol == 2 else 253
         for i in self.ids:
             if not 0 <= i <= hi:
@@ -399,7 +405,11 @@ def build_bus(config: EmulatorConfig, clock: Clock, *, wire_timing: bool | None 
     `wire_timing` overrides the config (the embedded emulator of a virtual-time run wants lock step)."""
     t0 = clock.now()
     servos = []
-    arm = None if config.arm is None else CoupledArm(config.arm, config.plant, t0, (config.theta0,) * 2)
+    arm: CoupledArm | ChainPlant | None = None
+    if config.arm is not None:
+        arm = CoupledArm(config.arm, config.plant, t0, (config.theta0,) * 2)
+    elif config.chain is not None:  # N joints: each its own motor and friction (here all of `plant`)
+        arm = ChainPlant(config.chain, (config.plant,) * len(config.ids), t0, config.theta0)
     for k, i in enumerate(config.ids):
         physics = arm.joint(k) if arm is not None else ServoPhysics(config.plant, t0=t0, theta0=config.theta0)
         s = EmulatedServo(

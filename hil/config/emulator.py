@@ -19,6 +19,7 @@ import typing
 from collections.abc import Mapping
 from typing import Any
 
+from hil.config.chain import chain_params
 from hil.config.schema import from_mapping
 from hil.errors import ConfigError
 from sim_backend.coupled import TwoLinkParams
@@ -106,18 +107,21 @@ def plant_params(d: Mapping[str, Any], where: str, prefix: str = "emulator.plant
 def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulator.") -> EmulatorConfig:
     """The `[emulator]` table (ids, protocol, baud, latency_ms, wire_timing, return_delay_us, theta0,
     `[emulator.faults]`, `[emulator.firmware]`, `[emulator.plant]`, `[emulator.arm]` (the coupled two-link
-    arm, sim_backend.coupled.TwoLinkParams); see `sim_backend.EmulatorConfig`)."""
+    arm, sim_backend.coupled.TwoLinkParams), `[emulator.chain]` (any URDF chain, hil.config.chain); see
+    `sim_backend.EmulatorConfig`)."""
     if not isinstance(table, Mapping):
         raise ConfigError(where, prefix.rstrip("."), table, "expected a table [emulator]")
     rest = dict(table)
     plant_raw = rest.pop("plant", None)
     arm_raw = rest.pop("arm", None)
+    chain_raw = rest.pop("chain", None)
     _string_choices(FaultConfig, rest.get("faults"), where, prefix + "faults.")
-    base = from_mapping(_scalars(EmulatorConfig, ("plant", "arm")), rest, where, prefix=prefix)
+    base = from_mapping(_scalars(EmulatorConfig, ("plant", "arm", "chain")), rest, where, prefix=prefix)
     plant = PhysicsParams() if plant_raw is None else plant_params(plant_raw, where, prefix + "plant.")
     arm = None if arm_raw is None else from_mapping(TwoLinkParams, arm_raw, where, prefix + "arm.")
+    chain = None if chain_raw is None else chain_params(chain_raw, where, prefix + "chain.")
     try:
-        return EmulatorConfig(plant=plant, arm=arm, **vars(base))
+        return EmulatorConfig(plant=plant, arm=arm, chain=chain, **vars(base))
     except ValueError as exc:
         key, _, fix = str(exc).partition(": ")
         raise ConfigError(where, prefix + key, table.get(key), fix or str(exc)) from None

@@ -1,0 +1,330 @@
+"""One coupled plant for any fixed-base serial chain from a URDF, each joint behind its own emulated servo.
+
+Rigid bodies: the URDF's links by pinocchio (Featherstone's Articulated Body Algorithm, `pin.aba`), the
+equations of motion (26) of the paper with each joint's motor written out:
+
+    (B(q) + diag(J_m)) q'' + C(q, q') q' + g(q) = tau_m - tau_f(q'),
+
+J_m,k = rotor_inertia_k * gear_ratio_k^2 the reflected rotor of joint k (pinocchio's armature; the rotors'
+gyroscopic coupling, of order J_rotor N, is neglected as in sim_backend.coupled), tau_m,k = k_t (d_k V_k -
+k_e q_k') / R with the bridge driven at duty d_k (0 when open), tau_f,k the gear friction of joint k: its
+Coulomb-Stribeck level smoothed by tanh(q_k' / smoothing_velocity) plus viscous, as in sim_backend.coupled
+(exact sticking is the single joint's; a chain of sticking joints is a complementarity problem). Each joint
+has its own `PhysicsParams` (motor, friction, thermal node, step: the first joint's step is the grid's).
+
+Integration: fixed-step classical RK4 on (q, q') with the duties held per grid step, on the grid protocol of
+sim_backend.coupled.CoupledArm (a duty written between grid points acts from that instant; a request between
+grid points reports a partial step without committing it): whichever servo's packet brings the plant to the
+clock's now, every joint advances together, each joint's duty asked of its own servo's firmware once per
+grid step. The two-link closed form of sim_backend.coupled is this plant's test oracle on arm2.
+
+`ChainParams.mass_scale` scales each moving link's mass and inertia (same geometry and centre of mass: a
+denser or lighter part), so that a run can put the true plant off the controller's URDF (the robustness
+check of Theorem 3.3). The encoder and velocity quantization, the control table and the servo ID are each
+servo's own (sim_backend.servo). Backlash is not modelled here (a ValueError).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim_backend.coupled import servo_duty_source
+from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, _clip_duty, _new_state
+from sim_backend.stepper import Coefficients
+
+__all__ = ["ChainJoint", "ChainParams", "ChainPlant", "load_chain_model"]
+
+_GRID_SNAP = 1e-9
+_MAX_STEP_STIFFNESS = 1.4  # as sim_backend.plant: half RK4's real-axis stability limit
+
+
+@dataclass(frozen=True)
+class ChainParams:
+    """`[emulator.chain]`: the TRUE arm. urdf: an absolute path (hil.config resolves names and relative
+    paths); gravity [m/s^2] along the URDF world's -z; mass_scale: one factor per moving joint's child link
+    (mass and rotational inertia; () = all 1); theta0: each joint's angle at power-up [rad] (() = the
+    `[emulator] theta0` for every joint); mount: each servo's angle at the URDF's q = 0 [rad] (() = 0; a
+    real OMX reads 2048 ticks = pi there): the servo reports q + mount."""
+
+    urdf: str
+    gravity: float = field(default=9.80665, metadata={"lo": 0.0, "unit": "m/s^2"})
+    mass_scale: tuple[float, ...] = ()
+    theta0: tuple[float, ...] = ()
+    mount: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if any(not (math.isfinite(s) and s > 0.0) for s in self.mass_scale):
+            raise ValueError(f"mass_scale: give factors > 0, got {list(self.mass_scale)}")
+
+
+def load_chain_model(p: ChainParams) -> Any:
+    """The pinocchio model of `p.urdf` with gravity and `mass_scale` applied (armature still 0)."""
+    import pinocchio as pin
+
+    path = Path(p.urdf)
+    if not path.is_file():
+        raise ValueError(f"urdf: no such file {path}")
+    model = pin.buildModelFromUrdf(str(path))
+    if model.nq != model.nv or model.nq == 0:
+        raise ValueError(f"urdf: {path.name} has nq = {model.nq}, nv = {model.nv}: single-DoF joints only")
+    model.gravity.linear = np.array([0.0, 0.0, -float(p.gravity)])
+    if p.mass_scale:
+        if len(p.mass_scale) != model.nq:
+            raise ValueError(f"mass_scale: give {model.nq} factors, one per joint of {path.name}")
+        for k, s in enumerate(p.mass_scale, start=1):
+            inertia = model.inertias[k]
+            model.inertias[k] = pin.Inertia(s * inertia.mass, inertia.lever, s * inertia.inertia)
+    return model
+
+
+class ChainPlant:
+    """The N-joint plant (module docstring); `joint(k)` is servo k's physics (the ServoPhysics API)."""
+
+    def __init__(
+        self, chain: ChainParams, params: Sequence[PhysicsParams], t0: float = 0.0, theta0: float = 0.0
+    ) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self.chain = chain
+        self.model = load_chain_model(chain)
+        n = self.n = int(self.model.nq)
+        if len(params) != n:
+            raise ValueError(
+                f"ids: {Path(chain.urdf).name} has {n} joints: give {n} servo IDs, one per joint"
+            )
+        for p in params:
+            if p.friction.backlash > 0.0:
+                raise ValueError("plant: backlash is not modelled in a URDF chain; set friction.backlash = 0")
+            if not p.friction.coulomb_viscous_only:
+                raise ValueError(
+                    "plant: a URDF chain's friction is Coulomb-viscous (coulomb, stiction, viscous); set the "
+                    "load_*, quadratic_* terms to 0 and stribeck_exponent to 2"
+                )
+        self.params = tuple(params)
+        self.model.armature = np.array([p.motor.reflected_inertia for p in params], dtype=float)
+        self.data = self.model.createData()
+        self._setup_coefficients()
+        self._mount = np.array(chain.mount if chain.mount else [0.0] * n, dtype=float)
+        theta = np.array(chain.theta0 if chain.theta0 else [theta0] * n, dtype=float)
+        if theta.shape != (n,) or self._mount.shape != (n,):
+            raise ValueError(f"theta0: give {n} angles (and mount {n}), one per joint")
+        q0 = theta - self._mount
+        self._servos: list[Any] = [None] * n
+        self._given: list[DutySource] = [None] * n
+        self._duty: list[float | None] = [None] * n
+        self._duty_known = False
+        self._duty_prev: list[float | None] = [None] * n
+        self.joints = tuple(ChainJoint(self, k) for k in range(n))
+        temps = np.array([p.ambient_temperature for p in params])
+        self._anchor(float(t0), (q0, np.zeros(n), temps))
+
+    def _setup_coefficients(self) -> None:
+        cs = [Coefficients(p) for p in self.params]
+
+        def arr(name: str) -> np.ndarray:
+            return np.array([getattr(c, name) for c in cs], dtype=float)
+
+        self._kt, self._ke, self._inv_r, self._r = arr("kt"), arr("ke"), arr("inv_r"), arr("r")
+        self._kb, self._visc, self._fc, self._fs = arr("kb"), arr("visc"), arr("fc"), arr("fs_extra")
+        self._inv_eps, self._inv_vs = arr("inv_eps"), arr("inv_vs")
+        self._v = np.array([p.motor.supply_voltage for p in self.params])
+        p0 = self.params[0]
+        self._h = p0.step
+        self._tau_th = np.array([p.thermal_time_constant for p in self.params])
+        self._decay = np.exp(-self._h / self._tau_th)
+        self._t_amb = np.array([p.ambient_temperature for p in self.params])
+        self._r_th = np.array([p.thermal_resistance for p in self.params])
+        floor = max(float(self.model.armature.min()), 1e-12)
+        peak = np.array([p.friction.peak / p.friction.smoothing_velocity for p in self.params])
+        slope = self._kb + self._visc + peak
+        if self._h * float(slope.max()) / floor > _MAX_STEP_STIFFNESS:
+            raise ValueError(
+                "plant: step * friction slope / rotor inertia is too stiff for RK4: raise "
+                "motor.rotor_inertia or friction.smoothing_velocity, or lower step"
+            )
+
+    def joint(self, k: int) -> ChainJoint:
+        return self.joints[k]
+
+    def bind(self, k: int, servo: Any) -> None:
+        """Joint k's duty comes from `servo`'s firmware whenever the plant advances (module docstring)."""
+        self._servos[k] = servo
+
+    @property
+    def t(self) -> float:
+        return self._t_last
+
+    # -- integration (the grid protocol of sim_backend.coupled.CoupledArm, N joints) ---------------------
+    def advance_to(self, t: float, k: int, duty: DutySource) -> None:
+        """Every joint to t; joint k (whose servo asked) drives `duty`, the others their servos' firmware."""
+        self._given[k] = duty
+        if t <= self._t_last:
+            return
+        sources = [self._source(j, t) for j in range(self.n)]
+        sources[k] = duty
+        if self._t_last > self._t_c and not self._same_sources(sources):
+            self._x, self._t_c = self._x_last, self._t_last
+            self._duty_prev, self._duty_known = list(self._d_last), False
+        h = self._h
+        n_target = math.floor((t - self._t_anchor) / h + _GRID_SNAP)
+        per_step = any(callable(s) for s in sources)
+        while self._k < n_target:
+            d = self._step_duty(sources)
+            grid = self._t_anchor + self._k * h
+            if self._t_c > grid:  # the rest of a split step
+                dt = grid + h - self._t_c
+                self._x = self._run(self._x, 1, dt, np.exp(-dt / self._tau_th), d)
+                m = 1
+            else:
+                m = 1 if per_step else n_target - self._k
+                self._x = self._run(self._x, m, h, self._decay, d)
+            self._k += m
+            self._t_c = self._t_anchor + self._k * h
+            self._duty_prev = list(d)
+            self._duty_known = False
+        dt = t - self._t_c
+        if dt > _GRID_SNAP * h:
+            d = self._step_duty(sources)
+            x = self._run(self._x, 1, dt, np.exp(-dt / self._tau_th), d)
+        else:
+            x = self._x
+            d = self._duty if self._duty_known else self._duty_prev
+        self._t_last, self._x_last, self._d_last = t, x, list(d)
+
+    def _same_sources(self, sources: list[DutySource]) -> bool:
+        if not self._duty_known:
+            return True
+        for src, held, d in zip(sources, self._step_sources, self._duty, strict=True):
+            if callable(src) or callable(held):
+                if src != held:
+                    return False
+            elif _clip_duty(src) != d:
+                return False
+        return True
+
+    def _source(self, j: int, t: float) -> DutySource:
+        servo = self._servos[j]
+        return servo_duty_source(servo, t) if servo is not None else self._given[j]
+
+    def _step_duty(self, sources: list[DutySource]) -> list[float | None]:
+        if self._duty_known:
+            return self._duty
+        out = [
+            _clip_duty(
+                src(self._joint_state(j, self._t_c, self._x, self._duty_prev)) if callable(src) else src
+            )
+            for j, src in enumerate(sources)
+        ]
+        self._duty, self._duty_known, self._step_sources = out, True, list(sources)
+        return out
+
+    def _run(self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None]) -> tuple:
+        """n RK4 steps of (q, q') with the duties d held, each with the exact thermal update."""
+        q, w, temp = x
+        driven = np.array([dj is not None for dj in d])
+        dv = np.array([0.0 if dj is None else dj for dj in d]) * self._v
+        u = self._kt * self._inv_r * dv
+        b = np.where(driven, self._kb, 0.0) + self._visc
+        fc, fs, inv_eps, inv_vs = self._fc, self._fs, self._inv_eps, self._inv_vs
+        stribeck = bool(fs.any())
+        aba, model, data = self._pin.aba, self.model, self.data
+        tanh, exp = np.tanh, np.exp
+
+        def acc(q: np.ndarray, w: np.ndarray) -> np.ndarray:
+            level = fc + fs * exp(-((w * inv_vs) ** 2)) if stribeck else fc
+            return aba(model, data, q, w, u - b * w - level * tanh(w * inv_eps))
+
+        hh, h6 = 0.5 * h, h / 6.0
+        heat = self._r_th * self._r
+        for _ in range(n):
+            i = np.where(driven, (dv - self._ke * w) * self._inv_r, 0.0)
+            a1 = acc(q, w)
+            w2 = w + hh * a1
+            a2 = acc(q + hh * w, w2)
+            w3 = w + hh * a2
+            a3 = acc(q + hh * w2, w3)
+            w4 = w + h * a3
+            a4 = acc(q + h * w3, w4)
+            q = q + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
+            w = w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            ss = self._t_amb + heat * i * i
+            temp = ss + (temp - ss) * decay
+        return q, w, temp
+
+    # -- state ------------------------------------------------------------------------------------------
+    def _anchor(self, t: float, x: tuple) -> None:
+        self._t_anchor, self._k, self._x = t, 0, x
+        self._t_c = t
+        self._step_sources: list[DutySource] = [None] * self.n
+        self._t_last, self._x_last = t, x
+        self._d_last = list(self._duty_prev)
+        self._duty_known = False
+
+    def _joint_state(self, j: int, t: float, x: tuple, d: list[float | None]) -> PhysicsState:
+        q, w, temp = x
+        dj, om = d[j], float(w[j])
+        i = 0.0 if dj is None else (dj * self._v[j] - self._ke[j] * om) * self._inv_r[j]
+        return _new_state(
+            t,
+            float(q[j] + self._mount[j]),
+            om,
+            float(i),
+            float(self._kt[j] * i),
+            float(self._v[j]),
+            float(temp[j]),
+        )
+
+    def state(self, j: int) -> PhysicsState:
+        return self._joint_state(j, self._t_last, self._x_last, self._d_last)
+
+    def positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q') of every joint in URDF coordinates at the last time advanced to (copies)."""
+        return self._x_last[0].copy(), self._x_last[1].copy()
+
+    def set_state(self, j: int, theta: float, omega: float) -> None:
+        q, w, temp = (a.copy() for a in self._x_last)
+        q[j], w[j] = float(theta) - self._mount[j], float(omega)
+        self._anchor(self._t_last, (q, w, temp))
+
+    def set_supply_voltage(self, j: int, v: float) -> None:
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"supply voltage {v!r}: use a finite value >= 0")
+        self._v = self._v.copy()
+        self._v[j] = float(v)
+        self._anchor(self._t_last, self._x_last)
+
+
+class ChainJoint:
+    """Joint k of a ChainPlant behind the ServoPhysics API that EmulatedServo and EmulatedBus use."""
+
+    def __init__(self, plant: ChainPlant, k: int) -> None:
+        self.plant, self.k = plant, k
+
+    @property
+    def params(self) -> PhysicsParams:
+        return self.plant.params[self.k]
+
+    @property
+    def state(self) -> PhysicsState:
+        return self.plant.state(self.k)
+
+    @property
+    def gear_angle(self) -> float:
+        return self.plant.state(self.k).theta  # a rigid gear train
+
+    def advance_to(self, t: float, duty: DutySource) -> PhysicsState:
+        self.plant.advance_to(t, self.k, duty)
+        return self.plant.state(self.k)
+
+    def set_state(self, theta: float, omega: float) -> None:
+        self.plant.set_state(self.k, theta, omega)
+
+    def set_supply_voltage(self, v: float) -> None:
+        self.plant.set_supply_voltage(self.k, v)
