@@ -39,7 +39,7 @@ from hil.models.pendulum import FrictionCompensation
 from hil.models.rigid_body import RigidBodyModel
 
 ARM2_URDF = Path(__file__).resolve().parent.parent / "data" / "arm2.urdf"
-PACKAGED = {"arm2": ARM2_URDF}
+PACKAGED = {"arm2": ARM2_URDF, "omx": ARM2_URDF.parent / "omx.urdf"}
 
 
 @dataclass(frozen=True, slots=True)

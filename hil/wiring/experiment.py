@@ -329,10 +329,16 @@ def build_experiment(
     prepared = prepare_law(cfg, cfg.controller.law)
     controller, _tbgs = build_controller(cfg, motor, prepared)
 
+    from hil.runtime.limits import effort_limits, joint_limits
+
+    effort = effort_limits(cfg)  # a URDF arm's effort limits cap the torque too (hil.runtime.limits)
+
     def torque_limit(states: JointStates) -> np.ndarray:
         if cfg.limits.torque_max:
-            return np.full(states.m, cfg.limits.torque_max)
-        return np.array([stall_torque(full_motor, float(v)) for v in states.voltage])
+            base = np.full(states.m, cfg.limits.torque_max)
+        else:
+            base = np.array([stall_torque(full_motor, float(v)) for v in states.voltage])
+        return base if effort is None else np.minimum(base, effort)
 
     realtime = exp.realtime and not options.virtual_time
     if realtime and use_hw and _is_pty(options.port or exp.port):
@@ -341,7 +347,6 @@ def build_experiment(
         realtime = False
         notes.append("real-time hardening off: the port is a pty (an emulator on this machine)")
     arm_warnings = _watchdog_messages(exp.watchdog_s, notes)
-    from hil.runtime.limits import joint_limits
 
     spec = RunSpec(
         limits=cfg.limits,

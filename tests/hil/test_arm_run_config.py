@@ -28,7 +28,12 @@ id = 2
         (("mass1 = 0.0963", "mass1 = -0.1"), "emulator.arm.mass1"),
         (("com2 = 0.1032", "com_2 = 0.1032"), "emulator.arm.com_2"),
         (("angle_window = [-1.6, 2.0]", "angle_window = [2.0, -1.6]"), "joint[1].angle_window"),
-        (("speed_max = 6.0 ", "speed_max = -1.0 "), "joint[1].speed_max"),
+        (("speed_max = 5.8 ", "speed_max = -1.0 "), "joint[1].speed_max"),
+        (
+            ("speed_max = 5.8 ", "speed_max = 6.0 "),
+            "joint[1].speed_max = 6.0: URDF joint 2 (elbow) allows 5.8",
+        ),
+        (("[-1.6, 2.0]", "[-1.6, 2.7]"), "joint[1].angle_window = [-1.6, 2.7]: URDF joint 2 (elbow) allows"),
         (("theta_d = 0.7854 ", "theta_d = 3.0 "), "joint[1].theta_d = 3.0: arm2.urdf joint elbow allows"),
     ],
 )
