@@ -23,7 +23,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 import rerun as rr
@@ -107,6 +107,7 @@ class RerunSink:
         blueprint: bool = True,
         web_viewer: bool | None = None,
         out: IO[str] | None = None,
+        arm: Any = None,
     ) -> None:
         if mode not in MODES:
             raise UserError(f"rerun mode {mode!r}: use one of {', '.join(MODES)}")
@@ -115,6 +116,7 @@ class RerunSink:
         if "t" not in self.columns:
             raise ValueError("RerunSink: the columns must include the time column 't'")
         self.mode = mode
+        self.arm = arm  # a hil.telemetry.arm_view.ArmView: the URDF arm in 3D, or None
         self.url: str | None = None
         self.batch_interval = batch_interval
         self.pendulum_length = float(pendulum_length)
@@ -223,6 +225,8 @@ class RerunSink:
         assert self.rec is not None
         for entity, archetype in static_styles(self._groups):
             self.rec.log(entity, archetype, static=True)
+        if self.arm is not None:
+            self.arm.log_statics(self.rec)
         if self._blueprint is not None:
             self.rec.send_blueprint(self._blueprint)
 
@@ -286,6 +290,8 @@ class RerunSink:
                 )
         if self._i_theta is not None:
             self._send_pendulum(t, rows[:, self._i_theta])
+        if self.arm is not None:
+            self.arm.send(rec, t, rows)
 
     def _send_pendulum(self, t: np.ndarray, theta: np.ndarray) -> None:
         """The pendulum at `frame_rate` (the first cycle of each frame): a strip pivot -> bob.

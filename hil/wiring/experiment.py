@@ -196,11 +196,28 @@ def make_sink(cfg: AppConfig, options: RunOptions, columns: Sequence[str]) -> tu
                 theta_d=cfg.experiment.theta_d,
                 pendulum_length=cfg.model.length,
                 columns=columns,
+                arm=_arm_view(cfg, columns),
             )
         )
     if not sinks:
         return NullSink(), None
     return (sinks[0] if len(sinks) == 1 else MultiSink(sinks)), recorder
+
+
+def _arm_view(cfg: AppConfig, columns: Sequence[str]) -> Any:
+    """A URDF arm's 3D view for the Rerun sink (hil.telemetry.arm_view), or None for a pendulum."""
+    if not cfg.arm:
+        return None
+    from hil.config.chain import resolve_urdf
+    from hil.telemetry.arm_view import ArmView
+
+    urdf = resolve_urdf(str(cfg.arm.get("urdf", "arm2")), cfg.source, "arm.urdf")
+    names = [j.name for j in cfg.joint_list()]
+    mount = cfg.arm.get("mount") or [0.0] * len(names)
+    try:
+        return ArmView(urdf, names, mount, columns)
+    except ValueError as exc:  # the [[joint]] names are the URDF's joint names
+        raise UserError(f"{cfg.source}: the 3D view needs [[joint]] names as in the URDF: {exc}") from None
 
 
 @dataclass
