@@ -226,37 +226,56 @@ class ChainPlant:
         return out
 
     def _run(self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None]) -> tuple:
-        """n RK4 steps of (q, q') with the duties d held, each with the exact thermal update."""
-        q, w, temp = x
-        driven = np.array([dj is not None for dj in d])
-        dv = np.array([0.0 if dj is None else dj for dj in d]) * self._v
-        u = self._kt * self._inv_r * dv
-        b = np.where(driven, self._kb, 0.0) + self._visc
-        fc, fs, inv_eps, inv_vs = self._fc, self._fs, self._inv_eps, self._inv_vs
-        stribeck = bool(fs.any())
-        aba, model, data = self._pin.aba, self.model, self.data
-        tanh, exp = np.tanh, np.exp
+        """n RK4 steps of (q, q') with the duties d held, each with the exact thermal update.
 
-        def acc(q: np.ndarray, w: np.ndarray) -> np.ndarray:
-            level = fc + fs * exp(-((w * inv_vs) ** 2)) if stribeck else fc
-            return aba(model, data, q, w, u - b * w - level * tanh(w * inv_eps))
+        The per-joint arithmetic is on Python floats (a 4-vector costs numpy ~1 us per operation, more
+        than the arithmetic): only pinocchio's ABA sees arrays."""
+        rng = range(self.n)
+        q, w, temp = x[0].tolist(), x[1].tolist(), x[2].tolist()
+        drv = [dj is not None for dj in d]
+        dv = [0.0 if dj is None else dj * v for dj, v in zip(d, self._v.tolist(), strict=True)]
+        kt, inv_r, ke = self._kt.tolist(), self._inv_r.tolist(), self._ke.tolist()
+        u = [kt[j] * inv_r[j] * dv[j] for j in rng]
+        b = [(self._kb[j] if drv[j] else 0.0) + self._visc[j] for j in rng]
+        fc, fs, inv_eps, inv_vs = (a.tolist() for a in (self._fc, self._fs, self._inv_eps, self._inv_vs))
+        stribeck = any(fs)
+        aba, model, data, array = self._pin.aba, self.model, self.data, np.array
+        tanh, exp = math.tanh, math.exp
+        # thermal: temp' = temp decay + (1 - decay) (T_amb + R_th R i^2), i from the step's start speed
+        dec = decay.tolist()
+        c0 = [(1.0 - dec[j]) * self._t_amb[j] for j in rng]
+        c1 = [(1.0 - dec[j]) * self._r_th[j] * self._r[j] for j in rng]
+
+        def acc(q: list[float], w: list[float]) -> list[float]:
+            if stribeck:
+                tau = [
+                    u[j]
+                    - b[j] * w[j]
+                    - (fc[j] + fs[j] * exp(-((w[j] * inv_vs[j]) ** 2))) * tanh(w[j] * inv_eps[j])
+                    for j in rng
+                ]
+            else:
+                tau = [u[j] - b[j] * w[j] - fc[j] * tanh(w[j] * inv_eps[j]) for j in rng]
+            return aba(model, data, array(q), array(w), array(tau)).tolist()
 
         hh, h6 = 0.5 * h, h / 6.0
-        heat = self._r_th * self._r
         for _ in range(n):
-            i = np.where(driven, (dv - self._ke * w) * self._inv_r, 0.0)
             a1 = acc(q, w)
-            w2 = w + hh * a1
-            a2 = acc(q + hh * w, w2)
-            w3 = w + hh * a2
-            a3 = acc(q + hh * w2, w3)
-            w4 = w + h * a3
-            a4 = acc(q + h * w3, w4)
-            q = q + h6 * (w + 2.0 * w2 + 2.0 * w3 + w4)
-            w = w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            ss = self._t_amb + heat * i * i
-            temp = ss + (temp - ss) * decay
-        return q, w, temp
+            w2 = [w[j] + hh * a1[j] for j in rng]
+            a2 = acc([q[j] + hh * w[j] for j in rng], w2)
+            w3 = [w[j] + hh * a2[j] for j in rng]
+            a3 = acc([q[j] + hh * w2[j] for j in rng], w3)
+            w4 = [w[j] + h * a3[j] for j in rng]
+            a4 = acc([q[j] + h * w3[j] for j in rng], w4)
+            for j in rng:
+                if drv[j]:
+                    i = (dv[j] - ke[j] * w[j]) * inv_r[j]
+                    temp[j] = temp[j] * dec[j] + c0[j] + c1[j] * i * i
+                else:
+                    temp[j] = temp[j] * dec[j] + c0[j]
+            q = [q[j] + h6 * (w[j] + 2.0 * w2[j] + 2.0 * w3[j] + w4[j]) for j in rng]
+            w = [w[j] + h6 * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j]) for j in rng]
+        return np.array(q), np.array(w), np.array(temp)
 
     # -- state ------------------------------------------------------------------------------------------
     def _anchor(self, t: float, x: tuple) -> None:
