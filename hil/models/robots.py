@@ -2,7 +2,8 @@
 offline `simulate` arm, hil.config.arm, and the run's `[arm]`, hil.controllers.arm).
 
 - "pa10": the Mitsubishi PA-10 of the paper's Sec. IV.A.2 (Fig. 2);
-- "arm2": the two-link arm of two MX-28s that `tbg-hil run` drives (configs/arm2.toml).
+- "arm2": the two-link arm of two MX-28s that `tbg-hil run` drives (configs/arm2.toml);
+- "omx": the OpenMANIPULATOR-X, joints 1-4 (configs/omx.toml; hil/data/omx.urdf cites its source).
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ from pathlib import Path
 DATA = Path(__file__).resolve().parent.parent / "data"
 PA10_URDF = DATA / "pa10.urdf"
 ARM2_URDF = DATA / "arm2.urdf"
-ROBOTS: dict[str, Path] = {"pa10": PA10_URDF, "arm2": ARM2_URDF}
+OMX_URDF = DATA / "omx.urdf"
+ROBOTS: dict[str, Path] = {"pa10": PA10_URDF, "arm2": ARM2_URDF, "omx": OMX_URDF}
 
 
 def urdf_path(urdf: str, config_dir: Path) -> Path:

@@ -213,11 +213,28 @@ def make_sink(cfg: AppConfig, options: RunOptions, columns: Sequence[str]) -> tu
                 theta_d=cfg.experiment.theta_d,
                 pendulum_length=cfg.model.length,
                 columns=columns,
+                arm=_arm_view(cfg, columns),
             )
         )
     if not sinks:
         return NullSink(), None
     return (sinks[0] if len(sinks) == 1 else MultiSink(sinks)), recorder
+
+
+def _arm_view(cfg: AppConfig, columns: Sequence[str]) -> Any:
+    """A URDF arm's 3D view for the Rerun sink (hil.telemetry.arm_view), or None for a pendulum."""
+    if not cfg.arm:
+        return None
+    from hil.config.chain import resolve_urdf
+    from hil.telemetry.arm_view import ArmView
+
+    urdf = resolve_urdf(str(cfg.arm.get("urdf", "arm2")), cfg.source, "arm.urdf")
+    names = [j.name for j in cfg.joint_list()]
+    mount = cfg.arm.get("mount") or [0.0] * len(names)
+    try:
+        return ArmView(urdf, names, mount, columns)
+    except ValueError as exc:  # the [[joint]] names are the URDF's joint names
+        raise UserError(f"{cfg.source}: the 3D view needs [[joint]] names as in the URDF: {exc}") from None
 
 
 @dataclass
@@ -360,10 +377,16 @@ def build_experiment(
     prepared = prepare_law(cfg, cfg.controller.law)
     controller, _tbgs = build_controller(cfg, motor, prepared)
 
+    from hil.runtime.limits import effort_limits, joint_limits
+
+    effort = effort_limits(cfg)  # a URDF arm's effort limits cap the torque too (hil.runtime.limits)
+
     def torque_limit(states: JointStates) -> np.ndarray:
         if cfg.limits.torque_max:
-            return np.full(states.m, cfg.limits.torque_max)
-        return np.array([stall_torque(full_motor, float(v)) for v in states.voltage])
+            base = np.full(states.m, cfg.limits.torque_max)
+        else:
+            base = np.array([stall_torque(full_motor, float(v)) for v in states.voltage])
+        return base if effort is None else np.minimum(base, effort)
 
     realtime = exp.realtime and not options.virtual_time
     if realtime and use_hw and is_pty(options.port or exp.port):
@@ -372,7 +395,6 @@ def build_experiment(
         realtime = False
         notes.append("real-time hardening off: the port is a pty (an emulator on this machine)")
     arm_warnings = _watchdog_messages(exp.watchdog_s, notes)
-    from hil.runtime.limits import joint_limits
 
     spec = RunSpec(
         limits=cfg.limits,
