@@ -101,11 +101,19 @@ def _connector(cfg: AppConfig, options: IdentifyOptions, joint: JointConfig, clo
     return (lambda: wiring.joint_group(wiring.emulator_port(bus_emu), cfg, motor, clock, servos)), bus_emu
 
 
-def _setup(connect: Callable[[], Any], sup: Supervisor, keep: Callable[[Any], None]) -> PingResult | None:
+def _setup(connect: Callable[[], Any], sup: Supervisor) -> tuple[Any, PingResult | None]:
     """The run's set-up (hil.runtime.connect.open_group: connect + configure, torque off, transient
-    failures retried), then the servo's model and firmware for the report."""
-    group = open_group(connect, sup.signals.check, keep)
-    return group.bus.ping_info(group.ids[0])
+    failures retried), then the servo's model and firmware for the report. A group that failed is
+    stopped and closed here, before going on: the stop that follows has no group (torque never on)."""
+    opened: list[Any] = []
+    try:
+        group = open_group(connect, sup.signals.check, opened.append)
+        return group, group.bus.ping_info(group.ids[0])
+    except BaseException:
+        if opened and opened[-1] is not None:
+            opened[-1].safe_stop()
+            opened[-1].close()
+        raise
 
 
 def identify(
@@ -128,20 +136,13 @@ def identify(
     sup = Supervisor(limits, period, 1)
     group, info, record = None, None, None
     reason, detail = ExitReason.COMPLETED, "identification sequence completed"
-    set_up = False
-
-    def keep(g: Any) -> None:
-        nonlocal group
-        group = g  # from the moment it is open, whatever fails next: the stop below reaches it
-
     with sup.signals.installed():
         try:
-            info = _setup(connect, sup, keep)
-            set_up = True
+            group, info = _setup(connect, sup)
             rig = Rig(group, sup, clock, cfg.experiment.rate_hz, model.mount_angle, on_cycle)
             record = run_sequence(rig, options.spec)
         except (StopRun, KeyboardInterrupt, Exception) as exc:  # every exit goes through the safe stop
-            reason, detail = classify(exc, sup.armed or set_up)
+            reason, detail = classify(exc, sup.armed or group is not None)
             record = None
         finally:
             outcome = sup.stop(group, reason, detail)
