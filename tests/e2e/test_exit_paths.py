@@ -94,7 +94,7 @@ def test_exception_in_control_code(base_cfg: AppConfig, tmp_path: Path) -> None:
         assert ctx.tbg is not None
         return Exploding(laws.LAWS["linear"].build(params, ctx), ctx.tbg.t_i + 1.0)
 
-    laws.register(laws.LawEntry("exploding", laws.LinearParams, build))
+    laws.register(laws.LawEntry("exploding", laws.LinearParams, build, reference=True))  # it has one
     try:
         record = tmp_path / "run.parquet"
         exp = virtual_experiment(with_overrides(base_cfg, controller={"law": "exploding"}), record=record)
