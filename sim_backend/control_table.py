@@ -35,6 +35,10 @@ class ControlTable:
     eeprom_end: int  # first RAM address
     size: int  # bytes of memory the emulator holds (reads past it are access errors)
     registers: tuple[Register, ...]
+    # the values Operating Mode (11) takes (MX-28(2.0): 1, 3, 4, 16); others answer Data Range Error
+    operating_modes: tuple[int, ...] = (1, 3, 4, 16)
+    # (first Indirect Address register, first Indirect Data byte, count) per bank (2.0 tables)
+    indirect_banks: tuple[tuple[int, int, int], ...] = ((168, 224, 28), (578, 634, 28))
 
     def __post_init__(self) -> None:
         by_name = {r.name: r for r in self.registers}
@@ -47,6 +51,9 @@ class ControlTable:
 
     def __getitem__(self, name: str) -> Register:
         return self._by_name[name]  # type: ignore[attr-defined]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._by_name  # type: ignore[attr-defined]
 
     def at(self, addr: int) -> Register | None:
         """The register that covers byte `addr`, or None for a reserved byte."""

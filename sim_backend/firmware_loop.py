@@ -44,6 +44,8 @@ class FirmwareCache:
     homing: int = 0
     pwm_limit: int = 885
     goal_pwm: int = 885
+    goal_current: int = 0  # current models only (Goal Current(102), Current Limit(38)), current units
+    current_limit: int = 0
     goal_vel: int = 0
     goal_pos: int = 0
     kvp: float = 0.0

@@ -20,7 +20,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sim_backend.control_table import INDIRECT_BANKS_P2, ControlTable, Register
+from sim_backend.control_table import ControlTable, Register
 
 # Internal error kinds, encoded per protocol by the servo's status packet.
 OK, RESULT_FAIL, INSTRUCTION, RANGE, LENGTH, LIMIT, ACCESS = 0, 1, 2, 4, 5, 6, 7
@@ -48,7 +48,7 @@ class ServoMemory:
         # Indirect Data byte -> its Indirect Address register
         self._indirect: dict[int, int] = {}
         if table.protocol == 2:
-            for addr0, data0, n in INDIRECT_BANKS_P2:
+            for addr0, data0, n in table.indirect_banks:
                 for k in range(n):
                     self._indirect[data0 + k] = addr0 + 2 * k
         self._indirect_lo = min(self._indirect, default=table.size)  # reads below it are plain
@@ -160,7 +160,7 @@ class ServoMemory:
         after: Callable[[str], int] = lambda n: self._after(regs, n)  # noqa: E731
         for r, value in regs:
             name = r.name
-            if name == "Operating Mode" and value not in (1, 3, 4, 16):
+            if name == "Operating Mode" and value not in self.table.operating_modes:
                 return RANGE
             if name == "Drive Mode" and value & ~0x05:
                 return RANGE
@@ -170,6 +170,8 @@ class ServoMemory:
                 return RANGE
             if name == "Goal PWM" and abs(value) > after("PWM Limit"):
                 return LIMIT
+            if name == "Goal Current" and abs(value) > after("Current Limit"):
+                return LIMIT  # e-manual "Goal Current(102)": -Current Limit(38) ~ Current Limit(38)
             if name == "Goal Velocity" and abs(value) > after("Velocity Limit"):
                 return LIMIT
             if (

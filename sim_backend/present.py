@@ -34,7 +34,7 @@ def refresh_present(sv: EmulatedServo, s: PhysicsState) -> None:
     tick = round((s.t - sv._boot_t) * 1000.0) % 32768
     duty_fw = c.sign * sv._duty_applied
     v = max(s.voltage, 1e-3)
-    load = duty_fw - (0.0 if sv._bridge_open else sv.fw.k_e_nominal * c.sign * s.omega / v)
+    load = duty_fw - (0.0 if sv._bridge_open else sv.k_e_nominal * c.sign * s.omega / v)
     vel = c.sign * velocity_units(s.omega)
     pos = sv._position_fw(s.theta)
     prof = sv.loop.profile
@@ -48,7 +48,7 @@ def refresh_present(sv: EmulatedServo, s: PhysicsState) -> None:
         if not prof.active and abs(c.goal_pos - pos) <= sv.fw.in_position_ticks:
             status |= 0x01
     pwm = max(-885, min(885, round(885.0 * duty_fw)))
-    load_units = max(-1000, min(1000, round(1000.0 * load)))
+    load_units = sv.register_126(s, load)  # Present Load, or Present Current on current models
     # 120..146 (Realtime Tick .. Present Temperature) in three packs: this runs per packet
     _P2_PRESENT_A.pack_into(sv.mem, 120, tick, int(moving), status, pwm, load_units, _i32(vel), _i32(pos))
     traj_v = round(prof.vel / PROFILE_VELOCITY_UNIT) if c.torque else 0

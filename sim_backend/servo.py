@@ -37,11 +37,12 @@ Firmware behaviour (e-manual MX-28(2.0) control table, MX-28 1.0 control table, 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from sim_backend.clock import Clock
 from sim_backend.control_table import MX28_P1, MX28_P2, TABLES, ControlTable, baud_from_code, code_from_baud
+from sim_backend.current_mode import current_loop_pwm, register_126
 from sim_backend.firmware_loop import PWM_FULL, ControlLoop, FirmwareCache, decode_p1, decode_p2
+from sim_backend.firmware_models import FIRMWARE_MODELS, FirmwareModel
 from sim_backend.instructions import INSTRUCTION_NAMES, Reply, process1, process2
 from sim_backend.memory import (
     ACCESS,
@@ -58,6 +59,7 @@ from sim_backend.physics import PhysicsState, ServoPhysics, position_ticks, velo
 from sim_backend.present import refresh_present
 from sim_backend.profile import PROFILE_VELOCITY_UNIT
 from sim_backend.protocol import Frame, status1, status2
+from sim_backend.servo_state import FirmwareParams, ServoTrueState
 
 _P1_ERROR_BITS = {
     OK: 0,
@@ -78,45 +80,12 @@ RPM_P1 = 0.114  # Protocol 1.0 speed unit [rpm]
 _PER_STEP = object()  # sentinel: run the firmware loop on every physics step
 
 
-@dataclass(frozen=True)
-class FirmwareParams:
-    """Thresholds of the emulated firmware that the e-manual does not publish (chosen, documented).
-
-    overload_duty: |duty| at or above which a stalled joint counts as overloaded; stall_speed [rad/s];
-    overload_time [s] the stall must last; k_e_nominal [V s/rad], the firmware's own back-EMF estimate for
-    Present Load; in_position_ticks: the Moving Status in-position window.
-    """
-
-    overload_duty: float = 0.8
-    stall_speed: float = 0.05
-    overload_time: float = 2.0
-    k_e_nominal: float = 2.08
-    in_position_ticks: int = 20
-
-
-@dataclass(frozen=True, slots=True)
-class ServoTrueState:
-    """What tests and tools may know without the bus: physics truth and firmware state, SI units."""
-
-    t: float
-    id: int
-    theta: float
-    omega: float
-    current: float
-    voltage: float
-    temperature: float
-    duty: float  # applied to the bridge, [-1, 1]; 0 when open
-    bridge_open: bool
-    torque_enable: bool
-    hardware_error: int
-    operating_mode: int
-    goal_pwm: int
-    watchdog_tripped: bool
-    alarm_led: bool = False  # 1.0: a condition named in Alarm LED holds (the LED blinks)
-
-
 class EmulatedServo:
-    """One emulated MX-28 on Protocol `protocol` (2: model 30, 1: model 29) with its own physics."""
+    """One emulated servo with its own physics: on Protocol 2 the `model` (sim_backend.firmware_models,
+    default the MX-28(2.0), model 30), on Protocol 1 the MX-28 with 1.0 firmware (model 29).
+
+    Current mode (Operating Mode 0): sim_backend.current_mode.
+    """
 
     def __init__(
         self,
@@ -126,10 +95,16 @@ class EmulatedServo:
         protocol: int = 2,
         baud: int | None = None,
         firmware: FirmwareParams | None = None,
+        model: FirmwareModel | None = None,
     ) -> None:
         if protocol not in TABLES:
             raise ValueError(f"protocol must be 1 or 2, got {protocol}")
-        self.table: ControlTable = TABLES[protocol]
+        if model is not None and protocol != 2:
+            raise ValueError(f"the {model.name} speaks Protocol 2.0 only (its 2.0 firmware); use protocol 2")
+        self.model: FirmwareModel = model or FIRMWARE_MODELS[30]
+        self.table: ControlTable = self.model.table if protocol == 2 else TABLES[1]
+        self._current_unit = (self.model.current_unit or 0.0) if protocol == 2 else 0.0
+        self._i_goal = 0.0
         self.srl_addr = self.table["Status Return Level"].addr
         self._id_addr = self.table["ID"].addr
         self._rdt_addr = self.table["Return Delay Time"].addr
@@ -143,8 +118,8 @@ class EmulatedServo:
         self.memory.eeprom[self.table["ID"].addr] = servo_id
         if baud is not None:
             code = code_from_baud(protocol, baud)
-            if code is None:
-                raise ValueError(f"baud {baud} is not a Baud Rate this servo supports")
+            if code is None or code > self.table["Baud Rate"].hi:
+                raise ValueError(f"baud {baud} is not a Baud Rate the {self.model.name} supports")
             self.memory.eeprom[self.table["Baud Rate"].addr] = code
         self._c = FirmwareCache()
         self.loop = ControlLoop()
@@ -235,6 +210,18 @@ class EmulatedServo:
 
     def _refresh_cache(self) -> None:
         self._c = decode_p2(self._get) if self.protocol == 2 else decode_p1(self._get)
+        if self._current_unit:
+            self._c.goal_current = self._get("Goal Current")
+            self._c.current_limit = self._get("Current Limit")
+
+    @property
+    def k_e_nominal(self) -> float:
+        """The firmware's back-EMF estimate behind Present Load [V s/rad] (the model's, the MX-28's from
+        `FirmwareParams`)."""
+        return self.fw.k_e_nominal if self.model.model_number == 30 else self.model.k_e_nominal
+
+    def register_126(self, s: PhysicsState, load: float) -> int:
+        return register_126(self, s, load)
 
     # ---- physics and firmware loop ----------------------------------------------------------------------
     def _position_fw(self, theta: float) -> int:
@@ -286,10 +273,14 @@ class EmulatedServo:
             return 0.0
         p2 = self.protocol == 2
         limit = min(c.pwm_limit, abs(c.goal_pwm)) if p2 else c.torque_limit * 885 // 1023
-        pos = self._present_loop_pos(s.theta)
-        pwm = self.loop.pwm(c, dt, pos, c.sign * velocity_units(s.omega), float(limit))
-        duty_fw = pwm / PWM_FULL
-        if abs(duty_fw) >= self.fw.overload_duty and abs(s.omega) < self.fw.stall_speed:
+        if c.mode == 0 and self._current_unit:
+            duty_fw = current_loop_pwm(self, s, float(limit)) / PWM_FULL
+            demand = max(abs(duty_fw), abs(c.goal_current) / max(1, self.model.current_limit_default))
+        else:
+            pos = self._present_loop_pos(s.theta)
+            duty_fw = self.loop.pwm(c, dt, pos, c.sign * velocity_units(s.omega), float(limit)) / PWM_FULL
+            demand = abs(duty_fw)
+        if demand >= self.fw.overload_duty and abs(s.omega) < self.fw.stall_speed:
             self._stall_time += dt
         else:
             self._stall_time = 0.0
@@ -377,6 +368,8 @@ class EmulatedServo:
         names = self.memory.apply(segs)
         if "Operating Mode" in names:
             self._set("Goal PWM", self._get("PWM Limit"))
+            if self._current_unit:  # assumed by analogy with Goal PWM: the limit, not 0
+                self._set("Goal Current", self._get("Current Limit"))
         if "Bus Watchdog" in names:
             if self._get("Bus Watchdog") == 0:
                 self._wd_tripped = False

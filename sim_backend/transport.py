@@ -37,6 +37,7 @@ from sim_backend.clock import Clock
 from sim_backend.control_table import code_from_baud
 from sim_backend.coupled import CoupledArm, TwoLinkParams
 from sim_backend.faults import FaultConfig, FaultInjector
+from sim_backend.firmware_models import FirmwareModel, firmware_model
 from sim_backend.outbox import Outbox
 from sim_backend.physics import PhysicsParams, ServoPhysics
 from sim_backend.protocol import Frame, Parser1, Parser2
@@ -353,7 +354,9 @@ class EmulatorConfig:
     and load, independent of the controller's `[motor]` and `[model]`) and `supply` (`SupplyConfig`: sag
     while armed and brown-out; the rest value is `plant.motor.supply_voltage`). `arm` (`TwoLinkParams`,
     optional): the two servos of `ids` drive one coupled two-link arm (sim_backend.coupled), each with the
-    motor and friction of `plant` (its load is then unused).
+    motor and friction of `plant` (its load is then unused). `model`: the servo model every ID emulates
+    (sim_backend.firmware_models; Protocol 2 only); `models`, if given, one per ID; `plants`, if given, one
+    `PhysicsParams` per ID (servos of different models on one bus have different motors).
     """
 
     ids: tuple[int, ...] = (1,)
@@ -368,10 +371,28 @@ class EmulatorConfig:
     supply: SupplyConfig = field(default_factory=SupplyConfig)
     theta0: float = 0.0
     arm: TwoLinkParams | None = None
+    model: str = "MX-28(2.0)"
+    models: tuple[str, ...] = ()
+    plants: tuple[PhysicsParams, ...] = ()
+
+    def model_of(self, k: int) -> FirmwareModel:
+        """The firmware model of the k-th ID."""
+        return firmware_model(self.models[k] if self.models else self.model)
 
     def __post_init__(self) -> None:
         if not self.ids:
             raise ValueError("ids: give at least one servo ID, e.g. ids = [1]")
+        for name in (self.model, *self.models):
+            try:
+                firmware_model(name)
+            except ValueError as exc:
+                raise ValueError(f"model: {exc}") from None
+        if self.models and len(self.models) != len(self.ids):
+            raise ValueError(f"models: give one model per ID ({len(self.ids)}), got {len(self.models)}")
+        if self.plants and len(self.plants) != len(self.ids):
+            raise ValueError(f"plants: give one plant per ID ({len(self.ids)}), got {len(self.plants)}")
+        if self.protocol == 1 and any(self.model_of(k).model_number != 30 for k in range(len(self.ids))):
+            raise ValueError("protocol: only the MX-28 is emulated with 1.0 firmware; use protocol = 2")
         if self.arm is not None and len(self.ids) != 2:
             raise ValueError("ids: the coupled arm spans two servos: give ids = [shoulder, elbow]")
         hi = 252 if self.protocol == 2 else 253
@@ -380,10 +401,14 @@ class EmulatorConfig:
                 raise ValueError(f"ids: servo ID {i} is outside 0..{hi}")
         if len(set(self.ids)) != len(self.ids):
             raise ValueError(f"ids: duplicate servo IDs {list(self.ids)}")
-        if code_from_baud(self.protocol, self.baud) is None:
+        code = code_from_baud(self.protocol, self.baud)
+        n = len(self.ids) if self.protocol == 2 else 0
+        tops = [self.model_of(k).table["Baud Rate"].hi for k in range(n)]
+        if code is None or any(code > top for top in tops):
             raise ValueError(
-                f"baud: {self.baud} is not a Baud Rate of the MX-28 on protocol {self.protocol}; use e.g. "
-                "57600, 115200, 1000000, 2000000, 3000000, 4000000 (2.0 also 9600 and 4500000)"
+                f"baud: {self.baud} is not a Baud Rate of the {self.model} on protocol {self.protocol}; use "
+                "e.g. 57600, 115200, 1000000, 2000000, 3000000, 4000000 (2.0 also 9600; 4500000 but on the "
+                "XL330/XC330)"
             )
         if self.return_delay_us is not None and not 0 <= self.return_delay_us <= 508:
             raise ValueError("return_delay_us: use 0..508 (2 us steps)")
@@ -395,11 +420,14 @@ def build_bus(config: EmulatorConfig, clock: Clock, *, wire_timing: bool | None 
     `wire_timing` overrides the config (the embedded emulator of a virtual-time run wants lock step)."""
     t0 = clock.now()
     servos = []
-    arm = None if config.arm is None else CoupledArm(config.arm, config.plant, t0, (config.theta0,) * 2)
+    arm_plant = config.plants[0] if config.plants else config.plant
+    arm = None if config.arm is None else CoupledArm(config.arm, arm_plant, t0, (config.theta0,) * 2)
     for k, i in enumerate(config.ids):
-        physics = arm.joint(k) if arm is not None else ServoPhysics(config.plant, t0=t0, theta0=config.theta0)
+        plant = config.plants[k] if config.plants else config.plant
+        physics = arm.joint(k) if arm is not None else ServoPhysics(plant, t0=t0, theta0=config.theta0)
+        model = config.model_of(k) if config.protocol == 2 else None
         s = EmulatedServo(
-            i, physics, clock, protocol=config.protocol, baud=config.baud, firmware=config.firmware
+            i, physics, clock, config.protocol, baud=config.baud, firmware=config.firmware, model=model
         )
         if config.return_delay_us is not None:
             s.poke("Return Delay Time", config.return_delay_us // 2)

@@ -1,4 +1,4 @@
-"""`tbg-hil emulate`: serve emulated MX-28 servos on a pseudo-terminal until Ctrl-C or SIGTERM.
+"""`tbg-hil emulate`: serve emulated servos (any shipped model) on a pseudo-terminal until Ctrl-C or SIGTERM.
 
 Prints the device path alone on the first stdout line; point any Dynamixel client at it.
 """
@@ -33,11 +33,12 @@ def _ids(text: str) -> tuple[int, ...]:
 def _banner(bus: Any, config: Any) -> str:
     """One line: each served servo with the model number and firmware version it reports."""
     servos = ", ".join(
-        f"ID {s.id} (model {s.register('Model Number')}, firmware {s.register('Firmware Version')})"
+        f"{s.model.name if s.protocol == 2 else 'MX-28'} ID {s.id} (model {s.register('Model Number')}, "
+        f"firmware {s.register('Firmware Version')})"
         for s in bus.servos
     )
     return (
-        f"tbg-hil emulate: MX-28 {servos}, protocol {config.protocol}.0, {config.baud} bps, "
+        f"tbg-hil emulate: {servos}, protocol {config.protocol}.0, {config.baud} bps, "
         f"wire timing {'on' if config.wire_timing else 'off'}; Ctrl-C to stop"
     )
 
@@ -45,7 +46,7 @@ def _banner(bus: Any, config: Any) -> str:
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "emulate",
-        help="serve emulated MX-28 servos on a pseudo-terminal",
+        help="serve emulated servos (MX-28, MX-64, XM430, XL330, ...) on a pseudo-terminal",
         description=__doc__.splitlines()[0],
     )
     p.add_argument("--ids", type=_ids, default=None, help="servo IDs, e.g. 1,2 (default 1)")
@@ -53,6 +54,9 @@ def register(subparsers: Any) -> None:
         "--protocol", type=int, choices=(1, 2), default=None, help="Dynamixel protocol (default 2)"
     )
     p.add_argument("--baud", type=int, default=None, help="servos' baud rate in bit/s (default 57600)")
+    p.add_argument(
+        "--model", default=None, help="servo model of every ID, e.g. XM430-W350 (default MX-28(2.0))"
+    )
     p.add_argument("--config", type=Path, default=None, help="TOML file with an [emulator] table")
     p.add_argument("--link", default=None, help="also create this symlink to the device, e.g. /tmp/ttyDXL")
     p.add_argument("--latency-ms", type=float, default=None, help="USB adapter latency (default 1 ms)")
@@ -81,6 +85,7 @@ def load_config(args: argparse.Namespace) -> Any:
         "baud": args.baud,
         "latency_ms": args.latency_ms,
         "wire_timing": False if args.no_wire_timing else None,
+        "model": args.model,
     }
     for k, v in overrides.items():
         if v is not None:

@@ -23,6 +23,7 @@ from hil.config.schema import from_mapping
 from hil.errors import ConfigError
 from sim_backend.coupled import TwoLinkParams
 from sim_backend.faults import FaultConfig
+from sim_backend.firmware_models import FirmwareModel, firmware_model
 from sim_backend.plant import FrictionParams, InertiaLoad, MotorParams, PendulumLoad, PhysicsParams
 from sim_backend.transport import EmulatorConfig
 
@@ -73,11 +74,14 @@ def _load(d: Mapping[str, Any], where: str, prefix: str) -> PendulumLoad | Inert
     return from_mapping(InertiaLoad, raw, where, prefix + "inertia.")
 
 
-def plant_params(d: Mapping[str, Any], where: str, prefix: str = "emulator.plant.") -> PhysicsParams:
+def plant_params(
+    d: Mapping[str, Any], where: str, prefix: str = "emulator.plant.", motor_base: MotorParams | None = None
+) -> PhysicsParams:
     """`[emulator.plant]`: optional subtables `motor`, `friction` and `pendulum` or `inertia`, and the
     scalars of `PhysicsParams` (step, ambient_temperature, thermal_resistance, thermal_time_constant).
     `where` names the file, `prefix` the section's dotted path for messages. Unknown keys and bad values
-    raise `ConfigError` naming the dotted key."""
+    raise `ConfigError` naming the dotted key. `motor_base`: the servo model's motor, which the keys of
+    `motor` override (default: MotorParams', the MX-28's)."""
     if not isinstance(d, Mapping):
         raise ConfigError(where, prefix.rstrip(".") or "<root>", d, "expected a table")
     keys = _scalars(PhysicsParams, ("motor", "friction", "load"))
@@ -87,7 +91,10 @@ def plant_params(d: Mapping[str, Any], where: str, prefix: str = "emulator.plant
         raise ConfigError(
             where, prefix + unknown[0], d[unknown[0]], f"unknown key; known keys: {', '.join(known)}"
         )
-    motor = from_mapping(MotorParams, d.get("motor", {}), where, prefix + "motor.")
+    given = d.get("motor", {})
+    if motor_base is not None and isinstance(given, Mapping):
+        given = {**dataclasses.asdict(motor_base), **given}
+    motor = from_mapping(MotorParams, given, where, prefix + "motor.")
     friction = from_mapping(FrictionParams, d.get("friction", {}), where, prefix + "friction.")
     load = _load(d, where, prefix)
     base = from_mapping(keys, {k: v for k, v in d.items() if k not in _PLANT_TABLES}, where, prefix)
@@ -97,21 +104,50 @@ def plant_params(d: Mapping[str, Any], where: str, prefix: str = "emulator.plant
         raise ConfigError(where, prefix.rstrip(".") or "<root>", dict(d), str(exc)) from None
 
 
+def _model(name: Any, where: str, key: str) -> FirmwareModel:
+    try:
+        return firmware_model(str(name))
+    except ValueError as exc:
+        raise ConfigError(where, key, name, str(exc).split("; ", 1)[-1]) from None
+
+
+def _models(rest: dict[str, Any], where: str, prefix: str, n_ids: int) -> tuple[str, tuple[str, ...]]:
+    """`model` (one for every ID) and `models` (one per ID, e.g. from the `[[joint]]` tables)."""
+    model = _model(rest.pop("model", "MX-28(2.0)"), where, prefix + "model").name
+    raw = rest.pop("models", None)
+    if raw is None:
+        return model, ()
+    if not isinstance(raw, list | tuple) or len(raw) != n_ids:
+        raise ConfigError(where, prefix + "models", raw, f"give one model name per ID ({n_ids})")
+    return model, tuple(_model(m, where, f"{prefix}models[{k}]").name for k, m in enumerate(raw))
+
+
 def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulator.") -> EmulatorConfig:
     """The `[emulator]` table (ids, protocol, baud, latency_ms, wire_timing, return_delay_us, theta0,
-    `[emulator.faults]`, `[emulator.firmware]`, `[emulator.plant]`, `[emulator.arm]` (the coupled two-link
-    arm, sim_backend.coupled.TwoLinkParams); see `sim_backend.EmulatorConfig`)."""
+    `model` (every ID; sim_backend.firmware_models) or `models` (one per ID), `[emulator.faults]`,
+    `[emulator.firmware]`, `[emulator.plant]` (its `motor` keys override the model's own motor),
+    `[emulator.arm]` (the coupled two-link arm, sim_backend.coupled.TwoLinkParams); see
+    `sim_backend.EmulatorConfig`)."""
     if not isinstance(table, Mapping):
         raise ConfigError(where, prefix.rstrip("."), table, "expected a table [emulator]")
     rest = dict(table)
     plant_raw = rest.pop("plant", None)
     arm_raw = rest.pop("arm", None)
+    ids = rest.get("ids", [1])
+    model, models = _models(rest, where, prefix, len(ids) if isinstance(ids, list | tuple) else 1)
     _string_choices(FaultConfig, rest.get("faults"), where, prefix + "faults.")
-    base = from_mapping(_scalars(EmulatorConfig, ("plant", "arm")), rest, where, prefix=prefix)
-    plant = PhysicsParams() if plant_raw is None else plant_params(plant_raw, where, prefix + "plant.")
+    skip = ("plant", "arm", "model", "models", "plants")
+    base = from_mapping(_scalars(EmulatorConfig, skip), rest, where, prefix=prefix)
+
+    def plant_for(name: str) -> PhysicsParams:
+        motor = firmware_model(name).motor
+        return plant_params(plant_raw if plant_raw is not None else {}, where, prefix + "plant.", motor)
+
+    plants = tuple(plant_for(m) for m in models) if len(set(models)) > 1 else ()
+    plant = plant_for(models[0] if models else model)
     arm = None if arm_raw is None else from_mapping(TwoLinkParams, arm_raw, where, prefix + "arm.")
     try:
-        return EmulatorConfig(plant=plant, arm=arm, **vars(base))
+        return EmulatorConfig(plant=plant, arm=arm, model=model, models=models, plants=plants, **vars(base))
     except ValueError as exc:
         key, _, fix = str(exc).partition(": ")
         raise ConfigError(where, prefix + key, table.get(key), fix or str(exc)) from None
