@@ -30,6 +30,17 @@ from hil.errors import ConfigError
 from hil.models.pendulum import FRICTION_MODES, PendulumParams
 
 DEFAULT_CONFIG_NAME = "pendulum.toml"
+ACTUATIONS = ("auto", "pwm", "current")
+
+
+def _check_servo(servo: str | None, actuation: str | None) -> None:
+    """A servo model the driver ships (drivers/models) and an actuation it has ("key: fix" ValueErrors)."""
+    from drivers.models import model_by_name, model_names
+
+    if servo is not None and model_by_name(servo) is None:
+        raise ValueError(f"servo: {servo!r} is not a shipped model; use one of {', '.join(model_names())}")
+    if actuation is not None and actuation not in ACTUATIONS:
+        raise ValueError(f"actuation: {actuation!r}; use one of {', '.join(ACTUATIONS)}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,6 +52,10 @@ class ExperimentConfig:
     baudrate: int = field(default=3_000_000, metadata=rng(lo=9600, hi=4_500_000, unit="bit/s"))
     protocol: int = field(default=2, metadata=rng(choices=(2,)))
     servo_id: int = field(default=1, metadata=rng(lo=0, hi=252))
+    # the servo model (drivers/models), checked against Model Number at connect, and how torque reaches
+    # it: "auto" = current mode where the model senses current, else PWM + the motor model
+    servo: str = "MX-28"
+    actuation: str = "auto"
     rate_hz: float = field(default=1000.0, metadata=rng(lo=10.0, hi=4000.0, unit="Hz"))
     tau_s: float = field(default=3.0, metadata=rng(lo=0.05, hi=600.0, unit="s"))
     hold_s: float = field(default=2.0, metadata=rng(lo=0.0, hi=3600.0, unit="s"))
@@ -50,6 +65,9 @@ class ExperimentConfig:
     watchdog_s: float = field(default=0.3, metadata=rng(lo=0.0, hi=2.54, unit="s"))  # 0: off (warned)
     realtime: bool = True
     cpu: int = field(default=-1, metadata=rng(lo=-1, hi=1023))
+
+    def __post_init__(self) -> None:
+        _check_servo(self.servo, self.actuation)
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,17 +160,22 @@ class SequenceConfig:
 
 @dataclass(frozen=True, slots=True)
 class JointConfig:
-    """One `[[joint]]`: its name (the per-joint telemetry columns' suffix), servo ID, servo model (only the
-    MX-28 on 2.0 firmware drives torque), target theta_d [rad] (default experiment.theta_d), its limits
-    (default [limits]) and its pendulum (default [model])."""
+    """One `[[joint]]`: its name (the per-joint telemetry columns' suffix), servo ID, servo model (one of
+    drivers/models, default experiment.servo; checked against Model Number at connect) and actuation
+    ("auto", "pwm", "current"; default experiment.actuation), target theta_d [rad] (default
+    experiment.theta_d), its limits (default [limits]) and its pendulum (default [model])."""
 
     name: str = "joint1"
     id: int = field(default=1, metadata=rng(lo=0, hi=252))
-    servo: str = field(default="MX-28", metadata=rng(choices=("MX-28",)))
+    servo: str | None = None
+    actuation: str | None = None
     theta_d: float | None = None
     angle_window: tuple[float, float] | None = None
     speed_max: float | None = None
     model: PendulumParams | None = None
+
+    def __post_init__(self) -> None:
+        _check_servo(self.servo, self.actuation)
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,9 +209,13 @@ class AppConfig:
 
     def joint_list(self) -> tuple[JointConfig, ...]:
         """The joints: the [[joint]] tables, or the one servo of [experiment] (named "pendulum")."""
+        exp = self.experiment
         if self.joints:
-            return self.joints
-        return (JointConfig(name="pendulum", id=self.experiment.servo_id),)
+            return tuple(
+                dataclasses.replace(j, servo=j.servo or exp.servo, actuation=j.actuation or exp.actuation)
+                for j in self.joints
+            )
+        return (JointConfig(name="pendulum", id=exp.servo_id, servo=exp.servo, actuation=exp.actuation),)
 
 
 _SECTIONS: dict[str, type] = {

@@ -36,8 +36,7 @@ from drivers.state import JointGroup, JointStates
 from hil import laws
 from hil.clock import Clock, RealClock, VirtualClock
 from hil.config.app import AppConfig, JointConfig, with_overrides
-from hil.config.schema import from_mapping
-from hil.controllers.feasibility import Feasibility, check_feasibility, stall_torque
+from hil.controllers.feasibility import Feasibility, TorqueModel, check_feasibility, stall_torque
 from hil.controllers.pendulum import LawChoice, PendulumController
 from hil.controllers.schedule import Segment
 from hil.errors import UserError
@@ -47,6 +46,14 @@ from hil.laws.tbg import TBG
 from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
+from hil.wiring.servo_models import (
+    capability,
+    is_current_mode,
+    joint_servo,
+    motor_for,
+    run_servo,
+    servo_settings,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -147,8 +154,9 @@ def segments_for(cfg: AppConfig) -> tuple[Segment, ...]:
 
 
 def motor_model(cfg: AppConfig) -> MotorModel:
-    """The identified motor model of [motor], friction terms included."""
-    return from_mapping(MotorModel, cfg.motor, cfg.source, prefix="motor.") if cfg.motor else MotorModel()
+    """The identified motor model of [motor] over the servo model's own constants (hil.wiring.servo_models),
+    friction terms included."""
+    return motor_for(cfg, run_servo(cfg))
 
 
 def driver_motor_model(cfg: AppConfig) -> MotorModel:
@@ -172,7 +180,7 @@ def friction_compensation(cfg: AppConfig) -> FrictionCompensation | None:
         motor.friction_coulomb,
         motor.friction_viscous,
         ctrl.friction_deadband,
-        back_emf=motor.damping,
+        back_emf=0.0 if is_current_mode(cfg) else motor.damping,  # current mode: no back-EMF term
         velocity_lsb=RAD_S_PER_P2_VEL if ctrl.velocity_truncated else 0.0,
     )
 
@@ -189,6 +197,12 @@ def _emulator_connect(
     table = dict(cfg.emulator)
     table.setdefault("baud", cfg.experiment.baudrate)  # a config without [emulator] still connects
     table.setdefault("ids", [j.id for j in cfg.joint_list()])
+    if "model" not in table and "models" not in table:  # each ID emulates its joint's servo model
+        names = [joint_servo(j).name for j in cfg.joint_list()]
+        if len(set(names)) == 1:
+            table["model"] = names[0]
+        else:
+            table["models"] = names
     ecfg = emulator_config(table, f"{cfg.source} [emulator]")
     # Virtual time is lock step: replies are ready at once (no wire time against a clock that jumps).
     bus_emu = build_bus(ecfg, clock, wire_timing=False if isinstance(clock, VirtualClock) else None)
@@ -201,7 +215,7 @@ def _emulator_connect(
 
 def _joint_group(port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock) -> JointGroup:
     from drivers.dynamixel import Bus
-    from drivers.servo import DriverSettings, ServoSettings, TorqueServo
+    from drivers.servo import DriverSettings, TorqueServo
 
     exp = cfg.experiment
     # A pty's peer is an emulator process that the OS may not schedule for several ms: a wider reply
@@ -211,7 +225,7 @@ def _joint_group(port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock) -> 
     try:
         return TorqueServo(
             bus,
-            [ServoSettings(id=j.id, motor=motor) for j in cfg.joint_list()],
+            servo_settings(cfg, motor),
             clock=clock,
             settings=DriverSettings(watchdog_s=exp.watchdog_s, failure_tolerance=cfg.limits.max_missed_reads),
         )
@@ -264,7 +278,7 @@ def _joint_model(cfg: AppConfig, joint: JointConfig) -> PendulumParams:
 
 
 def build_controller(
-    cfg: AppConfig, motor: MotorModel, polyakov: PolyakovTuning | None
+    cfg: AppConfig, motor: TorqueModel, polyakov: PolyakovTuning | None
 ) -> tuple[PendulumController, TBGCache]:
     """The pendulum controller of `cfg`: the registered law per joint, the TBGs built before the loop."""
     if cfg.arm:  # a URDF arm: computed torque on its rigid-body model (hil.controllers.arm)
@@ -367,12 +381,15 @@ def build_experiment(
     else:
         connect, emulator = _emulator_connect(cfg, clock, motor)
     polyakov = tune_polyakov(cfg) if cfg.controller.law == "polyakov" else None
-    controller, _tbgs = build_controller(cfg, motor, polyakov)
+    # feasibility and the clamp on the joint's own actuation: the duty in PWM mode, Current Limit and the
+    # supply bound in current mode (hil.wiring.servo_models)
+    controller, _tbgs = build_controller(cfg, capability(cfg, motor), polyakov)
+    full_capability = capability(cfg, full_motor)
 
     def torque_limit(states: JointStates) -> np.ndarray:
         if cfg.limits.torque_max:
             return np.full(states.m, cfg.limits.torque_max)
-        return np.array([stall_torque(full_motor, float(v)) for v in states.voltage])
+        return np.array([stall_torque(full_capability, float(v)) for v in states.voltage])
 
     realtime = exp.realtime and not options.virtual_time
     if realtime and use_hw and _is_pty(options.port or exp.port):
