@@ -12,7 +12,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
-from drivers.control_table import MX28_P1, MX28_P2
+from drivers.control_table import MX28_P1
 from drivers.dynamixel import Bus, PingResult
 from drivers.errors import (
     CommError,
@@ -23,6 +23,7 @@ from drivers.errors import (
     decode_hardware_error,
 )
 from drivers.latency import ensure_low_latency
+from drivers.models import MODELS, model_names
 from drivers.scan import SCAN_BAUDRATES, ScanReport, count_steps, scan
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
@@ -146,10 +147,12 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
     checks: list[Check] = []
     if info.model_number == MX28_P1.model_number:
         raise FirmwareUnsupported(sid)
-    if info.model_number != MX28_P2.model_number:
-        checks.append(Check("model", info.model_name, False, "this tool drives the MX-28(2.0) only"))
+    model = MODELS.get(info.model_number)  # drivers/models: the models this tool drives
+    if model is None:
+        names = ", ".join(sorted(model_names()))
+        checks.append(Check("model", info.model_name, False, f"this tool drives {names}"))
         return checks
-    checks.append(Check("firmware", f"MX-28(2.0) v{info.firmware}", True))
+    checks.append(Check("firmware", f"{model.name} v{info.firmware}", True))
 
     def reg(name: str) -> int:
         return _read(bus, sid, name)
@@ -186,13 +189,15 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
         )
     )
     mode = reg("operating_mode")
-    names = {1: "velocity", 3: "position", 4: "extended position", 16: "PWM"}
+    names = {0: "current", 1: "velocity", 3: "position", 4: "extended position", 5: "current-based"}
+    names[16] = "PWM"
+    want = 0 if model.has_current_mode else 16  # what actuation "auto" configures
     checks.append(
         Check(
             "operating mode",
             f"{mode} ({names.get(mode, '?')})",
             True,
-            "" if mode == 16 else "the driver switches it to 16 (PWM) when the loop configures",
+            "" if mode == want else f"the driver switches it to {want} ({names[want]}) when it configures",
         )
     )
     pwm = reg("pwm_limit")
@@ -337,16 +342,18 @@ def _verify(bus: Bus, sid: int, name: str, wanted: int) -> None:
 def cmd_setup(args: argparse.Namespace) -> int:
     args.port = resolve_port(args.port)
     info = _locate(args, args.id)
-    if info.model_number != MX28_P2.model_number:
+    model = MODELS.get(info.model_number)  # drivers/models: the models this tool drives
+    if model is None:
         if info.model_number == MX28_P1.model_number:
             raise FirmwareUnsupported(args.id)
-        raise UserError(f"servo ID {args.id} is a {info.model_name}: `setup` handles the MX-28(2.0) only")
+        names = ", ".join(sorted(model_names()))
+        raise UserError(f"servo ID {args.id} is a {info.model_name}: `setup` handles {names}")
     new_id = args.new_id if args.new_id is not None else info.servo_id
     if not 0 <= new_id <= 252:
         raise UserError(f"--new-id {new_id}: a servo ID is 0..252")
     new_baud = args.new_baud if args.new_baud is not None else info.baudrate
     try:
-        baud_code = MX28_P2.baud_code(new_baud)
+        baud_code = model.table.baud_code(new_baud)  # the model's own codes (the X330 stop at 4 Mbps)
     except ValueError as exc:
         raise UserError(f"--baud {new_baud}: {exc}") from None
     sid = info.servo_id

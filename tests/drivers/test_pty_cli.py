@@ -30,10 +30,10 @@ def emulate(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Emulate]:
     """Start `tbg-hil emulate` in a subprocess; returns its pty path."""
     procs: list[subprocess.Popen[str]] = []
 
-    def start(ids: str = "1,2", protocol: int = 2, baud: int = 57600) -> str:
+    def start(ids: str = "1,2", protocol: int = 2, baud: int = 57600, *extra: str) -> str:
         link = tmp_path_factory.mktemp("pty") / "ttyDXL"
         cmd = [sys.executable, "-m", "hil", "emulate", "--ids", ids, "--protocol", str(protocol)]
-        cmd += ["--baud", str(baud), "--link", str(link)]
+        cmd += ["--baud", str(baud), "--link", str(link), *extra]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         procs.append(proc)
         assert proc.stdout is not None
@@ -171,3 +171,25 @@ def test_setup_refuses_an_id_in_use(two_servos: str, capsys: pytest.CaptureFixtu
         == 2
     )
     assert "already taken" in _one_error_line(capsys, "setup")
+
+
+def test_doctor_and_setup_know_other_models(emulate: Emulate, capsys: pytest.CaptureFixture[str]) -> None:
+    """An XM430-W350 (`emulate --model`): doctor names it and the current mode the driver will set; setup
+    changes its baud rate. An XL330-M288 has no 4.5 Mbps (its Baud Rate stops at code 6, 4 Mbps)."""
+    port = emulate("1", 2, 57600, "--model", "XM430-W350")
+    code = main(["doctor", *M, "--port", port, "--id", "1", "--baud", "57600", "--protocol", "2"])
+    out = capsys.readouterr().out
+    assert code == 1 and "XM430-W350 v" in out
+    assert "switches it to 0 (current)" in out
+    assert (
+        main(["setup", *M, "--port", port, "--id", "1", "--baud", "1000000", "--current-baud", "57600"]) == 0
+    )
+    capsys.readouterr()
+    with Bus.open(port, 1_000_000, 2, margin_ms=MARGIN_MS) as bus:
+        assert bus.ping(1) == 1020
+    port = emulate("1", 2, 57600, "--model", "XL330-M288")
+    assert (
+        main(["setup", *M, "--port", port, "--id", "1", "--baud", "4500000", "--current-baud", "57600"]) == 2
+    )
+    line = _one_error_line(capsys, "setup")
+    assert "4500000" in line and "4000000" in line
