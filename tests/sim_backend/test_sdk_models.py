@@ -80,10 +80,14 @@ def test_sync_and_bulk_examples(make_rig, name: str) -> None:
 @pytest.mark.parametrize("name", sorted(NUMBERS))
 def test_reboot_and_factory_reset_examples(make_rig, name: str) -> None:
     r = _rig(make_rig, name, ids=(1,))
+    assert r.ph.write1ByteTxRx(r.port, 1, 9, 0) == (COMM_SUCCESS, 0)  # Return Delay Time 0 (EEPROM)
     assert r.ph.write1ByteTxRx(r.port, 1, LED, 1) == (COMM_SUCCESS, 0)
+    r.clock.advance(1.0)
     assert r.ph.reboot(r.port, 1) == (COMM_SUCCESS, 0)
     assert r.ph.read1ByteTxRx(r.port, 1, LED) == (0, COMM_SUCCESS, 0)  # RAM back to its default
-    assert r.ph.write1ByteTxRx(r.port, 1, 7, 9) == (COMM_SUCCESS, 0)  # ID 9 (EEPROM)
+    assert r.ph.write1ByteTxOnly(r.port, 1, 7, 9) == COMM_SUCCESS  # ID 9 (EEPROM): the reply comes from 9
+    r.clock.advance(0.01)
+    r.port.clearPort()
     assert r.ph.factoryReset(r.port, 9, 0x02) == (COMM_SUCCESS, 0)  # all but ID and baud
     assert r.ph.ping(r.port, 9)[0] == NUMBERS[name]
 
