@@ -7,10 +7,11 @@ import argparse
 from dataclasses import dataclass
 
 from drivers.angle_frame import AngleFrame
-from drivers.control_table import MX28_P1, MX28_P2
+from drivers.control_table import MX28_P1
 from drivers.dynamixel import Bus, PingResult
 from drivers.errors import CommTimeout, CorruptReply, FirmwareUnsupported, decode_hardware_error
 from drivers.latency import ensure_low_latency
+from drivers.models import MODELS, model_names
 from hil.commands.hardware import (
     RECOMMENDED_MIN_BAUD,
     RETRIES,
@@ -73,10 +74,12 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
     checks: list[Check] = []
     if info.model_number == MX28_P1.model_number:
         raise FirmwareUnsupported(sid)
-    if info.model_number != MX28_P2.model_number:
-        checks.append(Check("model", info.model_name, False, "this tool drives the MX-28(2.0) only"))
+    model = MODELS.get(info.model_number)  # drivers/models: the models this tool drives
+    if model is None:
+        names = ", ".join(sorted(model_names()))
+        checks.append(Check("model", info.model_name, False, f"this tool drives {names}"))
         return checks
-    checks.append(Check("firmware", f"MX-28(2.0) v{info.firmware}", True))
+    checks.append(Check("firmware", f"{model.name} v{info.firmware}", True))
     values = read_block(bus, sid, DOCTOR_REGISTERS)
 
     def reg(name: str) -> int:
@@ -114,13 +117,15 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
         )
     )
     mode = reg("operating_mode")
-    names = {1: "velocity", 3: "position", 4: "extended position", 16: "PWM"}
+    names = {0: "current", 1: "velocity", 3: "position", 4: "extended position", 5: "current-based"}
+    names[16] = "PWM"
+    want = 0 if model.has_current_mode else 16  # what actuation "auto" configures
     checks.append(
         Check(
             "operating mode",
             f"{mode} ({names.get(mode, '?')})",
             True,
-            "" if mode == 16 else "the driver switches it to 16 (PWM) when the loop configures",
+            "" if mode == want else f"the driver switches it to {want} ({names[want]}) when it configures",
         )
     )
     pwm = reg("pwm_limit")

@@ -14,7 +14,7 @@ import time
 from dataclasses import asdict
 
 from drivers.angle_frame import REVERSE_BIT, read_frame
-from drivers.control_table import MX28_P1, MX28_P2
+from drivers.control_table import MX28_P1
 from drivers.dynamixel import Bus, PingResult
 from drivers.errors import (
     CommError,
@@ -23,6 +23,7 @@ from drivers.errors import (
     DriverError,
     FirmwareUnsupported,
 )
+from drivers.models import MODELS, model_names
 from drivers.scan import SCAN_BAUDRATES, ScanReport, count_steps, id_conflict, scan
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
@@ -186,16 +187,18 @@ def _verify(bus: Bus, sid: int, name: str, wanted: int) -> None:
 def cmd_setup(args: argparse.Namespace) -> int:
     args.port = resolve_port(args.port)
     info = _locate(args, args.id)
-    if info.model_number != MX28_P2.model_number:
+    model = MODELS.get(info.model_number)  # drivers/models: the models this tool drives
+    if model is None:
         if info.model_number == MX28_P1.model_number:
             raise FirmwareUnsupported(args.id)
-        raise UserError(f"servo ID {args.id} is a {info.model_name}: `setup` handles the MX-28(2.0) only")
+        names = ", ".join(sorted(model_names()))
+        raise UserError(f"servo ID {args.id} is a {info.model_name}: `setup` handles {names}")
     new_id = args.new_id if args.new_id is not None else info.servo_id
     if not 0 <= new_id <= 252:
         raise UserError(f"--new-id {new_id}: a servo ID is 0..252")
     new_baud = args.new_baud if args.new_baud is not None else info.baudrate
     try:
-        baud_code = MX28_P2.baud_code(new_baud)
+        baud_code = model.table.baud_code(new_baud)  # the model's own codes (the X330 stop at 4 Mbps)
     except ValueError as exc:
         raise UserError(f"--baud {new_baud}: {exc}") from None
     sid = info.servo_id

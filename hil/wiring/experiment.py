@@ -36,8 +36,7 @@ from drivers.state import JointGroup, JointStates
 from hil import laws
 from hil.clock import Clock, RealClock, VirtualClock
 from hil.config.app import AppConfig, JointConfig, tuning_point, with_overrides
-from hil.config.schema import from_mapping
-from hil.controllers.feasibility import Feasibility, check_feasibility, stall_torque
+from hil.controllers.feasibility import Feasibility, TorqueModel, check_feasibility, stall_torque
 from hil.controllers.pendulum import LawChoice, PendulumController
 from hil.controllers.schedule import Segment
 from hil.errors import UserError
@@ -46,6 +45,14 @@ from hil.laws.tbg import TBG
 from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
+from hil.wiring.servo_models import (
+    capability,
+    is_current_mode,
+    joint_servo,
+    motor_for,
+    run_servo,
+    servo_settings,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,8 +114,9 @@ def segments_for(cfg: AppConfig) -> tuple[Segment, ...]:
 
 
 def motor_model(cfg: AppConfig) -> MotorModel:
-    """The identified motor model of [motor], friction terms included."""
-    return from_mapping(MotorModel, cfg.motor, cfg.source, prefix="motor.") if cfg.motor else MotorModel()
+    """The identified motor model of [motor] over the servo model's own constants (hil.wiring.servo_models),
+    friction terms included."""
+    return motor_for(cfg, run_servo(cfg))
 
 
 def driver_motor_model(cfg: AppConfig) -> MotorModel:
@@ -132,7 +140,7 @@ def friction_compensation(cfg: AppConfig) -> FrictionCompensation | None:
         motor.friction_coulomb,
         motor.friction_viscous,
         ctrl.friction_deadband,
-        back_emf=motor.damping,
+        back_emf=0.0 if is_current_mode(cfg) else motor.damping,  # current mode: no back-EMF term
         velocity_lsb=RAD_S_PER_P2_VEL if ctrl.velocity_truncated else 0.0,
     )
 
@@ -146,6 +154,12 @@ def emulator_bus(cfg: AppConfig, clock: Clock) -> Any:
     table = dict(cfg.emulator)
     table.setdefault("baud", cfg.experiment.baudrate)  # a config without [emulator] still connects
     table.setdefault("ids", [j.id for j in cfg.joint_list()])
+    if "model" not in table and "models" not in table:  # each ID emulates its joint's servo model
+        names = [joint_servo(j).name for j in cfg.joint_list()]
+        if len(set(names)) == 1:
+            table["model"] = names[0]
+        else:
+            table["models"] = names
     ecfg = emulator_config(table, f"{cfg.source} [emulator]")
     # Virtual time is lock step: replies are ready at once (no wire time against a clock that jumps).
     return build_bus(ecfg, clock, wire_timing=False if isinstance(clock, VirtualClock) else None)
@@ -176,14 +190,14 @@ def joint_group(
     with the driver's motor model `motor`), the Bus Watchdog and the missed-read tolerance of the config.
     The bus is closed again if the group cannot be built."""
     from drivers.dynamixel import Bus
-    from drivers.servo import DriverSettings, ServoSettings, TorqueServo
+    from drivers.servo import DriverSettings, TorqueServo
 
     exp = cfg.experiment
     # A pty's peer is an emulator process that the OS may not schedule for several ms: a wider reply
     # margin turns those waits into late cycles instead of lost replies.
     margin = {"margin_ms": 10.0} if isinstance(port, str) and is_pty(port) else {}
     if servos is None:
-        servos = [ServoSettings(id=j.id, motor=motor) for j in cfg.joint_list()]
+        servos = servo_settings(cfg, motor)
     bus = Bus.open(port, exp.baudrate, exp.protocol, **margin)
     try:
         return TorqueServo(
@@ -258,7 +272,7 @@ def _joint_model(cfg: AppConfig, joint: JointConfig) -> PendulumParams:
 
 
 def build_controller(
-    cfg: AppConfig, motor: MotorModel, prepared: Any = None
+    cfg: AppConfig, motor: TorqueModel, prepared: Any = None
 ) -> tuple[PendulumController, TBGCache]:
     """The pendulum controller of `cfg`: the registered law per joint, the TBGs built before the loop."""
     if cfg.arm:  # a URDF arm: computed torque on its rigid-body model (hil.controllers.arm)
@@ -375,7 +389,10 @@ def build_experiment(
     else:
         connect, emulator = emulator_connect(cfg, clock, motor)
     prepared = prepare_law(cfg, cfg.controller.law)
-    controller, _tbgs = build_controller(cfg, motor, prepared)
+    # feasibility and the clamp on the joint's own actuation: the duty in PWM mode, Current Limit and the
+    # supply bound in current mode (hil.wiring.servo_models)
+    controller, _tbgs = build_controller(cfg, capability(cfg, motor), prepared)
+    full_capability = capability(cfg, full_motor)
 
     from hil.runtime.limits import effort_limits, joint_limits
 
@@ -385,7 +402,7 @@ def build_experiment(
         if cfg.limits.torque_max:
             base = np.full(states.m, cfg.limits.torque_max)
         else:
-            base = np.array([stall_torque(full_motor, float(v)) for v in states.voltage])
+            base = np.array([stall_torque(full_capability, float(v)) for v in states.voltage])
         return base if effort is None else np.minimum(base, effort)
 
     realtime = exp.realtime and not options.virtual_time
