@@ -26,7 +26,8 @@ from hil.config import vocabulary
 from hil.config.overrides import apply_overrides
 from hil.config.schema import from_mapping, read_toml, rng
 from hil.config.vocabulary import TBGConfig
-from hil.errors import ConfigError
+from hil.errors import ConfigError, UserError
+from hil.files import read_bounded
 from hil.models.rigid_body import PA10_URDF, RigidBodyModel
 
 PACKAGED = {"pa10": PA10_URDF}
@@ -86,8 +87,8 @@ def has_arm_table(path: Path | None) -> bool:
     except OSError:  # e.g. an override too long to be a file name
         return False
     try:
-        return "arm" in tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return "arm" in tomllib.loads(read_bounded(path, "config file", "").decode("utf-8"))
+    except (UserError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError, ValueError):
         return False
 
 

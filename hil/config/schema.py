@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from hil.errors import ConfigError, UserError
+from hil.files import read_bounded
 
 T = TypeVar("T")
 
@@ -183,16 +184,5 @@ def read_toml(path: str | Path, example: str) -> dict[str, Any]:
     syntax is a `UserError` with the fix (`example` names a config that exists, e.g.
     configs/pendulum.toml)."""
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise UserError(f"{p}: no such config file; pass an existing .toml path (e.g. {example})") from None
-    except IsADirectoryError:
-        raise UserError(
-            f"{p}: is a directory, not a config file; pass a .toml file (e.g. {example})"
-        ) from None
-    except OSError as exc:
-        raise UserError(
-            f"{p}: cannot read the config file ({exc.strerror or exc}); check the path and permissions"
-        ) from None
+    data = read_bounded(p, "config file", f"pass a .toml file (e.g. {example})")
     return parse_toml(decode_utf8(data, str(p)), str(p))

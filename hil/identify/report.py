@@ -22,6 +22,7 @@ import numpy as np
 
 from hil.config.app import AppConfig
 from hil.errors import UserError
+from hil.files import read_bounded
 
 Z95 = 1.959964
 WARN_REL = 0.10  # relative 95 % half-width above which an estimate is flagged
@@ -166,13 +167,10 @@ def toml_fragment(
 def params_overrides(path: str | Path) -> list[str]:
     """`section.key=value` overrides from an identify fragment (applied before the command line's own)."""
     p = Path(path)
+    raw = read_bounded(p, "--params file", f"write one with `tbg-hil identify --out {path}`")
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UserError(
-            f"--params {path}: no such file; write one with `tbg-hil identify --out {path}`"
-        ) from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError, ValueError) as exc:
         raise UserError(f"--params {path}: not a readable TOML file ({exc})") from None
     out = []
     for section, table in data.items():

@@ -259,7 +259,7 @@ def test_closed_stdout_after_the_run_is_one_line_not_a_traceback(tmp_path: Path)
         pytest.fail("tbg-hil run did not end after its stdout was closed")
     assert first.startswith("tbg-hil run:")
     res = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
-    assert_one_line_exit_2(res, "stdout was closed")
+    assert_one_line_exit_2(res, "the output was closed")
 
 
 def test_a_long_valid_override_is_an_override(tmp_path: Path) -> None:
