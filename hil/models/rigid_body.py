@@ -26,6 +26,8 @@ One instance owns one ``pinocchio.Data`` workspace: not thread-safe, build one m
 
 from __future__ import annotations
 
+import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hil.errors import UserError
+from hil.files import read_bounded
 
 FloatArray = NDArray[np.float64]
 
@@ -48,6 +51,81 @@ class JointInfo:
     upper: FloatArray
     velocity_limit: FloatArray  # [rad/s]
     effort_limit: FloatArray  # [N m], as the URDF states it (may be a placeholder, see the file)
+
+
+_INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _numbers(el: ET.Element, attr: str, n: int, where: str) -> list[float]:
+    raw = el.get(attr, " ".join(["0"] * n))
+    try:
+        vals = [float(x) for x in raw.split()]
+    except ValueError:
+        vals = []
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise UserError(f"{where} {attr}={raw!r}: give {n} finite numbers; fix the URDF")
+    return vals
+
+
+def _check_inertial(inertial: ET.Element, where: str) -> None:
+    """Mass finite and > 0; inertia finite and positive semi-definite (a point mass has 0 moments)."""
+    mass_el = inertial.find("mass")
+    raw = None if mass_el is None else mass_el.get("value")
+    try:
+        mass = float(raw) if raw is not None else math.nan
+    except ValueError:
+        mass = math.nan
+    if not (math.isfinite(mass) and mass > 0):
+        raise UserError(f"{where} <mass value={raw!r}>: give the link's mass in kg, finite and > 0")
+    inertia = inertial.find("inertia")
+    if inertia is None:
+        raise UserError(f"{where}: <inertial> has no <inertia>; give ixx ixy ixz iyy iyz izz [kg m^2]")
+    vals = {}
+    for key in _INERTIA:
+        try:
+            vals[key] = float(inertia.get(key, "nan"))
+        except ValueError:
+            vals[key] = math.nan
+        if not math.isfinite(vals[key]):
+            raise UserError(f"{where} <inertia {key}={inertia.get(key)!r}>: give a finite number [kg m^2]")
+    m = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]], [vals["ixy"], vals["iyy"], vals["iyz"]],
+                  [vals["ixz"], vals["iyz"], vals["izz"]]])  # fmt: skip
+    moments = np.linalg.eigvalsh(m)
+    if moments[0] < -1e-12 * max(1.0, float(np.max(np.abs(moments)))):
+        raise UserError(
+            f"{where} <inertia>: principal moments {', '.join(f'{x:.4g}' for x in moments)} kg m^2: a "
+            "negative moment is no body's (a point mass has 0); fix the URDF"
+        )
+    origin = inertial.find("origin")
+    if origin is not None:
+        _numbers(origin, "xyz", 3, f"{where} <inertial><origin>")
+        _numbers(origin, "rpy", 3, f"{where} <inertial><origin>")
+
+
+def check_physical(text: bytes, path: Path) -> None:
+    """Every link's mass and inertia, and every length (joint and inertial origins, limits), finite and
+    physical: a UserError naming the link or joint and the value, before any torque goes on."""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise UserError(f"{path}: not a loadable URDF (XML: {exc}); check the file") from None
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is not None:
+            _check_inertial(inertial, f"{path}: link {link.get('name')!r}")
+    for joint in root.iter("joint"):
+        where = f"{path}: joint {joint.get('name')!r}"
+        origin = joint.find("origin")
+        if origin is not None:
+            _numbers(origin, "xyz", 3, f"{where} <origin>")
+            _numbers(origin, "rpy", 3, f"{where} <origin>")
+        axis = joint.find("axis")
+        if axis is not None and not any(_numbers(axis, "xyz", 3, f"{where} <axis>")):
+            raise UserError(f"{where} <axis xyz={axis.get('xyz')!r}>: a zero axis; give a direction")
+        limit = joint.find("limit")
+        for key in ("lower", "upper", "effort", "velocity") if limit is not None else ():
+            if limit is not None and limit.get(key) is not None:
+                _numbers(limit, key, 1, f"{where} <limit>")
 
 
 def _pinocchio():  # type: ignore[no-untyped-def]
@@ -70,11 +148,11 @@ class RigidBodyModel:
     def __init__(self, urdf: str | Path, gravity: float = 9.81, frames: tuple[str, ...] | None = None):
         pin = _pinocchio()
         path = Path(urdf)
-        if not path.is_file():
-            raise UserError(f"{path}: no such URDF file; pass an existing .urdf (e.g. {PA10_URDF})")
+        text = read_bounded(path, "URDF file", f"pass an existing .urdf (e.g. {PA10_URDF})")
+        check_physical(text, path)  # urdfdom skips an unparsable inertial with a message, not an error
         try:
-            model = pin.buildModelFromUrdf(str(path))
-        except (RuntimeError, ValueError) as exc:
+            model = pin.buildModelFromXML(text.decode("utf-8"))
+        except (RuntimeError, ValueError, UnicodeDecodeError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise UserError(f"{path}: not a loadable URDF ({first}); check the file") from None
         if model.nq != model.nv or model.nq == 0:
