@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 from pathlib import Path
 
+from hil import jsonout
 from hil.config.arm import load_arm
 from hil.models.rigid_body import RigidBodyModel
 from hil.offline.arm import ArmRun, simulate_arm, summary
@@ -33,7 +33,7 @@ def run_arm(args: argparse.Namespace) -> int:
 
         plot_fig2(output_path(args.plot), result, model)
     if args.json:
-        print(json.dumps(info))
+        print(jsonout.dumps(info))
     else:
         print(_text(info, cfg.tbg.kind))
     if rerun:  # last: `serve` keeps the process alive until Ctrl-C, after the results are out

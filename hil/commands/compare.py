@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from hil import jsonout
 from hil.config import vocabulary
 from hil.config.schema import from_mapping, read_toml, rng
 from hil.config.vocabulary import TBGConfig
@@ -200,13 +200,13 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     write_table(comparison, out / "fig1.csv")
     summary = comparison.summary()
-    (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    (out / "summary.json").write_text(jsonout.dumps(summary, indent=1), encoding="utf-8")
     if not args.no_plot:
         from hil.figures.fig1 import plot_fig1
 
         plot_fig1(comparison, out / "fig1.png")
     if args.json:
-        print(json.dumps(summary))
+        print(jsonout.dumps(summary))
     else:
         print(
             f"wrote {out / 'fig1.csv'}, {out / 'summary.json'}"

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
+from hil import jsonout
 from hil.errors import UserError
 from hil.laws.tbg import tbg_optimal, tbg_poly
 
@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         "e_i": e_i.tolist(),
     }
     if args.json:
-        print(json.dumps(out))
+        print(jsonout.dumps(out))
         return 0
     print(
         f"TBG of order n = {n}, tau_s = {args.tau} s, t_i = {args.t0} s: {out['method']}, degree {tbg.degree}"

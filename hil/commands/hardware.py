@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import sys
 import time
@@ -24,6 +23,7 @@ from drivers.errors import (
 )
 from drivers.latency import ensure_low_latency
 from drivers.scan import SCAN_BAUDRATES, ScanReport, count_steps, scan
+from hil import jsonout
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
 
@@ -114,7 +114,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
         )
     if args.json:
         rows = [{**asdict(f), "model_name": f.model_name} for f in found]
-        print(json.dumps(rows))
+        print(jsonout.dumps(rows))
         return 0
     print(f"{'ID':>3}  {'model':<12} {'number':>6}  {'firmware':>8}  {'protocol':>8}  {'baud':>8}")
     for f in found:

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from hil import jsonout
 from hil.config.simulate import SimulationConfig, build_law, load_simulation
 from hil.errors import UserError
 from hil.figures import check_plot_target
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[union-attr]
         plot_fig3(args.plot, t, e, _references(law, t)[0], u, summary)
     if args.json:
-        print(json.dumps({k: _finite(v) if isinstance(v, float) else v for k, v in summary.items()}))
+        print(jsonout.dumps(summary))
     else:
         st = summary["settling_time"]
         head = f"order-{summary['order']} chain, {summary['law']} law, tau_s = {summary['tau_s']} s"

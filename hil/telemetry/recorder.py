@@ -33,6 +33,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from hil import jsonout
 from hil.errors import UserError
 from hil.telemetry.ring import RowRing
 from hil.telemetry.schema import CYCLE_COLUMNS, Event, check_level, column_unit
@@ -221,7 +222,7 @@ class RunRecorder:
         out.setdefault("recording", {**stats, "write_errors": self.write_errors})
         target = self.path.with_suffix(".json")
         tmp = target.with_name(target.name + ".tmp")
-        tmp.write_text(json.dumps(_jsonable(out), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        tmp.write_text(jsonout.dumps(_jsonable(out), indent=2) + "\n", encoding="utf-8")
         os.replace(tmp, target)
         return target
 
