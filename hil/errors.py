@@ -51,3 +51,8 @@ class ConfigError(UserError):
         self.value = value
         self.fix = fix
         super().__init__(f"{where}: {key} = {show(value)}: {fix}")
+
+
+class RecordingError(Exception):
+    """The recording can no longer be written (a full disk, an I/O error): the run stops safely with
+    its own exit reason (`recording_error`) instead of moving on unrecorded."""

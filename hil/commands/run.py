@@ -137,7 +137,8 @@ def format_summary(s: dict[str, Any]) -> str:
     for note in s.get("notes", []):
         lines.append(f"note: {note}")
     if s.get("recording"):
-        lines.append(f"recording: {s['recording']}")
+        saved = s.get("recording_rows_saved")
+        lines.append(f"recording: {s['recording']}" + ("" if saved is None else f" ({saved} rows saved)"))
     return "\n".join(lines)
 
 
@@ -177,7 +178,9 @@ def _execute(cfg: AppConfig, options: RunOptions, args: argparse.Namespace, log:
     result: RunResult = experiment.execute()
     summary = dict(result.summary)
     if experiment.recorder is not None:
-        summary["recording"] = str(experiment.recorder.path)
+        stats = experiment.recorder.stats()
+        summary["recording"] = stats["path"]
+        summary["recording_rows_saved"] = stats["rows_saved"]
     return result, summary
 
 

@@ -18,7 +18,7 @@ from drivers.errors import (
     ServoReset,
     WatchdogTripped,
 )
-from hil.errors import UserError
+from hil.errors import RecordingError, UserError
 
 
 class ExitReason(StrEnum):
@@ -36,6 +36,7 @@ class ExitReason(StrEnum):
     LIMIT = "limit"
     INFEASIBLE = "infeasible"
     SETUP_ERROR = "setup_error"  # connect / configure failed (no servo, wrong port, ...)
+    RECORDING_ERROR = "recording_error"  # --record could not be written (disk full): stopped, not lost
 
     @property
     def exit_code(self) -> int:
@@ -93,6 +94,8 @@ def classify(exc: BaseException, armed: bool) -> tuple[ExitReason, str]:
         return exc.reason, exc.detail
     if isinstance(exc, KeyboardInterrupt):
         return ExitReason.INTERRUPTED, "KeyboardInterrupt"
+    if isinstance(exc, RecordingError):
+        return ExitReason.RECORDING_ERROR, str(exc)
     for kind, reason in ARMED_FAULTS if armed else SETUP_FAULTS:
         if isinstance(exc, kind):
             return reason, str(exc)

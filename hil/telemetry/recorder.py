@@ -34,7 +34,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hil import jsonout
-from hil.errors import UserError
+from hil.errors import RecordingError, UserError
 from hil.telemetry.ring import RowRing
 from hil.telemetry.schema import CYCLE_COLUMNS, Event, check_level, column_unit
 
@@ -60,7 +60,7 @@ def arrow_schema(columns: Sequence[str]) -> pa.Schema:
     return pa.schema(fields, metadata={"tbg_hil.format": "cycles-v1"})
 
 
-def check_record_target(path: Path, overwrite: bool = False) -> None:
+def check_record_target(path: Path, overwrite: bool = False, locked: bool = False) -> None:
     """UserError (exit 2) unless `path` can take a new recording: a `.parquet` name in an existing,
     writable directory, not a directory itself, and neither it nor its `.json` summary already there
     (unless `overwrite`). Called before the port is opened, so a refused target never arms the servo."""
@@ -70,6 +70,14 @@ def check_record_target(path: Path, overwrite: bool = False) -> None:
         raise UserError(
             f"recording {path}: directory {path.parent} does not exist; "
             "create it or pass another --record PATH"
+        )
+    if not locked:
+        os.close(_take_lock(path))  # refused now if another run records there
+    journal = journal_path(path)
+    if journal.exists() and not overwrite:
+        raise UserError(
+            f"recording {path}: a crash journal {journal.name} is there (a run that was killed); recover "
+            f"it with `tbg-hil recover {path}`, or pass --overwrite to replace it"
         )
     for target in (path, path.with_suffix(".json")):
         if target.is_dir():
@@ -103,7 +111,14 @@ class RunRecorder:
     ) -> None:
         self.path = Path(path)
         self.columns: tuple[str, ...] = tuple(columns)
-        check_record_target(self.path, overwrite)
+        self._lock = -1
+        if self.path.suffix == ".parquet" and self.path.parent.is_dir():
+            self._lock = _take_lock(self.path)  # first: a live run's journal is not a crash's
+        try:
+            check_record_target(self.path, overwrite, locked=True)
+        except UserError:
+            self._release_lock()
+            raise
         if not 0.0 < flush_interval <= 0.05:
             # The 100 ms loss bound is one interval plus the batch in flight; keep it honest.
             raise ValueError(f"RunRecorder: flush_interval must be in (0, 0.05] s, got {flush_interval}")
@@ -126,6 +141,7 @@ class RunRecorder:
             self._file.flush()
             self._events_file = open(self.events_journal, "w", encoding="utf-8")  # noqa: SIM115
         except OSError as exc:
+            self._release_lock()
             raise UserError(f"recording {self.path}: cannot write the journal {self.journal}: {exc}") from exc
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="tbg-hil-recorder", daemon=True)
@@ -133,7 +149,11 @@ class RunRecorder:
 
     # --- the loop's side -------------------------------------------------------------------------
     def append(self, row: np.ndarray) -> None:
-        """Hot path: one copy into the ring."""
+        """Hot path: one copy into the ring; RecordingError once the writer has failed (the run stops)."""
+        if self.last_error is not None:
+            raise RecordingError(
+                f"recording {self.path}: cannot write ({self.last_error}); {self.rows_written} rows saved"
+            )
         self._ring.push(row)
 
     def event(self, t: float, text: str, level: str = "info") -> None:
@@ -200,16 +220,41 @@ class RunRecorder:
             except Exception as exc:
                 self.write_errors += 1
                 self.last_error = f"{type(exc).__name__}: {exc}"
+            self._release_lock()
             if self.write_errors or self.dropped:
                 last = f" (last: {self.last_error}; journal kept)" if self.last_error else ""
-                msg = f"{self.dropped} rows dropped, {self.write_errors} write errors{last}"
-                print(f"recording {self.path}: {msg}", file=sys.stderr)
+                msg = (
+                    f"{self.rows_written} rows saved, {self.dropped} rows dropped, "
+                    f"{self.write_errors} write errors{last}"
+                )
+                with contextlib.suppress(OSError):
+                    print(f"recording {self.path}: {msg}", file=sys.stderr)
+
+    def _release_lock(self) -> None:
+        if self._lock >= 0:
+            with contextlib.suppress(OSError):
+                os.close(self._lock)
+            self._lock = -1
+
+    @property
+    def saved(self) -> bool:
+        """The final Parquet file was written (no write error)."""
+        return self.last_error is None and self.path.exists()
 
     def __enter__(self) -> RunRecorder:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def stats(self) -> dict[str, Any]:
+        """What the recording holds: `rows_saved` reached the disk; `path` is the Parquet file, or the
+        journal kept when the Parquet could not be written (`tbg-hil recover` turns it into one)."""
+        where = self.path if self.saved or not self.journal.exists() else self.journal
+        return {
+            "path": str(where), "rows": self.rows, "rows_saved": self.rows_written, "dropped": self.dropped,
+            "write_errors": self.write_errors, "last_error": self.last_error,
+        }  # fmt: skip
 
     def write_summary(self, summary: Mapping[str, Any]) -> Path:
         """The run's summary as JSON next to the recording (`path.with_suffix(".json")`).
@@ -218,13 +263,53 @@ class RunRecorder:
         become null, so the file is strict JSON.
         """
         out = dict(summary)
-        stats = {"path": str(self.path), "rows": self.rows, "dropped": self.dropped}
-        out.setdefault("recording", {**stats, "write_errors": self.write_errors})
+        out.setdefault("recording", self.stats())
         target = self.path.with_suffix(".json")
         tmp = target.with_name(target.name + ".tmp")
         tmp.write_text(jsonout.dumps(_jsonable(out), indent=2) + "\n", encoding="utf-8")
         os.replace(tmp, target)
         return target
+
+
+def recover(path: Path | str, overwrite: bool = False) -> tuple[Path, int]:
+    """`tbg-hil recover PATH`: the crash journal of PATH into the Parquet file PATH (not while a run
+    records there; an existing PATH only with `overwrite`). Returns the path and the rows recovered."""
+    final, journal = _resolve(path)
+    if not journal.exists():
+        raise UserError(f"recover {final}: no crash journal {journal.name} next to it; nothing to recover")
+    if final.exists() and not overwrite:
+        raise UserError(f"recover {final}: it exists; pass --overwrite to replace it with the journal's rows")
+    lock = _take_lock(final)
+    try:
+        rows = _read_journal(journal).num_rows
+        finalize_journal(final)
+    except OSError as exc:
+        raise UserError(f"recover {final}: cannot write it ({exc}); the journal is kept") from None
+    finally:
+        os.close(lock)
+    return final, rows
+
+
+def _take_lock(path: Path) -> int:
+    """An exclusive lock on `<path>.lock` for the recorder's life: a second run on the same --record path
+    is refused (flock: released by the kernel when the process dies, so a killed run leaves no stale
+    lock)."""
+    import fcntl
+
+    lock = path.with_name(path.name + ".lock")
+    try:
+        fd = os.open(lock, os.O_WRONLY | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    except OSError as exc:
+        raise UserError(f"recording {path}: cannot create the lock {lock.name}: {exc}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise UserError(
+            f"recording {path}: another tbg-hil run is recording to it now; wait for it or pass another "
+            "--record PATH"
+        ) from None
+    return fd
 
 
 def _jsonable(obj: Any) -> Any:
