@@ -31,6 +31,8 @@ from hil.runtime.summary import missed_target, run_summary
 from hil.runtime.supervisor import Outcome, Supervisor
 from hil.telemetry.schema import Phase
 
+SUPPLY_SAG = 0.15  # a fall of the measured supply past this fraction of its start value is warned
+
 TorqueLimit = Callable[[JointStates], np.ndarray]  # the measured state -> torque clamp per joint [N m]
 
 
@@ -229,6 +231,7 @@ class Run:
         level = "error" if reason.is_fault and reason.exit_code != 2 else "info"
         confirmed = self._confirmed()
         self._event(f"{'safe stop' if confirmed else 'stop (unconfirmed)'}: {reason.value}: {detail}", level)
+        self._supply_sag()
         summary = run_summary(self, reason, detail)
         summary["exit_code"] = reason.exit_code if confirmed else STOP_UNCONFIRMED_EXIT
         with contextlib.suppress(Exception):
@@ -239,6 +242,28 @@ class Run:
             except Exception as exc:  # the summary is still returned (and printed) by the caller
                 self.log_line(f"could not write the summary: {exc}")
         return reason, detail, summary
+
+    def _supply_sag(self) -> None:
+        """A warning note when a servo's measured supply fell more than SUPPLY_SAG of its value at arming:
+        the torque clamp was sized at that voltage, so the run had less torque than it planned with."""
+        rows = self.cycles.rows()
+        for j, col in enumerate(self.layout.joint_index["voltage"]):
+            v = rows[:, int(col)]
+            v = v[np.isfinite(v) & (v > 0)]
+            if v.size < 2:
+                continue
+            low = float(np.min(v))
+            if low < (1.0 - SUPPLY_SAG) * float(v[0]):
+                who = f"joint {self.layout.joint_names[j]}: " if self.layout.m > 1 else ""
+                self._note(
+                    f"{who}supply sagged to {low:.1f} V from {float(v[0]):.1f} V at the start (more than "
+                    f"{SUPPLY_SAG:.0%}): the servo had less torque than the clamp and the plan assumed; "
+                    "check the power supply and its leads"
+                )
+
+    def _note(self, text: str) -> None:
+        self._event(text, "warn")
+        self.notes.append(text)
 
     def _stats(self) -> LoopStats:
         return self.timing.stats(self.period, self.pacer.overruns, self.pacer.t0)

@@ -15,6 +15,7 @@ emulator view, or tests in parallel) do not mix.
 from __future__ import annotations
 
 import contextlib
+import socket
 import sys
 import threading
 import time
@@ -65,6 +66,25 @@ _TEXT_LEVEL = {
     "error": rr.TextLogLevel.ERROR,
     "critical": rr.TextLogLevel.CRITICAL,
 }
+
+
+def port_free(host: str, port: int) -> bool:
+    """True if a TCP server could bind `host:port` now (the check Rerun's own server does not report)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def free_port(host: str) -> int:
+    """A port the OS says is free on `host` now."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
 
 
 @dataclass(frozen=True)
@@ -157,6 +177,15 @@ class RerunSink:
     def _say(self, text: str) -> None:
         print(f"rerun: {text}", file=self._out, flush=True)
 
+    def _port(self, host: str, port: int, mode: str) -> int:
+        """`port` if it can be bound on `host`, else a free one, said on one line (Rerun itself only logs
+        "Address already in use" and serves nothing)."""
+        if port_free(host, port):
+            return port
+        free = free_port(host)
+        self._say(f"port {port} on {host} is taken (another viewer or server?); {mode} on port {free}")
+        return free
+
     def _open(self, mode: str, target: str | None, web_viewer: bool | None) -> None:
         assert self.rec is not None
         if mode == "spawn":
@@ -167,6 +196,7 @@ class RerunSink:
                 mode = "serve"
             else:
                 _, port = parse_bind(target, f"rerun spawn {target}")
+                port = self._port("127.0.0.1", port, "spawn")
                 self.rec.spawn(port=port, connect=True)
                 self.url = f"rerun+http://127.0.0.1:{port}/proxy"
         if mode == "connect":
@@ -178,6 +208,7 @@ class RerunSink:
             self.rec.save(self.url)
         elif mode == "serve":
             host, port = parse_bind(target, f"rerun serve {target}")
+            port = self._port(host, port, "serve")
             server = rr.GrpcServerSink(bind_ip=host, port=port, server_memory_limit="512MiB")
             self.rec.set_sinks(server)
             self.url = server.uri
