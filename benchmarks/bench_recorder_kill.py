@@ -2,7 +2,12 @@
 "at most one flush_interval plus the batch in flight"; tests/hil/test_telemetry_recorder.py checks the
 deterministic part, that every flushed row survives). Printed, not asserted.
 
-Run: python benchmarks/bench_recorder_kill.py [--runs N] [--rows N]
+Run: python benchmarks/bench_recorder_kill.py [--runs N] [--rows N] [--seed S]
+
+Each kill lands at a seeded random point between `rows` / 4 and `rows` paced rows (not always on the same
+phase of the 20 ms flush), and the loss is the time between the last row appended and the last row on
+disk. The figure is the max over all runs (issue 26: at least 50), with the median and p99, and the count
+of kills that lost more than the 100 ms design bound.
 """
 
 from __future__ import annotations
@@ -62,17 +67,23 @@ def one_kill(tmp: Path, rows: int) -> tuple[int, float]:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--runs", type=int, default=50)
     ap.add_argument("--rows", type=int, default=800)
+    ap.add_argument("--seed", type=int, default=26)
     args = ap.parse_args(argv if argv is not None else [])
+    rng = np.random.default_rng(args.seed)
     lost = []
+    t0 = time.monotonic()
     for _ in range(args.runs):
         with tempfile.TemporaryDirectory() as d:
-            lost.append(one_kill(Path(d), args.rows)[1])
+            lost.append(one_kill(Path(d), int(rng.integers(args.rows // 4, args.rows + 1)))[1])
     ms = 1e3 * np.array(lost)
     print(
-        f"   SIGKILL after ~{args.rows} paced rows, {args.runs} runs: lost median {np.median(ms):.1f} ms, "
-        f"max {ms.max():.1f} ms (design bound: 20 ms interval + the batch in flight, < 100 ms)"
+        f"   SIGKILL at a random point of <= {args.rows} paced rows, {args.runs} kills in "
+        f"{time.monotonic() - t0:.0f} s: lost median {np.median(ms):.1f} ms, "
+        f"p99 {np.percentile(ms, 99):.1f} ms, "
+        f"max {ms.max():.1f} ms; {int(np.sum(ms > 100))} over the 100 ms design bound "
+        "(20 ms interval + the batch in flight)"
     )
 
 
