@@ -32,12 +32,16 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
-def read_bounded(path: str | Path, what: str, hint: str, limit: int = MAX_BYTES) -> bytes:
+def read_bounded(
+    path: str | Path, what: str, hint: str, limit: int = MAX_BYTES, label: str | None = None
+) -> bytes:
     """The bytes of the regular file `path` (at most `limit`), or a one-line UserError. `what` names
-    the file for the message ("config file", "--params file", "URDF"); `hint` says how to fix it."""
-    p = Path(path)
+    the file for the message ("config file", "URDF file"); `hint` says how to fix it; `label` starts
+    the message (default: the path)."""
+    p = Path(label) if label is not None else Path(path)
+    path = Path(path)
     try:
-        st = os.stat(p)
+        st = os.stat(path)
     except FileNotFoundError:
         raise UserError(f"{p}: no such {what}; {hint}") from None
     except OSError as exc:
@@ -50,7 +54,7 @@ def read_bounded(path: str | Path, what: str, hint: str, limit: int = MAX_BYTES)
         raise UserError(f"{p}: {st.st_size} bytes, larger than a {what} can be ({limit} bytes); {hint}")
     try:
         # O_NONBLOCK: should the path have been swapped for a FIFO since the stat, open does not hang
-        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
         raise UserError(f"{p}: cannot read the {what} ({exc.strerror or exc}); {hint}") from None
     try:

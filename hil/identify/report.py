@@ -167,7 +167,7 @@ def toml_fragment(
 def params_overrides(path: str | Path) -> list[str]:
     """`section.key=value` overrides from an identify fragment (applied before the command line's own)."""
     p = Path(path)
-    raw = read_bounded(p, "--params file", f"write one with `tbg-hil identify --out {path}`")
+    raw = read_bounded(p, "file", f"write one with `tbg-hil identify --out {path}`", label=f"--params {path}")
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError, ValueError) as exc:
