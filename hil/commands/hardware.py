@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import sys
 import time
@@ -25,6 +24,7 @@ from drivers.errors import (
 )
 from drivers.models import MODELS, model_names
 from drivers.scan import SCAN_BAUDRATES, ScanReport, count_steps, id_conflict, scan
+from hil import jsonout
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
 
@@ -115,7 +115,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
         )
     if args.json:
         rows = [{**asdict(f), "model_name": f.model_name} for f in found]
-        print(json.dumps(rows))
+        print(jsonout.dumps(rows))
         return 0
     print(f"{'ID':>3}  {'model':<12} {'number':>6}  {'firmware':>8}  {'protocol':>8}  {'baud':>8}")
     for f in found:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 from collections.abc import Callable
@@ -13,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from hil import laws
+from hil import jsonout, laws
 from hil.config.simulate import SimulationConfig, build_law, build_tbg, initial_error, load_simulation
 from hil.errors import UserError
 from hil.figures import check_plot_target
@@ -118,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         t, e, u = res.t, res.e[:, 0, :], res.u[:, 0]  # type: ignore[union-attr]
         plot_fig3(args.plot, t, e, _references(ref, t)[0], u, summary)
     if args.json:
-        print(json.dumps({k: _finite(v) if isinstance(v, float) else v for k, v in summary.items()}))
+        print(jsonout.dumps(summary))
     else:
         st = summary["settling_time"]
         head = f"order-{summary['order']} chain, {summary['law']} law, tau_s = {summary['tau_s']} s"
