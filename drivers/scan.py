@@ -293,7 +293,7 @@ def not_found_here(bus: Bus, servo_id: int) -> BenchError:
         if firmware is not None:
             return firmware
     here = rate_text(bus.baudrate)
-    setup = f"`tbg-hil setup --port {bus.name} --id {servo_id} --baud {bus.baudrate}`"
+    setup = f"`tbg-hil setup --port {bus.name} --id {servo_id} --new-baud {bus.baudrate}`"
     if elsewhere is not None:
         hint = (
             f"it answers at {rate_text(elsewhere)}"

@@ -339,6 +339,26 @@ def _watchdog_messages(watchdog_s: float, notes: list[str]) -> list[str]:
     return []
 
 
+def _refuse_a_bus_too_slow(cfg: AppConfig) -> None:
+    """Before any port is opened: one cycle's packets must fit in the loop period (drivers/wire_budget.py)."""
+    from drivers.wire_budget import wire_budget
+
+    exp = cfg.experiment
+    b = wire_budget(len(cfg.joint_list()), exp.baudrate, exp.rate_hz)
+    if exp.protocol == 2 and not b.fits:
+        fix = (
+            f"`tbg-hil setup --new-baud {b.min_baud}` and experiment.baudrate = {b.min_baud}, or "
+            if b.min_baud
+            else ""
+        )
+        raise UserError(
+            f"experiment.baudrate = {exp.baudrate}: one cycle's packets ({b.n_bytes} B) take "
+            f"{b.cycle_s * 1e3:.1f} ms on the wire, longer than the {1e3 / exp.rate_hz:g} ms period of "
+            f"experiment.rate_hz = {exp.rate_hz:g}; this bus carries at most {int(b.max_rate_hz)} Hz: {fix}"
+            f"experiment.rate_hz <= {int(b.max_rate_hz)}"
+        )
+
+
 def build_experiment(
     cfg: AppConfig,
     options: RunOptions | None = None,
@@ -354,6 +374,7 @@ def build_experiment(
         raise UserError("--port and --emulator exclude each other: pick the serial device or the emulator")
     if use_hw and options.virtual_time:
         raise UserError("--virtual-time needs the in-process emulator: drop --port (or pass --emulator)")
+    _refuse_a_bus_too_slow(cfg)
     if clock is None:
         clock = VirtualClock() if options.virtual_time else RealClock()
     motor = driver_motor_model(cfg)

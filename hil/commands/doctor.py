@@ -9,14 +9,13 @@ from dataclasses import dataclass
 from drivers.angle_frame import AngleFrame
 from drivers.control_table import MX28_P1, MX28_P2
 from drivers.dynamixel import Bus, PingResult
-from drivers.errors import CommTimeout, CorruptReply, FirmwareUnsupported, decode_hardware_error
+from drivers.errors import FirmwareUnsupported, decode_hardware_error
 from drivers.latency import ensure_low_latency
 from hil.commands.hardware import (
     RECOMMENDED_MIN_BAUD,
-    RETRIES,
     _locate,
     _scan,
-    _settle,
+    read_block,
     refuse_shared_id,
 )
 from hil.commands.ports import resolve_port
@@ -49,25 +48,6 @@ DOCTOR_REGISTERS = (
 )
 
 
-def read_block(bus: Bus, sid: int, names: tuple[str, ...]) -> dict[str, int]:
-    """The registers `names`, all from ONE block READ spanning them (retried as a whole). A Protocol 2.0
-    status packet carries no address: after a lost reply, a late reply to an earlier read of the same
-    length would pass for another register's value (issue 25 item 1). A block's reply has a length no
-    other read here has, and every value in it comes from the same instant."""
-    regs = [bus.table[n] for n in names]
-    start = min(r.address for r in regs)
-    length = max(r.address + r.size for r in regs) - start
-    for attempt in range(RETRIES):
-        try:
-            reply = bus.read(sid, start, length, f"READ {start}+{length} (doctor's registers)")
-            break
-        except (CommTimeout, CorruptReply):
-            if attempt == RETRIES - 1:
-                raise
-            _settle(bus)  # a late reply to this attempt must not meet the next one
-    return {r.name: r.decode(r.from_bytes(reply.data, start)) for r in regs}
-
-
 def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
     sid = info.servo_id
     checks: list[Check] = []
@@ -90,7 +70,7 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
             baud_ok,
             ""
             if baud_ok
-            else f"1 kHz needs >= 1 Mbps: `tbg-hil setup --port {bus.name} --id {sid} --baud 3000000`",
+            else f"1 kHz needs >= 1 Mbps: `tbg-hil setup --port {bus.name} --id {sid} --new-baud 3000000`",
         )
     )
     rd = reg("return_delay_time")

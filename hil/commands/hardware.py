@@ -13,7 +13,7 @@ import sys
 import time
 from dataclasses import asdict
 
-from drivers.angle_frame import REVERSE_BIT, read_frame
+from drivers.angle_frame import REVERSE_BIT, AngleFrame
 from drivers.control_table import MX28_P1, MX28_P2
 from drivers.dynamixel import Bus, PingResult
 from drivers.errors import (
@@ -183,9 +183,34 @@ def _verify(bus: Bus, sid: int, name: str, wanted: int) -> None:
         raise UserError(f"servo ID {sid}: {name} reads {got} after writing {wanted}: retry; check the cable")
 
 
+def _locate_for_setup(args: argparse.Namespace) -> tuple[PingResult, int | None]:
+    """The servo to set up and the new rate. `--baud` is the CURRENT rate, as in scan, doctor and reboot;
+    the new one is `--new-baud`. Before, `setup --baud N` meant the new rate: when only `--baud N` is given
+    and the servo does not answer at N but does elsewhere, that old meaning is kept, with a line saying so;
+    where it answers at N, both meanings agree (nothing to change)."""
+    if args.current_baud is not None:
+        print("note: `setup --current-baud` is deprecated: use `--baud` (the current rate)", file=sys.stderr)
+        args.baud = args.baud or args.current_baud
+    old_style = args.baud is not None and args.new_baud is None and "," not in args.baud
+    if not old_style:
+        return _locate(args, args.id), args.new_baud
+    found = _scan(args, [args.id]).found
+    if found:
+        return found[0], None
+    wanted = _int_list(args.baud, "baud", 1, 10_000_000)[0]
+    args.baud = None
+    info = _locate(args, args.id)
+    print(
+        f"note: `setup --baud {wanted}` now names the servo's current rate (as in scan, doctor, reboot); the "
+        f"new rate is `--new-baud {wanted}`: taken as the new rate, as before",
+        file=sys.stderr,
+    )
+    return info, wanted
+
+
 def cmd_setup(args: argparse.Namespace) -> int:
     args.port = resolve_port(args.port)
-    info = _locate(args, args.id)
+    info, wanted_baud = _locate_for_setup(args)
     if info.model_number != MX28_P2.model_number:
         if info.model_number == MX28_P1.model_number:
             raise FirmwareUnsupported(args.id)
@@ -193,11 +218,11 @@ def cmd_setup(args: argparse.Namespace) -> int:
     new_id = args.new_id if args.new_id is not None else info.servo_id
     if not 0 <= new_id <= 252:
         raise UserError(f"--new-id {new_id}: a servo ID is 0..252")
-    new_baud = args.new_baud if args.new_baud is not None else info.baudrate
+    new_baud = wanted_baud if wanted_baud is not None else info.baudrate
     try:
         baud_code = MX28_P2.baud_code(new_baud)
     except ValueError as exc:
-        raise UserError(f"--baud {new_baud}: {exc}") from None
+        raise UserError(f"--new-baud {new_baud}: {exc}") from None
     sid = info.servo_id
     with Bus.open(args.port, info.baudrate, 2, margin_ms=args.reply_margin_ms) as bus:
         refuse_shared_id(bus, sid)
@@ -234,10 +259,30 @@ def cmd_setup(args: argparse.Namespace) -> int:
     return 0
 
 
+def read_block(bus: Bus, sid: int, names: tuple[str, ...]) -> dict[str, int]:
+    """The registers `names`, all from ONE block READ spanning them (retried as a whole). A Protocol 2.0
+    status packet carries no address: after a lost reply, a late reply to an earlier read of the same
+    length would pass for another register's value (issue 25 item 1). A block's reply has a length no
+    other read here has, and every value in it comes from the same instant."""
+    regs = [bus.table[n] for n in names]
+    start = min(r.address for r in regs)
+    length = max(r.address + r.size for r in regs) - start
+    for attempt in range(RETRIES):
+        try:
+            reply = bus.read(sid, start, length, f"READ {start}+{length} (doctor's registers)")
+            break
+        except (CommTimeout, CorruptReply):
+            if attempt == RETRIES - 1:
+                raise
+            _settle(bus)  # a late reply to this attempt must not meet the next one
+    return {r.name: r.decode(r.from_bytes(reply.data, start)) for r in regs}
+
+
 def _factory_frame(bus: Bus, sid: int) -> list[str]:
     """Homing Offset 0 and Drive Mode's Reverse bit cleared (drivers/angle_frame.py), each verified; what
     was changed, in words (another program's calibration is overwritten: say so)."""
-    frame = read_frame(bus, sid)
+    v = read_block(bus, sid, ("drive_mode", "homing_offset"))
+    frame = AngleFrame(v["homing_offset"], v["drive_mode"], bus.table["homing_offset"].scale)
     changes = []
     if frame.homing_offset:
         _write(bus, sid, "homing_offset", 0)
@@ -311,9 +356,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     _margin(p)
     p.add_argument("--id", type=int, required=True, help="the servo's current ID")
     p.add_argument("--new-id", type=int, default=None, help="new ID (0-252)")
-    p.add_argument("--baud", dest="new_baud", type=int, default=None, help="new baud rate, e.g. 3000000")
-    p.add_argument(
-        "--current-baud", dest="baud", default=None, help="its current baud rate (default: search)"
-    )
-    p.add_argument("--protocol", type=int, choices=(2,), default=2, help=argparse.SUPPRESS)
+    p.add_argument("--new-baud", type=int, default=None, help="new baud rate, e.g. 3000000")
+    p.add_argument("--baud", default=None, help="its current baud rate(s) to try (default: search)")
+    p.add_argument("--current-baud", default=None, help=argparse.SUPPRESS)  # deprecated: --baud
+    # 2.0 first, then 1.0: a 1.0 firmware is then named as such, not "not found"
+    p.add_argument("--protocol", type=int, choices=(2,), default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=_guard(cmd_setup))

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import argparse
 
+from drivers.control_table import MX28_P1
 from drivers.dynamixel import Bus
-from drivers.errors import CommTimeout, CorruptReply, decode_hardware_error
-from hil.commands.hardware import MARGIN_MS, PORT_HELP, RETRIES, check_margin
+from drivers.errors import CommTimeout, CorruptReply, FirmwareUnsupported, decode_hardware_error
+from hil.commands.hardware import MARGIN_MS, PORT_HELP, RETRIES, _int_list, _locate, check_margin
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
 
-DEFAULT_BAUD = 57600
 REBOOT_WAIT_S = 3.0  # [s] for the servo to answer a ping again (it boots in well under 1 s)
 
 
@@ -34,14 +34,31 @@ def _words(bits: int) -> str:
     return ", ".join(decode_hardware_error(bits)) or "none"
 
 
+def _baud(args: argparse.Namespace, sid: int) -> int:
+    """`--baud` as given (one rate), or the rate `sid` answers at, searched as `doctor` does."""
+    if args.baud is not None and "," not in args.baud:
+        return _int_list(args.baud, "baud", 1, 10_000_000)[0]
+    args.protocol = None  # 2.0 first, then 1.0: a 1.0 firmware is named (and told to power-cycle)
+    info = _locate(args, sid)
+    if info.protocol == 1:
+        if info.model_number == MX28_P1.model_number:
+            raise UserError(f"{FirmwareUnsupported(sid)}; it has no REBOOT: power-cycle it instead")
+        raise UserError(f"servo ID {sid} answers Protocol 1.0 only, which has no REBOOT: power-cycle it")
+    return info.baudrate
+
+
 def cmd_reboot(args: argparse.Namespace) -> int:
     check_margin(args.reply_margin_ms)
     args.port = resolve_port(args.port)
     sid = args.id
     if not 0 <= sid <= 252:
         raise UserError(f"--id {sid}: a servo ID is 0..252")
-    with Bus.open(args.port, args.baud, 2, margin_ms=args.reply_margin_ms) as bus:
-        bus.require(sid)
+    baud = _baud(args, sid)
+    with Bus.open(args.port, baud, 2, margin_ms=args.reply_margin_ms) as bus:
+        try:
+            bus.require(sid)
+        except FirmwareUnsupported as exc:  # no REBOOT in Protocol 1.0
+            raise UserError(f"{exc}; a Protocol 1.0 servo has no REBOOT: power-cycle it instead") from None
         before = _status(bus, sid)
         print(f"servo ID {sid} on {args.port}: hardware error status 0x{before:02X} ({_words(before)})")
         bus.reboot(sid, wait_s=REBOOT_WAIT_S)
@@ -65,7 +82,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     p.add_argument("--port", default=None, help=PORT_HELP)
     p.add_argument("--id", type=int, required=True, help="the servo's ID")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD, help=f"its baud rate (default {DEFAULT_BAUD})")
+    p.add_argument(
+        "--baud", default=None, help="its current baud rate(s) to try (default: search, as doctor)"
+    )
     p.add_argument(
         "--reply-margin-ms",
         type=float,

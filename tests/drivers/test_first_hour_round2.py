@@ -93,9 +93,7 @@ def test_doctor_and_setup_refuse_two_servos_on_one_id(capsys: pytest.CaptureFixt
     with served(bus) as path:
         code = main(["doctor", *M, "--port", path, "--id", "1", "--baud", "57600", "--protocol", "2"])
         doctor = capsys.readouterr()
-        code_setup = main(
-            ["setup", *M, "--port", path, "--id", "1", "--new-id", "2", "--current-baud", "57600"]
-        )
+        code_setup = main(["setup", *M, "--port", path, "--id", "1", "--new-id", "2", "--baud", "57600"])
         setup = capsys.readouterr()
     assert code == 2 and code_setup == 2
     for err in (doctor.err, setup.err):
@@ -117,7 +115,7 @@ def test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setu
     with served(bus) as path:
         assert main(["doctor", *M, "--port", path, "--id", "1", "--baud", "57600", "--protocol", "2"]) == 1
         out = capsys.readouterr().out
-        assert main(["setup", *M, "--port", path, "--id", "1", "--current-baud", "57600"]) == 0
+        assert main(["setup", *M, "--port", path, "--id", "1", "--baud", "57600"]) == 0
         setup = capsys.readouterr().out
     homing = next(x for x in out.splitlines() if "homing offset" in x)
     drive = next(x for x in out.splitlines() if "drive mode" in x)

@@ -154,8 +154,8 @@ def test_protocol_1_firmware_is_one_clear_line(emulate: Emulate, capsys: pytest.
 
 def test_setup_changes_id_and_baud_and_verifies(emulate: Emulate, capsys: pytest.CaptureFixture[str]) -> None:
     port = emulate("1", 2, 57600)
-    assert main(["setup", *M, "--port", port, "--id", "1", "--new-id", "7", "--baud", "1000000",
-                 "--current-baud", "57600"]) == 0  # fmt: skip
+    assert main(["setup", *M, "--port", port, "--id", "1", "--new-id", "7", "--new-baud", "1000000",
+                 "--baud", "57600"]) == 0  # fmt: skip
     assert "servo ID 7" in capsys.readouterr().out
     with Bus.open(port, 1_000_000, 2, margin_ms=MARGIN_MS) as bus:
         assert bus.ping(1) is None and bus.ping(7) == 30
@@ -164,8 +164,5 @@ def test_setup_changes_id_and_baud_and_verifies(emulate: Emulate, capsys: pytest
 
 
 def test_setup_refuses_an_id_in_use(two_servos: str, capsys: pytest.CaptureFixture[str]) -> None:
-    assert (
-        main(["setup", *M, "--port", two_servos, "--id", "1", "--new-id", "2", "--current-baud", "57600"])
-        == 2
-    )
+    assert main(["setup", *M, "--port", two_servos, "--id", "1", "--new-id", "2", "--baud", "57600"]) == 2
     assert "already taken" in _one_error_line(capsys, "setup")

@@ -44,7 +44,7 @@ def test_run_before_setup_says_where_the_servo_answers_and_is_no_unconfirmed_sto
     assert code == ExitReason.SETUP_ERROR.exit_code == 2
     assert "not found on emu" in line and "at 3 Mbps" in line
     assert "it answers at 57600 bps (the factory rate)" in line and "tbg-hil setup" in line
-    assert "--baud 3000000" in line
+    assert "--new-baud 3000000" in line
     assert "NOT" not in everything and "unconfirmed" not in everything
 
 
@@ -107,3 +107,23 @@ def test_an_unplugged_adapter_is_one_line_saying_the_watchdog_stops_the_motor(
     # the run's detail and the stop's line, each also in its event: 4 (it was 9 stop lines, and each again
     # in the event and the printed summary)
     assert text.count("Attempting to use a port that is not open") == 4
+
+
+def test_a_baud_rate_the_bus_cannot_carry_at_the_loop_rate_is_refused_before_a_port_opens(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Item 4: experiment.baudrate = 57600 at 1 kHz armed, then overran 3857 deadlines in 222 cycles. The
+    cycle counted here from the e-manual's packet layout: READ 14 B, its status 11 + 16 B, WRITE of Goal PWM
+    14 B; 10 bits a byte."""
+    cycle_bytes = 14 + (11 + 16) + 14
+    cycle_ms = cycle_bytes * 10 / 57600 * 1e3  # 9.55 ms
+    max_hz = int(57600 / (cycle_bytes * 10))  # 104 Hz
+    code = main(["run", str(_config(tmp_path, 57600)), "--virtual-time", "experiment.baudrate=57600"])
+    line, everything = _err_line(capsys)
+    assert code == 2
+    assert f"({cycle_bytes} B) take {cycle_ms:.1f} ms on the wire, longer than the 1 ms period" in line
+    assert f"carries at most {max_hz} Hz" in line and "tbg-hil setup --new-baud 1000000" in line
+    assert "armed" not in everything  # refused before torque on (before any port is opened)
+    # the rate it carries runs (and 1 Mbps carries 1 kHz: 55 B = 0.55 ms)
+    args = ["run", str(_config(tmp_path, 57600)), "--virtual-time", "--json", "experiment.baudrate=57600"]
+    assert main([*args, f"experiment.rate_hz={max_hz}", "--duration", "0.2"]) == 0, capsys.readouterr().err
