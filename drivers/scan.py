@@ -337,3 +337,21 @@ def _protocol1_at(bus: Bus, servo_id: int, baud: int) -> BenchError | None:
         with contextlib.suppress(CommError):
             bus.set_baudrate(own)
     return None
+
+
+def scan_duration_s(
+    baudrates: Sequence[int], protocols: Sequence[int], n_ids: int, latency_ms: float, margin_ms: float
+) -> float:
+    """The longest `scan` can take, when nothing answers [s]: per rate, one Protocol 2.0 broadcast ping
+    (the wire time of 253 replies, 3 ms per ID for the servos' turns, and 2 latencies + margin), and, for
+    Protocol 1.0, one PING window of two 6 B replies per ID (the same latencies and margin each time, which
+    is why an adapter at the FTDI default latency of 16 ms makes the 1.0 sweep slow)."""
+    total = 0.0
+    for baud in baudrates:
+        wire = 10.0 / baud  # s per byte
+        slack = (2.0 * latency_ms + margin_ms) * 1e-3
+        if 2 in protocols:
+            total += (10 + P2_PING_STATUS * 253) * wire + slack + BROADCAST_SLOT_MS * 1e-3 * 253
+        if 1 in protocols:
+            total += n_ids * ((6 + 2 * P1_PING_STATUS) * wire + slack)
+    return total

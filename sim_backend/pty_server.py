@@ -89,9 +89,12 @@ def tty_baud(fd: int) -> int:
     except OSError:
         pass
     try:
-        return _SPEEDS.get(termios.tcgetattr(fd)[5], 0)
+        speed = termios.tcgetattr(fd)[5]
     except termios.error:
         return 0
+    # Linux encodes speeds as B* codes; BSD and macOS store the rate itself (B57600 == 57600), so a value
+    # that is no code is taken as bit/s
+    return _SPEEDS.get(speed, speed if speed >= 50 else 0)
 
 
 class PtyServer:

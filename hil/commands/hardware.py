@@ -15,7 +15,7 @@ from dataclasses import asdict
 
 from drivers.angle_frame import REVERSE_BIT, AngleFrame
 from drivers.control_table import MX28_P1, MX28_P2
-from drivers.dynamixel import Bus, PingResult
+from drivers.dynamixel import UNKNOWN_LATENCY_MS, Bus, PingResult
 from drivers.errors import (
     CommError,
     CommTimeout,
@@ -23,7 +23,8 @@ from drivers.errors import (
     DriverError,
     FirmwareUnsupported,
 )
-from drivers.scan import SCAN_BAUDRATES, ScanReport, count_steps, id_conflict, scan
+from drivers.latency import is_pty, read_latency_timer
+from drivers.scan import SCAN_BAUDRATES, ScanReport, count_steps, id_conflict, scan, scan_duration_s
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
 
@@ -99,6 +100,18 @@ def _locate(args: argparse.Namespace, servo_id: int) -> PingResult:
 # ---------------------------------------------------------------- scan
 
 
+def _scan_time_hint(args: argparse.Namespace, ids: list[int]) -> str:
+    """How long the Protocol 1.0 sweep costs, and how to skip it (README, "Scan timing")."""
+    bauds = _bauds(args)
+    lat = 1.0 if is_pty(args.port) else float(read_latency_timer(args.port) or UNKNOWN_LATENCY_MS)
+    p1 = scan_duration_s(bauds, [1], len(ids), lat, args.reply_margin_ms)
+    p16 = scan_duration_s(bauds, [1], len(ids), UNKNOWN_LATENCY_MS, args.reply_margin_ms)
+    return (
+        f"the Protocol 1.0 sweep alone takes up to {p1:.0f} s here ({p16:.0f} s at a 16 ms latency "
+        f"timer): `--protocol 2` skips it (an MX-28(2.0) answers 2.0), `--baud` and `--ids` narrow it"
+    )
+
+
 def cmd_scan(args: argparse.Namespace) -> int:
     args.port = resolve_port(args.port)
     ids = _int_list(args.ids, "ids", 0, 252) if args.ids else list(range(253))
@@ -107,10 +120,11 @@ def cmd_scan(args: argparse.Namespace) -> int:
         print(c.message(), file=sys.stderr)
     found = report.found
     if not found:
+        hint = "" if args.protocol == 2 else f"; {_scan_time_hint(args, ids)}"
         raise UserError(
             f"no servo answered on {args.port} (baud {args.baud or 'all standard rates'}, protocol "
             f"{args.protocol or '1 and 2'}, IDs {args.ids or '0-252'}): check the servo's power (12 V) and "
-            f"the cable; a U2D2 needs its power hub or a supply"
+            f"the cable; a U2D2 needs its power hub or a supply{hint}"
         )
     if args.json:
         rows = [{**asdict(f), "model_name": f.model_name} for f in found]

@@ -143,3 +143,37 @@ def test_one_corrupt_reply_is_noise_two_servos_on_one_id_are_not() -> None:
     two = EmulatedBus(twins, clock, allow_duplicate_ids=True)
     clash = id_conflict(Bus.open(EmulatedPortHandler(two), 57600, 2), 1)
     assert clash is not None and clash.two_replies and clash.detail == "2 status packets for one ID"
+
+
+def test_scan_duration_is_the_sum_of_its_waits() -> None:
+    """Item 9: a dead bus took 46.6 s, a 1.0 servo 18.2 s; the README states the durations. Counted here:
+    per rate, a broadcast PING waits for 253 replies of 14 B and 3 ms of turn per ID, plus 2 latencies and
+    the margin; a Protocol 1.0 PING waits for two 6 B replies plus the same, per ID."""
+    from drivers.scan import SCAN_BAUDRATES, scan_duration_s
+
+    def by_hand(latency_ms: float, margin_ms: float, protocol: int) -> float:
+        s = 0.0
+        for b in SCAN_BAUDRATES:
+            if protocol == 2:
+                s += (10 + 14 * 253) * 10 / b + 0.003 * 253 + (2 * latency_ms + margin_ms) / 1e3
+            else:
+                s += 253 * ((6 + 12) * 10 / b + (2 * latency_ms + margin_ms) / 1e3)
+        return s
+
+    for lat in (1.0, 16.0):
+        for proto in (1, 2):
+            got = scan_duration_s(SCAN_BAUDRATES, [proto], 253, lat, 10.0)
+            assert got == pytest.approx(by_hand(lat, 10.0, proto), rel=1e-12)
+    assert 80 < scan_duration_s(SCAN_BAUDRATES, [1], 253, 16.0, 10.0) < 100  # the issue's "about 85 s"
+
+
+@linux_only
+def test_a_scan_that_finds_nothing_says_what_the_1_0_sweep_costs(capsys: pytest.CaptureFixture[str]) -> None:
+    bus = real_time_bus((1,), 57600)
+    bus.faults.muted.add(1)
+    with served(bus) as path:
+        assert main(["scan", *M, "--port", path, "--baud", "57600", "--ids", "1-3"]) == 2
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        assert "the Protocol 1.0 sweep alone takes up to" in line and "`--protocol 2` skips it" in line
+        assert main(["scan", *M, "--port", path, "--baud", "57600", "--protocol", "2"]) == 2
+        assert "sweep" not in capsys.readouterr().err

@@ -72,3 +72,20 @@ def test_over_a_pty_a_reply_in_flight_across_a_baud_change_is_garbled() -> None:
             time.sleep(0.01)
     assert len(raw) == STATUS_LEN
     assert parse_status2(raw, PacketHandler(2.0)).valid == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="termios of this platform")
+def test_tty_baud_takes_a_bsd_speed_as_the_rate_itself(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Item 10: macOS and the BSDs store the rate itself in termios (B57600 == 57600), no TCGETS2."""
+    import termios
+
+    from sim_backend import pty_server
+
+    def no_tcgets2(*_a: object) -> bytes:
+        raise OSError("ENOTTY")
+
+    monkeypatch.setattr(pty_server.fcntl, "ioctl", no_tcgets2)
+    for speed, want in ((termios.B57600, 57600), (230400, 230400), (1_000_000, 1_000_000), (0, 0)):
+        # a Linux B* code, BSD rates stored as themselves, and B0 (hang up: no rate)
+        monkeypatch.setattr(pty_server.termios, "tcgetattr", lambda fd, s=speed: [0, 0, 0, 0, s, s, []])
+        assert pty_server.tty_baud(0) == want
