@@ -284,6 +284,14 @@ def answers_at(bus: Bus, servo_id: int, baudrates: Sequence[int] = SCAN_BAUDRATE
             bus.set_baudrate(own)
 
 
+def require_here(bus: Bus, servo_id: int) -> int:
+    """`bus.require`, whose "not found" says where the servo does answer (`not_found_here`)."""
+    try:
+        return bus.require(servo_id)
+    except ServoNotFound:
+        raise not_found_here(bus, servo_id) from None
+
+
 def not_found_here(bus: Bus, servo_id: int) -> BenchError:
     """The error for `servo_id` silent at the bus's rate, saying where it does answer, if anywhere: a run
     before `tbg-hil setup` meets a new servo at the factory rate (57600), the config at 3 Mbps."""

@@ -58,7 +58,7 @@ from drivers.errors import (
 )
 from drivers.freshness import TickCheck, stale_watchdog
 from drivers.safe_stop import stop_servo
-from drivers.scan import not_found_here
+from drivers.scan import require_here
 from drivers.settings import DriverSettings, ServoSettings, watchdog_register
 from drivers.state import (
     Clock,
@@ -202,20 +202,13 @@ class TorqueServo:
                 except (ServoNotFound, CorruptReply):
                     pass
             else:
-                model = self._require(s.id)
+                model = require_here(self.bus, s.id)  # "not found" says where it answers
             self._answered.add(s.id)
             table_for_model(model, s.id)
             if self.bus.protocol == 1 and model != MX28_P1.model_number:
                 # the 2.0 firmware answers Protocol 1.0 once Protocol Type (13) is 1, but keeps its own
                 # control table: the 1.0 addresses read here (36.. Present Position) would be PWM Limit ..
                 raise ProtocolTypeOne(s.id, model, on_2_0_bus=False)
-
-    def _require(self, sid: int) -> int:
-        """`bus.require`, whose "not found" says where the servo does answer (drivers/scan.py)."""
-        try:
-            return self.bus.require(sid)
-        except ServoNotFound:
-            raise not_found_here(self.bus, sid) from None
 
     def configure(self) -> None:
         """Prepare every servo for torque control (module docstring), each write verified by reading back."""
@@ -294,15 +287,8 @@ class TorqueServo:
                 self.stop_log.append(f"servo ID {s.id}: never answered on this bus: nothing to stop")
                 continue
             # every servo is stopped, even after one that could not be confirmed
-            ok = stop_servo(
-                self.bus,
-                self._table,
-                s.id,
-                self._watchdog_raw > 0,
-                failures,
-                self.clock,
-                self.settings.stop_confirm_s,
-            )
+            armed, budget = self._watchdog_raw > 0, self.settings.stop_confirm_s
+            ok = stop_servo(self.bus, self._table, s.id, armed, failures, self.clock, budget)
             confirmed = confirmed and ok
         with contextlib.suppress(Exception):
             self.bus.port.is_using = False
