@@ -63,7 +63,7 @@ from drivers.errors import (
 from drivers.freshness import stale_watchdog
 from drivers.models import ServoModel, model_by_name, model_by_number
 from drivers.safe_stop import stop_servo
-from drivers.scan import not_found_here
+from drivers.scan import require_here
 from drivers.servo_slot import NARROW_LEN, NARROW_START, P1_LEN, WIDE_LEN, WIDE_START
 from drivers.servo_slot import Slot as _Slot
 from drivers.settings import DriverSettings, ServoSettings, watchdog_register
@@ -173,7 +173,7 @@ class TorqueServo:
                 except (ServoNotFound, CorruptReply):
                     pass
             else:
-                model = self._require(s.id)
+                model = require_here(self.bus, s.id)  # "not found" says where it answers
             self._answered.add(s.id)
             if self.bus.protocol == 1:
                 if model == MX28_P1.model_number:
@@ -187,13 +187,6 @@ class TorqueServo:
             if want is not None and model_by_name(want) is not found:
                 raise ModelMismatch(s.id, want, found.name, model)
             s.bind(found)
-
-    def _require(self, sid: int) -> int:
-        """`bus.require`, whose "not found" says where the servo does answer (drivers/scan.py)."""
-        try:
-            return self.bus.require(sid)
-        except ServoNotFound:
-            raise not_found_here(self.bus, sid) from None
 
     def configure(self) -> None:
         """Prepare every servo for torque control (module docstring), each write verified by reading back."""

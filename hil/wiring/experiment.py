@@ -367,6 +367,26 @@ def _watchdog_messages(watchdog_s: float, notes: list[str]) -> list[str]:
     return []
 
 
+def _refuse_a_bus_too_slow(cfg: AppConfig) -> None:
+    """Before any port is opened: one cycle's packets must fit in the loop period (drivers/wire_budget.py)."""
+    from drivers.wire_budget import wire_budget
+
+    exp = cfg.experiment
+    b = wire_budget(len(cfg.joint_list()), exp.baudrate, exp.rate_hz)
+    if exp.protocol == 2 and not b.fits:
+        fix = (
+            f"`tbg-hil setup --new-baud {b.min_baud}` and experiment.baudrate = {b.min_baud}, or "
+            if b.min_baud
+            else ""
+        )
+        raise UserError(
+            f"experiment.baudrate = {exp.baudrate}: one cycle's packets ({b.n_bytes} B) take "
+            f"{b.cycle_s * 1e3:.1f} ms on the wire, longer than the {1e3 / exp.rate_hz:g} ms period of "
+            f"experiment.rate_hz = {exp.rate_hz:g}; this bus carries at most {int(b.max_rate_hz)} Hz: {fix}"
+            f"experiment.rate_hz <= {int(b.max_rate_hz)}"
+        )
+
+
 def build_experiment(
     cfg: AppConfig,
     options: RunOptions | None = None,
@@ -378,6 +398,7 @@ def build_experiment(
     options = options or RunOptions()
     exp = cfg.experiment
     use_hw = use_hardware(cfg, options.port, options.emulator, options.virtual_time)
+    _refuse_a_bus_too_slow(cfg)
     if clock is None:
         clock = VirtualClock() if options.virtual_time else RealClock()
     motor = driver_motor_model(cfg)
