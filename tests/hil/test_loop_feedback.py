@@ -1,0 +1,95 @@
+"""What the loop reports to the supervisor is what was written (hil.runtime.loop, issue 28).
+
+A virtual-time run of the shipped pendulum on the in-process emulator (real driver, real supervisor,
+real controller) with a move too fast for the servo (tau_s = 0.6 s, --force), so that the driver's PWM
+limit clips part of the move while the supervisor's torque clamp mostly does not. Pass-through recorders
+around the real group's `write`, the supervisor's `check` and `written` and the controller's `written`
+log each cycle; the test then checks, cycle by cycle:
+
+- the supervisor is told exactly the saturation of the JointCommand the driver returned for that cycle's
+  write (which feeds its next cycle's clamp trip);
+- the controller's anti-windup is told that saturation OR the supervisor's clamp of the same cycle, with
+  the torque the supervisor passed on (its verdict, not the controller's raw demand);
+- what was written is the verdict's torque.
+
+Bites (checked by hand, issue 28): with `supervisor.written(verdict.clamped)` in run_loop, both
+cases fail (the supervisor told the clamp, not the driver's saturation); with the controller told
+`sent.saturated` only (its anti-windup blind to the clamp), the torque_max = 0.25 case fails; reverted.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hil.clock import VirtualClock
+from hil.config.app import load_config, with_overrides
+from hil.wiring.experiment import RunOptions, build_experiment
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class _Recorded:
+    """The real joint group, its write's result kept (every other attribute passes through)."""
+
+    def __init__(self, group: Any, log: list[tuple[str, Any]]) -> None:
+        self._group, self._log = group, log
+
+    def write(self, tau: np.ndarray) -> Any:
+        sent = self._group.write(tau)
+        self._log.append(("write", (np.array(tau, dtype=float), sent)))
+        return sent
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._group, name)
+
+
+def _recording(obj: Any, name: str, tag: str, log: list[tuple[str, Any]]) -> None:
+    real = getattr(obj, name)
+
+    def wrapper(*args: Any) -> Any:
+        out = real(*args)
+        log.append((tag, (tuple(np.array(a, copy=True) for a in args), out)))
+        return out
+
+    setattr(obj, name, wrapper)
+
+
+# torque_max 0 (the servo's capability at rest): the PWM limit clips part of the move below the clamp;
+# 0.25 N m: the clamp clips part of it and the PWM never saturates
+@pytest.mark.parametrize("torque_max", [0.0, 0.25])
+def test_the_supervisor_and_the_controller_are_told_what_the_driver_wrote(torque_max: float) -> None:
+    cfg = load_config(ROOT / "configs" / "pendulum.toml")
+    cfg = with_overrides(cfg, experiment={"tau_s": 0.6, "hold_s": 0.2, "realtime": False})
+    cfg = with_overrides(cfg, limits={"torque_max": torque_max})
+    exp = build_experiment(cfg, RunOptions(virtual_time=True, force=True, duration=0.9), clock=VirtualClock())
+    log: list[tuple[str, Any]] = []
+    run = exp.run
+    connect = run.connect
+    run.connect = lambda: _Recorded(connect(), log)  # type: ignore[method-assign]
+    _recording(run.supervisor, "check", "check", log)
+    _recording(run.supervisor, "written", "sup", log)
+    _recording(run.controller, "written", "ctrl", log)
+    result = exp.execute()
+
+    cycles = [k for k, (tag, _) in enumerate(log) if tag == "write"]
+    assert len(cycles) > 200, result.detail  # until the tracking limit stops the run
+    saturated_below_clamp = clamped_only = 0
+    for k in cycles:
+        (_, (_args, verdict)), (_, (tau, sent)) = log[k - 1], log[k]
+        assert log[k - 1][0] == "check" and log[k + 1][0] == "sup" and log[k + 2][0] == "ctrl", k
+        np.testing.assert_array_equal(tau, verdict.tau)  # the verdict's torque is what was written
+        (told,), _ = log[k + 1][1]
+        np.testing.assert_array_equal(told, sent.saturated)  # the supervisor: the driver's saturation
+        (sat, tau_ctrl), _ = log[k + 2][1]
+        np.testing.assert_array_equal(sat, sent.saturated | verdict.clamped)
+        np.testing.assert_array_equal(tau_ctrl, verdict.tau)
+        saturated_below_clamp += int(np.any(sent.saturated & ~verdict.clamped))
+        clamped_only += int(np.any(verdict.clamped & ~sent.saturated))
+    if torque_max == 0.0:
+        assert saturated_below_clamp > 10  # the PWM limit, not the clamp, clipped part of the move
+    else:
+        assert clamped_only > 10  # the clamp, not the PWM limit, clipped part of the move
