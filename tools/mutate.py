@@ -92,6 +92,57 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "sim_backend/protocol.py",
         ["tests/sim_backend/test_protocol.py", "tests/sim_backend/test_protocol_framing.py"],
     ),
+    # issue 28: the emulator's physics, the controllers, the rigid-body model and the loop
+    "physics": (
+        "sim_backend/physics.py",
+        [
+            "tests/sim_backend/test_physics.py",
+            "tests/sim_backend/test_physics_timing.py",
+            "tests/sim_backend/test_backlash_contact.py",
+        ],
+    ),
+    "stepper": (
+        "sim_backend/stepper.py",
+        [
+            "tests/sim_backend/test_backlash_contact.py",
+            "tests/sim_backend/test_physics.py",
+            "tests/sim_backend/test_physics_friction.py",
+        ],
+    ),
+    "coupled": (
+        "sim_backend/coupled.py",
+        [
+            "tests/sim_backend/test_coupled_back_emf.py",
+            "tests/hil/test_coupled_arm.py",
+            "tests/sim_backend/test_physics_timing.py",
+        ],
+    ),
+    "schedule": ("hil/controllers/schedule.py", ["tests/hil/test_schedule_and_turns.py"]),
+    "pendulum_ctrl": (
+        "hil/controllers/pendulum.py",
+        [
+            "tests/hil/test_schedule_and_turns.py",
+            "tests/hil/test_feasibility_own_supply.py",
+            "tests/hil/test_pendulum.py",
+        ],
+    ),
+    "arm": (
+        "hil/controllers/arm.py",
+        [
+            "tests/hil/test_arm_computed_torque.py",
+            "tests/hil/test_arm_feasibility.py",
+            "tests/hil/test_feasibility_own_supply.py",
+        ],
+    ),
+    "rigid_body": (
+        "hil/models/rigid_body.py",
+        [
+            "tests/hil/test_rigid_body.py",
+            "tests/hil/test_arm_computed_torque.py",
+            "tests/hil/test_coupled_arm.py::test_closed_form_matches_pinocchio_at_random_states",
+        ],
+    ),
+    "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
 }
 
 
