@@ -24,7 +24,7 @@ import pytest
 from drivers.motor_model import MotorModel
 from drivers.state import JointStates
 from hil.config.app import load_config, with_overrides
-from hil.controllers.schedule import Schedule, Segment
+from hil.controllers.schedule import Schedule, Segment, joint_targets, segment_entry
 from hil.telemetry.schema import Phase
 from hil.wiring.experiment import build_controller
 
@@ -106,3 +106,30 @@ def test_the_turn_puts_the_start_within_pi_of_the_target(theta: float) -> None:
     assert cmd.q[0] == pytest.approx(q, abs=1e-12)
     e_i = controller.segment_log[0]["e_i"]
     assert e_i == pytest.approx([q - target, 0.0], abs=1e-12)  # the planned move: the short way round
+
+
+def test_three_segments_follow_one_another_and_an_empty_schedule_is_refused() -> None:
+    sched = Schedule(tuple(Segment((float(i),), 0.25, 0.25) for i in range(3)))
+    seen = [sched.advance(k * DT) for k in range(0, 1537, 512)]  # every 0.5 s: one segment each
+    assert seen == [0, 1, 2, None] and sched.finished and sched.index == 2
+    with pytest.raises(ValueError, match="at least one segment"):
+        Schedule(())
+
+
+def test_joint_targets_broadcast_one_value_or_take_one_per_joint() -> None:
+    one = joint_targets(Segment((1,), 1.0, 1.0), 3)  # an integer written in the config
+    assert one.dtype == np.float64 and one.tolist() == [1.0, 1.0, 1.0]
+    each = joint_targets(Segment((0.5, -0.25), 1.0, 1.0), 2)
+    assert each.dtype == np.float64 and each.tolist() == [0.5, -0.25]
+
+
+def test_the_segment_entry_is_what_the_summary_reads() -> None:
+    seg = Segment((0.5, -0.25), 1.5, 2.0, Phase.REACH, Phase.HOLD)
+    got = segment_entry(
+        3, 7.25, seg, np.array([0.5, -0.25]), np.array([[-0.5, 0.125], [0.25, 0.0]]), "linear"
+    )
+    assert got == {
+        "index": 3, "t_i": 7.25, "target": 0.5, "targets": [0.5, -0.25], "tau_s": 1.5, "hold_s": 2.0,
+        "e_i": [-0.5, 0.125], "e_i_joints": [[-0.5, 0.125], [0.25, 0.0]], "phase": "REACH", "law": "linear",
+    }  # fmt: skip
+    assert all(type(x) is float for x in got["targets"] + got["e_i"])  # plain floats for the JSON summary
