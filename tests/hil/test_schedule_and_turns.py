@@ -112,7 +112,7 @@ def test_three_segments_follow_one_another_and_an_empty_schedule_is_refused() ->
     sched = Schedule(tuple(Segment((float(i),), 0.25, 0.25) for i in range(3)))
     seen = [sched.advance(k * DT) for k in range(0, 1537, 512)]  # every 0.5 s: one segment each
     assert seen == [0, 1, 2, None] and sched.finished and sched.index == 2
-    with pytest.raises(ValueError, match="at least one segment"):
+    with pytest.raises(ValueError, match=r"^a schedule needs at least one segment$"):
         Schedule(())
 
 
