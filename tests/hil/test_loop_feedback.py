@@ -10,7 +10,8 @@ log each cycle; the test then checks, cycle by cycle:
   write (which feeds its next cycle's clamp trip);
 - the controller's anti-windup is told that saturation OR the supervisor's clamp of the same cycle, with
   the torque the supervisor passed on (its verdict, not the controller's raw demand);
-- what was written is the verdict's torque.
+- what was written is the verdict's torque, and the recorded row of that cycle holds it, with the
+  saturation the controller was told and the cycle's own phase costs.
 
 Bites (checked by hand, issue 28): with `supervisor.written(verdict.clamped)` in run_loop, both
 cases fail (the supervisor told the clamp, not the driver's saturation); with the controller told
@@ -89,6 +90,24 @@ def test_the_supervisor_and_the_controller_are_told_what_the_driver_wrote(torque
         np.testing.assert_array_equal(tau_ctrl, verdict.tau)
         saturated_below_clamp += int(np.any(sent.saturated & ~verdict.clamped))
         clamped_only += int(np.any(verdict.clamped & ~sent.saturated))
+    # the recorded rows: the first read, one per written cycle, then the cycle the supervisor stopped
+    rows, col = result.rows, {name: i for i, name in enumerate(result.columns)}
+    assert rows.shape[0] == len(cycles) + 2
+    for n, k in enumerate(cycles):
+        (_, (_args, verdict)), (_, (_tau, sent)) = log[k - 1], log[k]
+        row = rows[1 + n]
+        assert (
+            row[col["tau"]] == verdict.tau[0]
+            and row[col["saturated"]] == (verdict.clamped | sent.saturated)[0]
+        )
+        for cost in ("t_read", "t_compute", "t_write"):  # perf_counter differences of this cycle [s]
+            assert 0.0 <= row[col[cost]] < 0.5, (n, cost, row[col[cost]])
+    last = rows[-1]
+    assert (
+        last[col["t_write"]] == 0.0
+        and 0.0 <= last[col["t_read"]] < 0.5
+        and 0.0 <= last[col["t_compute"]] < 0.5
+    )
     if torque_max == 0.0:
         assert saturated_below_clamp > 10  # the PWM limit, not the clamp, clipped part of the move
     else:
