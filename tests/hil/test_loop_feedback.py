@@ -112,3 +112,24 @@ def test_the_supervisor_and_the_controller_are_told_what_the_driver_wrote(torque
         assert saturated_below_clamp > 10  # the PWM limit, not the clamp, clipped part of the move
     else:
         assert clamped_only > 10  # the clamp, not the PWM limit, clipped part of the move
+
+
+def test_a_controller_that_raises_stops_the_run_as_a_control_error_naming_it() -> None:
+    """The loop turns a controller's exception into CONTROL_ERROR with its type and message, after
+    recording the cycles before it (the safe stop follows through hil.runtime.run)."""
+    cfg = load_config(ROOT / "configs" / "pendulum.toml")
+    cfg = with_overrides(cfg, experiment={"hold_s": 0.2, "realtime": False})
+    exp = build_experiment(cfg, RunOptions(virtual_time=True, duration=0.5), clock=VirtualClock())
+    real, calls = exp.run.controller.update, []
+
+    def update(t: float, states: Any) -> Any:
+        calls.append(t)
+        if len(calls) == 100:
+            raise ZeroDivisionError("boom at cycle 100")
+        return real(t, states)
+
+    exp.run.controller.update = update  # type: ignore[method-assign]
+    result = exp.execute()
+    assert result.reason.name == "CONTROL_ERROR"
+    assert result.detail == "ZeroDivisionError in the controller: boom at cycle 100"
+    assert len(calls) == 100 and result.rows.shape[0] == 1 + 99  # the first read, then 99 written cycles
