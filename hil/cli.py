@@ -26,8 +26,8 @@ from hil.errors import UserError
 # Order is the order of `tbg-hil --help`. A module that does not exist yet is skipped, so that the
 # CLI works while parts of the project are still being built.
 COMMAND_MODULES = (
-    "run", "identify", "design", "gains", "simulate", "compare", "emulate", "hardware", "ports", "reboot",
-    "recover",
+    "run", "identify", "design", "gains", "simulate", "compare", "emulate", "hardware", "doctor", "ports",
+    "reboot", "recover",
 )  # fmt: skip
 
 

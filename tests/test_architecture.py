@@ -24,15 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("hil", "drivers", "sim_backend")
 SCANNED = (*PACKAGES, "benchmarks", "tools")  # for private names
 
-# Tolerated while the doctor split of issue 25 is finished on its branch (merge in progress); never added to.
-KNOWN_CYCLES = {
-    frozenset({"hil.commands.doctor", "hil.commands.hardware"}),
-}
-KNOWN_PRIVATE = {
-    "hil/commands/doctor.py: from hil.commands.hardware import _locate",
-    "hil/commands/doctor.py: from hil.commands.hardware import _scan",
-    "hil/commands/doctor.py: from hil.commands.hardware import _settle",
-}
+KNOWN_CYCLES: set[frozenset[str]] = set()  # none tolerated: every cycle found is a failure
+KNOWN_PRIVATE: set[str] = set()
 
 
 def _lint(root: Path) -> subprocess.CompletedProcess[str]:

@@ -14,10 +14,12 @@ from drivers.latency import ensure_low_latency
 from drivers.models import MODELS, model_names
 from hil.commands.hardware import (
     RECOMMENDED_MIN_BAUD,
-    _locate,
-    _scan,
+    common_options,
+    guard,
+    locate,
     read_block,
     refuse_shared_id,
+    scan_servos,
 )
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
@@ -204,12 +206,12 @@ def _latency_check(port: str, bus: Bus, servo_id: int) -> Check:
 def cmd_doctor(args: argparse.Namespace) -> int:
     args.port = resolve_port(args.port)
     if args.id is None:
-        found = _scan(args, list(range(253))).found
+        found = scan_servos(args, list(range(253))).found
         if not found:
             raise UserError(f"no servo answered on {args.port}: check power and cable")
         info = found[0]
     else:
-        info = _locate(args, args.id)
+        info = locate(args, args.id)
     with Bus.open(args.port, info.baudrate, info.protocol, margin_ms=args.reply_margin_ms) as bus:
         refuse_shared_id(bus, info.servo_id)
         checks = [_latency_check(args.port, bus, info.servo_id)]
@@ -224,3 +226,10 @@ def cmd_doctor(args: argparse.Namespace) -> int:
             line += f"  ({c.fix})"
         print(line)
     return 0 if all(c.ok or c.status == "?" for c in checks) else 1
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = subparsers.add_parser("doctor", help="check a servo's settings for 1 kHz torque control")
+    common_options(p, with_id=False)
+    p.add_argument("--id", type=int, default=None, help="servo ID (default: the first found)")
+    p.set_defaults(func=guard(cmd_doctor))

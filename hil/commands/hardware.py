@@ -37,7 +37,7 @@ RETRIES = 3
 PORT_HELP = "serial device, e.g. /dev/serial/by-id/usb-FTDI_... or COM3 (default: the only U2D2)"
 
 
-def _int_list(text: str, what: str, lo: int, hi: int) -> list[int]:
+def int_list(text: str, what: str, lo: int, hi: int) -> list[int]:
     """'1,2,5-7' -> [1, 2, 5, 6, 7], each in [lo, hi]."""
     out: list[int] = []
     try:
@@ -61,7 +61,7 @@ def _int_list(text: str, what: str, lo: int, hi: int) -> list[int]:
 
 
 def _bauds(args: argparse.Namespace) -> list[int]:
-    return _int_list(args.baud, "baud", 1, 10_000_000) if args.baud else list(SCAN_BAUDRATES)
+    return int_list(args.baud, "baud", 1, 10_000_000) if args.baud else list(SCAN_BAUDRATES)
 
 
 def _protocols(args: argparse.Namespace) -> list[int] | None:
@@ -69,7 +69,7 @@ def _protocols(args: argparse.Namespace) -> list[int] | None:
     return [args.protocol] if args.protocol else None
 
 
-def _scan(args: argparse.Namespace, ids: list[int], all_bauds: bool = False) -> ScanReport:
+def scan_servos(args: argparse.Namespace, ids: list[int], all_bauds: bool = False) -> ScanReport:
     """`drivers.scan.scan` with a progress bar on stderr (shown on a terminal only)."""
     from tqdm import tqdm
 
@@ -81,11 +81,11 @@ def _scan(args: argparse.Namespace, ids: list[int], all_bauds: bool = False) -> 
         )
 
 
-def _locate(args: argparse.Namespace, servo_id: int) -> PingResult:
+def locate(args: argparse.Namespace, servo_id: int) -> PingResult:
     """Find `servo_id` at the given (or any) baud rate and protocol."""
     found: tuple[PingResult, ...] = ()
     for _ in range(RETRIES):  # one lost reply is not "not found"
-        found = _scan(args, [servo_id]).found
+        found = scan_servos(args, [servo_id]).found
         if found:
             break
     if not found:
@@ -115,8 +115,8 @@ def _scan_time_hint(args: argparse.Namespace, ids: list[int]) -> str:
 
 def cmd_scan(args: argparse.Namespace) -> int:
     args.port = resolve_port(args.port)
-    ids = _int_list(args.ids, "ids", 0, 252) if args.ids else list(range(253))
-    report = _scan(args, ids, all_bauds=args.all_bauds)
+    ids = int_list(args.ids, "ids", 0, 252) if args.ids else list(range(253))
+    report = scan_servos(args, ids, all_bauds=args.all_bauds)
     for c in report.conflicts:
         print(c.message(), file=sys.stderr)
     found = report.found
@@ -208,13 +208,13 @@ def _locate_for_setup(args: argparse.Namespace) -> tuple[PingResult, int | None]
         args.baud = args.baud or args.current_baud
     old_style = args.baud is not None and args.new_baud is None and "," not in args.baud
     if not old_style:
-        return _locate(args, args.id), args.new_baud
-    found = _scan(args, [args.id]).found
+        return locate(args, args.id), args.new_baud
+    found = scan_servos(args, [args.id]).found
     if found:
         return found[0], None
-    wanted = _int_list(args.baud, "baud", 1, 10_000_000)[0]
+    wanted = int_list(args.baud, "baud", 1, 10_000_000)[0]
     args.baud = None
-    info = _locate(args, args.id)
+    info = locate(args, args.id)
     print(
         f"note: `setup --baud {wanted}` now names the servo's current rate (as in scan, doctor, reboot); the "
         f"new rate is `--new-baud {wanted}`: taken as the new rate, as before",
@@ -310,7 +310,7 @@ def _factory_frame(bus: Bus, sid: int) -> list[str]:
     return changes
 
 
-def _guard(func):  # type: ignore[no-untyped-def]
+def guard(func):  # type: ignore[no-untyped-def]
     """Driver errors that are not user errors (none should escape, but a cable can fail mid-command)
     still become one line."""
 
@@ -345,7 +345,7 @@ def _margin(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _common(p: argparse.ArgumentParser, with_id: bool) -> None:
+def common_options(p: argparse.ArgumentParser, with_id: bool) -> None:
     p.add_argument("--port", default=None, help=PORT_HELP)
     _margin(p)
     p.add_argument("--baud", default=None, help="baud rate(s) to try, e.g. 57600,1000000 (default: all)")
@@ -356,17 +356,10 @@ def _common(p: argparse.ArgumentParser, with_id: bool) -> None:
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = subparsers.add_parser("scan", help="find servos: ID, model, firmware, protocol, baud rate")
-    _common(p, with_id=True)
+    common_options(p, with_id=True)
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--all-bauds", action="store_true", help="go on after the first rate that answers")
-    p.set_defaults(func=_guard(cmd_scan))
-
-    p = subparsers.add_parser("doctor", help="check a servo's settings for 1 kHz torque control")
-    _common(p, with_id=False)
-    p.add_argument("--id", type=int, default=None, help="servo ID (default: the first found)")
-    from hil.commands.doctor import cmd_doctor  # doctor builds on this module's helpers
-
-    p.set_defaults(func=_guard(cmd_doctor))
+    p.set_defaults(func=guard(cmd_scan))
 
     p = subparsers.add_parser("setup", help="set a servo's ID, baud rate and return delay, verified")
     p.add_argument("--port", default=None, help=PORT_HELP)
@@ -378,4 +371,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--current-baud", default=None, help=argparse.SUPPRESS)  # deprecated: --baud
     # 2.0 first, then 1.0: a 1.0 firmware is then named as such, not "not found"
     p.add_argument("--protocol", type=int, choices=(2,), default=None, help=argparse.SUPPRESS)
-    p.set_defaults(func=_guard(cmd_setup))
+    p.set_defaults(func=guard(cmd_setup))

@@ -13,7 +13,7 @@ import argparse
 from drivers.control_table import MX28_P1
 from drivers.dynamixel import Bus
 from drivers.errors import CommTimeout, CorruptReply, FirmwareUnsupported, decode_hardware_error
-from hil.commands.hardware import MARGIN_MS, PORT_HELP, RETRIES, _int_list, _locate, check_margin
+from hil.commands.hardware import MARGIN_MS, PORT_HELP, RETRIES, check_margin, int_list, locate
 from hil.commands.ports import resolve_port
 from hil.errors import UserError
 
@@ -37,9 +37,9 @@ def _words(bits: int) -> str:
 def _baud(args: argparse.Namespace, sid: int) -> int:
     """`--baud` as given (one rate), or the rate `sid` answers at, searched as `doctor` does."""
     if args.baud is not None and "," not in args.baud:
-        return _int_list(args.baud, "baud", 1, 10_000_000)[0]
+        return int_list(args.baud, "baud", 1, 10_000_000)[0]
     args.protocol = None  # 2.0 first, then 1.0: a 1.0 firmware is named (and told to power-cycle)
-    info = _locate(args, sid)
+    info = locate(args, sid)
     if info.protocol == 1:
         if info.model_number == MX28_P1.model_number:
             raise UserError(f"{FirmwareUnsupported(sid)}; it has no REBOOT: power-cycle it instead")
