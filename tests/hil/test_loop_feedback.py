@@ -28,6 +28,7 @@ import pytest
 
 from hil.clock import VirtualClock
 from hil.config.app import load_config, with_overrides
+from hil.telemetry.schema import Phase
 from hil.wiring.experiment import RunOptions, build_experiment
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -133,3 +134,32 @@ def test_a_controller_that_raises_stops_the_run_as_a_control_error_naming_it() -
     assert result.reason.name == "CONTROL_ERROR"
     assert result.detail == "ZeroDivisionError in the controller: boom at cycle 100"
     assert len(calls) == 100 and result.rows.shape[0] == 1 + 99  # the first read, then 99 written cycles
+
+
+def test_a_missed_read_is_a_row_without_a_command_in_the_current_phase() -> None:
+    """The servo muted after cycle 100: each failed read is one row (NaN state, no torque, its own read
+    cost, no compute or write cost, the MOVE phase the schedule is in) until the supervisor's
+    max_missed_reads-th consecutive failure ends the run as COMM_LOST (that one read raises: no row)."""
+    cfg = load_config(ROOT / "configs" / "pendulum.toml")
+    cfg = with_overrides(cfg, experiment={"hold_s": 0.2, "realtime": False})
+    exp = build_experiment(cfg, RunOptions(virtual_time=True, duration=0.5), clock=VirtualClock())
+    real, calls = exp.run.controller.update, []
+
+    def update(t: float, states: Any) -> Any:
+        calls.append(t)
+        if len(calls) == 100:
+            exp.emulator.faults.mute(1)
+        return real(t, states)
+
+    exp.run.controller.update = update  # type: ignore[method-assign]
+    result = exp.execute()
+    assert result.reason.name == "COMM_LOST"
+    rows, col = result.rows, {name: i for i, name in enumerate(result.columns)}
+    missed = rows[np.isnan(rows[:, col["theta"]])]
+    assert missed.shape[0] == cfg.limits.max_missed_reads - 1
+    assert np.all(np.isnan(missed[:, col["tau"]]))
+    assert np.all(missed[:, col["t_compute"]] == 0.0) and np.all(missed[:, col["t_write"]] == 0.0)
+    assert np.all((missed[:, col["t_read"]] > 0.0) & (missed[:, col["t_read"]] < 0.5))
+    assert np.all(missed[:, col["state"]] == int(Phase.MOVE))
+    np.testing.assert_allclose(np.diff(missed[:, col["t"]]), 1e-3, atol=1e-9)  # one row per cycle
+    assert rows[-1, col["t"]] == missed[-1, col["t"]]  # they are the last rows: the run ended there
