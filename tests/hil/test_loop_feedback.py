@@ -60,6 +60,14 @@ def _recording(obj: Any, name: str, tag: str, log: list[tuple[str, Any]]) -> Non
     setattr(obj, name, wrapper)
 
 
+def _phase_costs_are_this_cycles(stats: Any, cycles: int) -> None:
+    """The timing log's per-phase p99 costs are perf_counter differences of one cycle: finite, >= 0 and
+    far below a second (a sum of two perf_counter readings would be the machine's uptime)."""
+    assert stats.cycles == cycles
+    for name in ("read_p99_us", "compute_p99_us", "write_p99_us"):
+        assert 0.0 <= getattr(stats, name) < 5e5, (name, getattr(stats, name))
+
+
 # torque_max 0 (the servo's capability at rest): the PWM limit clips part of the move below the clamp;
 # 0.25 N m: the clamp clips part of it and the PWM never saturates
 @pytest.mark.parametrize("torque_max", [0.0, 0.25])
@@ -103,6 +111,7 @@ def test_the_supervisor_and_the_controller_are_told_what_the_driver_wrote(torque
         )
         for cost in ("t_read", "t_compute", "t_write"):  # perf_counter differences of this cycle [s]
             assert 0.0 <= row[col[cost]] < 0.5, (n, cost, row[col[cost]])
+    _phase_costs_are_this_cycles(result.stats, len(cycles))  # the stopped cycle is not timed
     last = rows[-1]
     assert (
         last[col["t_write"]] == 0.0
@@ -163,3 +172,5 @@ def test_a_missed_read_is_a_row_without_a_command_in_the_current_phase() -> None
     assert np.all(missed[:, col["state"]] == int(Phase.MOVE))
     np.testing.assert_allclose(np.diff(missed[:, col["t"]]), 1e-3, atol=1e-9)  # one row per cycle
     assert rows[-1, col["t"]] == missed[-1, col["t"]]  # they are the last rows: the run ended there
+    # 4 of ~105 cycles: a missed read's compute or write cost of 1 s would be the p99
+    _phase_costs_are_this_cycles(result.stats, rows.shape[0] - 1)
