@@ -9,7 +9,7 @@ back-EMF is the only velocity damping at the motors.
 Bites (checked by hand, issue 28): with joint 2's back-EMF computed from joint 1's speed in
 CoupledArm._run (`r2 = u2 - b2 * w1 - f2 ...` for `- b2 * w2`), both cases fail, every state off (up to
 2.9 and 7.7 rad/s after 20 ms); reverted. Not covered: the same swap in the thermal node's current (`i2`
-in _run), which only moves the temperature by microkelvin over such a run.
+in _run), which only moves the temperature (a few millikelvin over such a run, thermal time constant 200 s).
 """
 
 from __future__ import annotations
