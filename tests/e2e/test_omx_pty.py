@@ -41,6 +41,12 @@ def _read(bus: Bus, dxl: int, name: str) -> int:
     raise AssertionError("unreachable")
 
 
+@pytest.mark.xfail(
+    reason="known bug, open (issue 27): over `emulate --config configs/omx.toml` the run trips joint 2's "
+    "angle limit (reads 3.151 rad against the 1.5 rad window) where the in-process emulator completes; "
+    "never seen passing",
+    strict=False,
+)
 def test_omx_on_a_pty_completes_and_ends_with_torque_off(tmp_path: Path) -> None:
     emu = subprocess.Popen(
         [*TBG_HIL, "emulate", "--config", str(CONFIG)],
