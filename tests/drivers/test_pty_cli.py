@@ -178,15 +178,11 @@ def test_doctor_and_setup_know_other_models(emulate: Emulate, capsys: pytest.Cap
     out = capsys.readouterr().out
     assert code == 1 and "XM430-W350 v" in out
     assert "switches it to 0 (current)" in out
-    assert (
-        main(["setup", *M, "--port", port, "--id", "1", "--baud", "1000000", "--current-baud", "57600"]) == 0
-    )
+    assert main(["setup", *M, "--port", port, "--id", "1", "--baud", "57600", "--new-baud", "1000000"]) == 0
     capsys.readouterr()
     with Bus.open(port, 1_000_000, 2, margin_ms=MARGIN_MS) as bus:
         assert bus.ping(1) == 1020
     port = emulate("1", 2, 57600, "--model", "XL330-M288")
-    assert (
-        main(["setup", *M, "--port", port, "--id", "1", "--baud", "4500000", "--current-baud", "57600"]) == 2
-    )
+    assert main(["setup", *M, "--port", port, "--id", "1", "--baud", "57600", "--new-baud", "4500000"]) == 2
     line = _one_error_line(capsys, "setup")
     assert "4500000" in line and "4000000" in line

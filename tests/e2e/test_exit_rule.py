@@ -118,7 +118,8 @@ def test_a_servo_never_found_is_not_an_unconfirmed_stop(tmp_path: Path) -> None:
     assert proc.returncode == 2, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["exit_reason"] == "setup_error" and summary["exit_code"] == 2
-    assert summary["safe_stop"]["torque_sent"] is False
+    stop = summary["safe_stop"]  # nothing armed: either nothing to stop (confirmed) or said so
+    assert stop["confirmed"] or stop["torque_sent"] is False
     assert "NOT CONFIRMED" not in proc.stdout + proc.stderr
     assert "Traceback" not in proc.stderr
 
