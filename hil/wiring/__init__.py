@@ -2,13 +2,15 @@
 `run` (hil.commands.run), `identify` (hil.identify.session), the benchmarks and the tools.
 
 - `build_experiment(cfg, options)`: everything a run needs, wired, nothing started;
-- `use_hardware`, `low_latency_advice`, `is_pty`: which backend, and the serial port's preparation;
+- `use_hardware`, `low_latency_advice`, `is_pty` (drivers.latency's): which backend, and the serial port's
+  preparation;
 - `emulator_bus`, `emulator_port`, `emulator_connect`: the in-process emulator sharing the clock;
-- `joint_group`: the driver's joint group on a port (any servo settings);
+- `joint_group`: the driver's joint group on a port (any servo settings) (these four: hil.wiring.group);
 - `motor_model`, `driver_motor_model`, `friction_compensation`, `segments_for`, `TBGCache`,
   `build_controller`, `prepare_law`: the pieces of a run's controller and driver.
 """
 
+from drivers.latency import is_pty
 from hil.wiring.experiment import (
     Experiment,
     RunOptions,
@@ -16,12 +18,7 @@ from hil.wiring.experiment import (
     build_controller,
     build_experiment,
     driver_motor_model,
-    emulator_bus,
-    emulator_connect,
-    emulator_port,
     friction_compensation,
-    is_pty,
-    joint_group,
     low_latency_advice,
     motor_model,
     prepare_law,
@@ -29,6 +26,7 @@ from hil.wiring.experiment import (
     segments_for,
     use_hardware,
 )
+from hil.wiring.group import emulator_bus, emulator_connect, emulator_port, joint_group
 
 __all__ = [
     "Experiment",

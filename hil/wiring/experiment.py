@@ -22,7 +22,6 @@ REACH segment to the start angle and then the experiment's MOVE/HOLD segment to 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -30,12 +29,13 @@ from typing import Any
 
 import numpy as np
 
+from drivers.latency import is_pty
 from drivers.motor_model import MotorModel
 from drivers.settings import WATCHDOG_STEP_S, watchdog_register
 from drivers.state import JointGroup, JointStates
 from hil import laws
 from hil.clock import Clock, RealClock, VirtualClock
-from hil.config.app import AppConfig, JointConfig, tuning_point, with_overrides
+from hil.config.app import AppConfig, JointConfig, tuning_point
 from hil.controllers.feasibility import Feasibility, TorqueModel, check_feasibility, stall_torque
 from hil.controllers.pendulum import LawChoice, PendulumController
 from hil.controllers.schedule import Segment
@@ -45,14 +45,8 @@ from hil.laws.tbg import TBG
 from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
-from hil.wiring.servo_models import (
-    capability,
-    is_current_mode,
-    joint_servo,
-    motor_for,
-    run_servo,
-    servo_settings,
-)
+from hil.wiring.group import emulator_connect, joint_group
+from hil.wiring.servo_models import capability, is_current_mode, motor_for, run_servo
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,72 +137,6 @@ def friction_compensation(cfg: AppConfig) -> FrictionCompensation | None:
         back_emf=0.0 if is_current_mode(cfg) else motor.damping,  # current mode: no back-EMF term
         velocity_lsb=RAD_S_PER_P2_VEL if ctrl.velocity_truncated else 0.0,
     )
-
-
-def emulator_bus(cfg: AppConfig, clock: Clock) -> Any:
-    """The in-process emulator's bus (sim_backend): it shares `clock`, so virtual time advances its
-    physics. Without an `ids` key it serves exactly the configured joints."""
-    from hil.config.emulator import emulator_config
-    from sim_backend import build_bus
-
-    table = dict(cfg.emulator)
-    table.setdefault("baud", cfg.experiment.baudrate)  # a config without [emulator] still connects
-    table.setdefault("ids", [j.id for j in cfg.joint_list()])
-    if "model" not in table and "models" not in table:  # each ID emulates its joint's servo model
-        names = [joint_servo(j).name for j in cfg.joint_list()]
-        if len(set(names)) == 1:
-            table["model"] = names[0]
-        else:
-            table["models"] = names
-    ecfg = emulator_config(table, f"{cfg.source} [emulator]")
-    # Virtual time is lock step: replies are ready at once (no wire time against a clock that jumps).
-    return build_bus(ecfg, clock, wire_timing=False if isinstance(clock, VirtualClock) else None)
-
-
-def emulator_port(bus_emu: Any) -> Any:
-    """A dynamixel_sdk port onto the in-process emulator's bus."""
-    from sim_backend.transport import EmulatedPortHandler
-
-    return EmulatedPortHandler(bus_emu)
-
-
-def emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[Callable[[], JointGroup], Any]:
-    """`connect()` for the run's joint group on the in-process emulator (`emulator_bus`), and its bus."""
-    bus_emu = emulator_bus(cfg, clock)
-
-    def connect() -> JointGroup:
-        return joint_group(emulator_port(bus_emu), cfg, motor, clock)
-
-    return connect, bus_emu
-
-
-def joint_group(
-    port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock, servos: Sequence[Any] | None = None
-) -> JointGroup:
-    """The joint group on `port` (a device path or an SDK port object): a TorqueServo on a Bus at the
-    config's baud rate and protocol, with `servos` (drivers.servo.ServoSettings; default: every joint
-    with the driver's motor model `motor`), the Bus Watchdog and the missed-read tolerance of the config.
-    The bus is closed again if the group cannot be built."""
-    from drivers.dynamixel import Bus
-    from drivers.servo import DriverSettings, TorqueServo
-
-    exp = cfg.experiment
-    # A pty's peer is an emulator process that the OS may not schedule for several ms: a wider reply
-    # margin turns those waits into late cycles instead of lost replies.
-    margin = {"margin_ms": 10.0} if isinstance(port, str) and is_pty(port) else {}
-    if servos is None:
-        servos = servo_settings(cfg, motor)
-    bus = Bus.open(port, exp.baudrate, exp.protocol, **margin)
-    try:
-        return TorqueServo(
-            bus,
-            list(servos),
-            clock=clock,
-            settings=DriverSettings(watchdog_s=exp.watchdog_s, failure_tolerance=cfg.limits.max_missed_reads),
-        )
-    except BaseException:
-        bus.close()
-        raise
 
 
 def make_sink(cfg: AppConfig, options: RunOptions, columns: Sequence[str]) -> tuple[Any, RunRecorder | None]:
@@ -467,35 +395,7 @@ def build_experiment(
     return Experiment(cfg, options, clock, run, emulator, recorder, prepared)
 
 
-def is_pty(port: str) -> bool:
-    """Whether the device path is a pseudo-terminal (a `tbg-hil emulate` process on this machine)."""
-    real = os.path.realpath(port)
-    return real.startswith("/dev/pts/") or real.startswith("/dev/pty")
-
-
 def run_experiment(
     cfg: AppConfig, options: RunOptions | None = None, log: Callable[[str], None] | None = None
 ) -> RunResult:
     return build_experiment(cfg, options, log=log).execute()
-
-
-__all__ = [
-    "Experiment",
-    "RunOptions",
-    "TBGCache",
-    "build_controller",
-    "build_experiment",
-    "driver_motor_model",
-    "emulator_bus",
-    "emulator_connect",
-    "emulator_port",
-    "friction_compensation",
-    "is_pty",
-    "joint_group",
-    "low_latency_advice",
-    "prepare_law",
-    "run_experiment",
-    "segments_for",
-    "use_hardware",
-    "with_overrides",
-]

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from hil.clock import VirtualClock
-from hil.config.app import AppConfig, load_config
-from hil.wiring.experiment import Experiment, RunOptions, build_experiment, with_overrides
+from hil.config.app import AppConfig, load_config, with_overrides
+from hil.wiring.experiment import Experiment, RunOptions, build_experiment
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -11,9 +11,9 @@ import signal
 import numpy as np
 import pytest
 
-from hil.config.app import load_config
+from hil.config.app import load_config, with_overrides
 from hil.runtime.outcome import ExitReason
-from hil.wiring.experiment import Experiment, with_overrides
+from hil.wiring.experiment import Experiment
 from tests.e2e.conftest import ROOT, CycleHook, virtual_experiment
 
 CONFIG = ROOT / "configs" / "arm2.toml"

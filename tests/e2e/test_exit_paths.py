@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from hil import laws
-from hil.config.app import AppConfig
+from hil.config.app import AppConfig, with_overrides
 from hil.runtime.outcome import ExitReason
 from hil.runtime.run import RunResult
 from hil.telemetry import COLUMN_INDEX, Phase, load_recording
-from hil.wiring.experiment import Experiment, TBGCache, with_overrides
+from hil.wiring.experiment import Experiment, TBGCache
 
 from .conftest import CycleHook, virtual_experiment
 

@@ -15,9 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from hil.config.app import AppConfig
+from hil.config.app import AppConfig, with_overrides
 from hil.runtime.outcome import STOP_UNCONFIRMED_EXIT, ExitReason
-from hil.wiring.experiment import with_overrides
 from tests.e2e.conftest import virtual_experiment
 from tests.e2e.test_realtime_pty import BAUD, ROOT, TBG_HIL, short_config
 from tests.e2e.test_stop_pty import start_emulator, stop_emulator, wait_cycling

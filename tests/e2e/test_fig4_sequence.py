@@ -12,11 +12,10 @@ import numpy as np
 import pytest
 
 from hil.cli import main
-from hil.config.app import AppConfig, load_config
+from hil.config.app import AppConfig, load_config, with_overrides
 from hil.figures.fig4 import Move, moves
 from hil.runtime.run import RunResult
 from hil.telemetry import COLUMN_INDEX, Phase
-from hil.wiring.experiment import with_overrides
 
 from .conftest import ROOT, virtual_experiment
 

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from hil.clock import VirtualClock
-from hil.config.app import AppConfig
+from hil.config.app import AppConfig, with_overrides
 from hil.runtime.outcome import ExitReason
 from hil.telemetry import COLUMN_INDEX
-from hil.wiring.experiment import Experiment, RunOptions, build_experiment, with_overrides
+from hil.wiring.experiment import Experiment, RunOptions, build_experiment
 
 from .conftest import virtual_experiment
 

@@ -13,9 +13,8 @@ import sys
 import numpy as np
 import pytest
 
-from hil.config.app import load_config
+from hil.config.app import load_config, with_overrides
 from hil.telemetry import COLUMN_INDEX
-from hil.wiring.experiment import with_overrides
 
 from .conftest import ROOT, virtual_experiment
 

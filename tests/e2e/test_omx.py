@@ -12,9 +12,8 @@ import json
 import numpy as np
 import pytest
 
-from hil.config.app import load_config
+from hil.config.app import load_config, with_overrides
 from hil.runtime.outcome import ExitReason
-from hil.wiring.experiment import with_overrides
 from tests.e2e.conftest import ROOT, CycleHook, virtual_experiment
 
 CONFIG = ROOT / "configs" / "omx.toml"

@@ -21,11 +21,11 @@ import pytest
 
 from drivers.servo import DriverSettings
 from hil.commands.run import format_summary
-from hil.config.app import AppConfig
+from hil.config.app import AppConfig, with_overrides
 from hil.runtime.outcome import STOP_UNCONFIRMED_EXIT, ExitReason
 from hil.runtime.run import RunResult
 from hil.telemetry import COLUMN_INDEX, load_recording
-from hil.wiring.experiment import Experiment, with_overrides
+from hil.wiring.experiment import Experiment
 
 from .conftest import CycleHook, virtual_experiment
 

@@ -12,9 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from hil.config.app import AppConfig, load_config
+from hil.config.app import AppConfig, load_config, with_overrides
 from hil.telemetry import COLUMN_INDEX, Phase
-from hil.wiring.experiment import with_overrides
 
 from .conftest import ROOT, virtual_experiment
 

@@ -9,9 +9,8 @@ from pathlib import Path
 import numpy as np
 from rerun.chunk import RrdReader
 
-from hil.config.app import load_config
+from hil.config.app import load_config, with_overrides
 from hil.runtime.outcome import ExitReason
-from hil.wiring.experiment import with_overrides
 from tests.e2e.conftest import ROOT, virtual_experiment
 
 ORIGINS = {"shoulder": (0.0, 0.0, 0.0), "elbow": (0.0, 0.0, -0.150)}  # hil/data/arm2.urdf

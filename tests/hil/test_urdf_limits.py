@@ -10,11 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.config.app import load_config
+from hil.config.app import load_config, with_overrides
 from hil.errors import ConfigError
 from hil.runtime.limits import effort_limits, joint_limits
 from hil.runtime.outcome import ExitReason
-from hil.wiring.experiment import with_overrides
 from tests.e2e.conftest import ROOT, virtual_experiment
 
 OMX = ROOT / "configs" / "omx.toml"
