@@ -41,7 +41,6 @@ from drivers.control_table import (
     MX28_P1,
     PWM_FULL_SCALE,
     RAD_PER_TICK,
-    RAD_S_PER_P1_SPEED,
     RAD_S_PER_P2_VEL,
     Register,
 )
@@ -64,7 +63,7 @@ from drivers.freshness import stale_watchdog
 from drivers.models import ServoModel, model_by_name, model_by_number
 from drivers.safe_stop import stop_servo
 from drivers.scan import require_here
-from drivers.servo_slot import NARROW_LEN, NARROW_START, P1_LEN, WIDE_LEN, WIDE_START
+from drivers.servo_slot import NARROW_LEN, NARROW_START, P1_LEN, WIDE_LEN, WIDE_START, p1_state
 from drivers.servo_slot import Slot as _Slot
 from drivers.settings import DriverSettings, ServoSettings, watchdog_register
 from drivers.state import (
@@ -79,7 +78,6 @@ from drivers.state import (
 
 _NARROW = struct.Struct("<H2xhhii")  # tick, (Moving, Moving Status), PWM, load, velocity, position
 _SUPPLY = struct.Struct("<HB")  # Present Input Voltage (144), Present Temperature (146)
-_P1 = struct.Struct("<HHHBB")
 
 
 class TorqueServo:
@@ -406,7 +404,6 @@ class TorqueServo:
     def _read_p1(self, t: float) -> tuple[ServoState, ...]:
         """Protocol 1.0 (1.0 firmware): one READ per servo (no SYNC READ in 1.0); reads only, no torque."""
         out = []
-        speed_reg, load_reg = MX28_P1["present_speed"], MX28_P1["present_load"]
         for s in self._slots:
             try:
                 reply = self.bus.transact_read(s.p1_pkt, s.id, P1_LEN, "READ state")
@@ -414,19 +411,8 @@ class TorqueServo:
                 return self._failed(exc)
             if reply.error & 0x25:
                 self._fatal(HardwareError(s.id, reply.error, protocol=1))
-            pos, speed, load, volt, temp = _P1.unpack(reply.data)
-            s.voltage, s.temperature = volt * 0.1, float(temp)
-            st = ServoState(
-                t,
-                pos * RAD_PER_TICK,
-                speed_reg.decode(speed) * RAD_S_PER_P1_SPEED,
-                0.0,
-                load_reg.decode(load) * 1e-3,
-                s.voltage,
-                s.temperature,
-                hardware_error=reply.error,
-            )
-            s.state = st
+            st = p1_state(t, reply.data, reply.error)
+            s.voltage, s.temperature, s.state = st.voltage, st.temperature, st
             out.append(st)
         self._failures = 0
         return tuple(out)

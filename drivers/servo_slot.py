@@ -4,10 +4,11 @@ last state. Mutable, and private to the driver: nothing here crosses a module bo
 from __future__ import annotations
 
 import math
+import struct
 
 from drivers import actuation as actuations
 from drivers.actuation import Actuation
-from drivers.control_table import MX28_P1, MX28_P2, ControlTable
+from drivers.control_table import MX28_P1, MX28_P2, RAD_PER_TICK, RAD_S_PER_P1_SPEED, ControlTable
 from drivers.dynamixel import Bus
 from drivers.errors import DriverError
 from drivers.freshness import TickCheck
@@ -18,6 +19,18 @@ from drivers.state import ServoState
 NARROW_START, NARROW_LEN = 120, 16  # Realtime Tick .. Present Position
 WIDE_START, WIDE_LEN = 98, 49  # Bus Watchdog .. Present Temperature
 P1_START, P1_LEN = 36, 8  # Present Position .. Present Temperature (Protocol 1.0)
+_P1 = struct.Struct("<HHHBB")
+
+
+def p1_state(t: float, data: bytes, error: int) -> ServoState:
+    """The state in a Protocol 1.0 reply to the P1_START block (MX-28 1.0 e-manual: Present Position (36),
+    Speed (38), Load (40), Voltage (42), Temperature (43)); Present PWM does not exist there (0)."""
+    pos, speed, load, volt, temp = _P1.unpack(data)
+    speed_rad = MX28_P1["present_speed"].decode(speed) * RAD_S_PER_P1_SPEED
+    load_frac = MX28_P1["present_load"].decode(load) * 1e-3
+    return ServoState(
+        t, pos * RAD_PER_TICK, speed_rad, 0.0, load_frac, volt * 0.1, float(temp), hardware_error=error
+    )
 
 
 class Slot:
