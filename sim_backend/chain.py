@@ -13,10 +13,11 @@ Coulomb-Stribeck level smoothed by tanh(q_k' / smoothing_velocity) plus viscous,
 has its own `PhysicsParams` (motor, friction, thermal node, step: the first joint's step is the grid's).
 
 Integration: fixed-step classical RK4 on (q, q') with the duties held per grid step, on the grid protocol of
-sim_backend.coupled.CoupledArm (a duty written between grid points acts from that instant; a request between
-grid points reports a partial step without committing it): whichever servo's packet brings the plant to the
-clock's now, every joint advances together, each joint's duty asked of its own servo's firmware once per
-grid step. The two-link closed form of sim_backend.coupled is this plant's test oracle on arm2.
+sim_backend.grid_plant, shared with sim_backend.coupled (a duty written between grid points acts from
+that instant; a request between grid points reports a partial step without committing it): whichever
+servo's packet brings the plant to the clock's now, every joint advances together, each joint's duty asked
+of its own servo's firmware once per grid step. The two-link closed form of sim_backend.coupled is this
+plant's test oracle on arm2.
 
 `ChainParams.mass_scale` scales each moving link's mass and inertia (same geometry and centre of mass: a
 denser or lighter part), so that a run can put the true plant off the controller's URDF (the robustness
@@ -34,13 +35,12 @@ from typing import Any
 
 import numpy as np
 
-from sim_backend.coupled import servo_duty_source
-from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, clip_duty, new_state
+from sim_backend.grid_plant import GridPlant
+from sim_backend.physics import PhysicsParams, PhysicsState, new_state
 from sim_backend.stepper import Coefficients
 
-__all__ = ["ChainJoint", "ChainParams", "ChainPlant", "load_chain_model"]
+__all__ = ["ChainParams", "ChainPlant", "load_chain_model"]
 
-_GRID_SNAP = 1e-9
 _MAX_STEP_STIFFNESS = 1.4  # as sim_backend.plant: half RK4's real-axis stability limit
 
 
@@ -83,7 +83,7 @@ def load_chain_model(p: ChainParams) -> Any:
     return model
 
 
-class ChainPlant:
+class ChainPlant(GridPlant):
     """The N-joint plant (module docstring); `joint(k)` is servo k's physics (the ServoPhysics API)."""
 
     def __init__(
@@ -116,12 +116,7 @@ class ChainPlant:
         if theta.shape != (n,) or self._mount.shape != (n,):
             raise ValueError(f"theta0: give {n} angles (and mount {n}), one per joint")
         q0 = theta - self._mount
-        self._servos: list[Any] = [None] * n
-        self._given: list[DutySource] = [None] * n
-        self._duty: list[float | None] = [None] * n
-        self._duty_known = False
-        self._duty_prev: list[float | None] = [None] * n
-        self.joints = tuple(ChainJoint(self, k) for k in range(n))
+        self._init_grid(n, self._h, self._decay)
         temps = np.array([p.ambient_temperature for p in params])
         self._anchor(float(t0), (q0, np.zeros(n), temps))
 
@@ -150,80 +145,12 @@ class ChainPlant:
                 "motor.rotor_inertia or friction.smoothing_velocity, or lower step"
             )
 
-    def joint(self, k: int) -> ChainJoint:
-        return self.joints[k]
+    # -- the dynamics behind the grid protocol (sim_backend.grid_plant) ---------------------------------
+    def joint_params(self, k: int) -> PhysicsParams:
+        return self.params[k]
 
-    def bind(self, k: int, servo: Any) -> None:
-        """Joint k's duty comes from `servo`'s firmware whenever the plant advances (module docstring)."""
-        self._servos[k] = servo
-
-    @property
-    def t(self) -> float:
-        return self._t_last
-
-    # -- integration (the grid protocol of sim_backend.coupled.CoupledArm, N joints) ---------------------
-    def advance_to(self, t: float, k: int, duty: DutySource) -> None:
-        """Every joint to t; joint k (whose servo asked) drives `duty`, the others their servos' firmware."""
-        self._given[k] = duty
-        if t <= self._t_last:
-            return
-        sources = [self._source(j, t) for j in range(self.n)]
-        sources[k] = duty
-        if self._t_last > self._t_c and not self._same_sources(sources):
-            self._x, self._t_c = self._x_last, self._t_last
-            self._duty_prev, self._duty_known = list(self._d_last), False
-        h = self._h
-        n_target = math.floor((t - self._t_anchor) / h + _GRID_SNAP)
-        per_step = any(callable(s) for s in sources)
-        while self._k < n_target:
-            d = self._step_duty(sources)
-            grid = self._t_anchor + self._k * h
-            if self._t_c > grid:  # the rest of a split step
-                dt = grid + h - self._t_c
-                self._x = self._run(self._x, 1, dt, np.exp(-dt / self._tau_th), d)
-                m = 1
-            else:
-                m = 1 if per_step else n_target - self._k
-                self._x = self._run(self._x, m, h, self._decay, d)
-            self._k += m
-            self._t_c = self._t_anchor + self._k * h
-            self._duty_prev = list(d)
-            self._duty_known = False
-        dt = t - self._t_c
-        if dt > _GRID_SNAP * h:
-            d = self._step_duty(sources)
-            x = self._run(self._x, 1, dt, np.exp(-dt / self._tau_th), d)
-        else:
-            x = self._x
-            d = self._duty if self._duty_known else self._duty_prev
-        self._t_last, self._x_last, self._d_last = t, x, list(d)
-
-    def _same_sources(self, sources: list[DutySource]) -> bool:
-        if not self._duty_known:
-            return True
-        for src, held, d in zip(sources, self._step_sources, self._duty, strict=True):
-            if callable(src) or callable(held):
-                if src != held:
-                    return False
-            elif clip_duty(src) != d:
-                return False
-        return True
-
-    def _source(self, j: int, t: float) -> DutySource:
-        servo = self._servos[j]
-        return servo_duty_source(servo, t) if servo is not None else self._given[j]
-
-    def _step_duty(self, sources: list[DutySource]) -> list[float | None]:
-        if self._duty_known:
-            return self._duty
-        out = [
-            clip_duty(
-                src(self._joint_state(j, self._t_c, self._x, self._duty_prev)) if callable(src) else src
-            )
-            for j, src in enumerate(sources)
-        ]
-        self._duty, self._duty_known, self._step_sources = out, True, list(sources)
-        return out
+    def _split_decay(self, dt: float) -> np.ndarray:
+        return np.exp(-dt / self._tau_th)
 
     def _run(self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None]) -> tuple:
         """n RK4 steps of (q, q') with the duties d held, each with the exact thermal update.
@@ -278,14 +205,6 @@ class ChainPlant:
         return np.array(q), np.array(w), np.array(temp)
 
     # -- state ------------------------------------------------------------------------------------------
-    def _anchor(self, t: float, x: tuple) -> None:
-        self._t_anchor, self._k, self._x = t, 0, x
-        self._t_c = t
-        self._step_sources: list[DutySource] = [None] * self.n
-        self._t_last, self._x_last = t, x
-        self._d_last = list(self._duty_prev)
-        self._duty_known = False
-
     def _joint_state(self, j: int, t: float, x: tuple, d: list[float | None]) -> PhysicsState:
         q, w, temp = x
         dj, om = d[j], float(w[j])
@@ -299,9 +218,6 @@ class ChainPlant:
             float(self._v[j]),
             float(temp[j]),
         )
-
-    def state(self, j: int) -> PhysicsState:
-        return self._joint_state(j, self._t_last, self._x_last, self._d_last)
 
     def positions(self) -> tuple[np.ndarray, np.ndarray]:
         """(q, q') of every joint in URDF coordinates at the last time advanced to (copies)."""
@@ -318,32 +234,3 @@ class ChainPlant:
         self._v = self._v.copy()
         self._v[j] = float(v)
         self._anchor(self._t_last, self._x_last)
-
-
-class ChainJoint:
-    """Joint k of a ChainPlant behind the ServoPhysics API that EmulatedServo and EmulatedBus use."""
-
-    def __init__(self, plant: ChainPlant, k: int) -> None:
-        self.plant, self.k = plant, k
-
-    @property
-    def params(self) -> PhysicsParams:
-        return self.plant.params[self.k]
-
-    @property
-    def state(self) -> PhysicsState:
-        return self.plant.state(self.k)
-
-    @property
-    def gear_angle(self) -> float:
-        return self.plant.state(self.k).theta  # a rigid gear train
-
-    def advance_to(self, t: float, duty: DutySource) -> PhysicsState:
-        self.plant.advance_to(t, self.k, duty)
-        return self.plant.state(self.k)
-
-    def set_state(self, theta: float, omega: float) -> None:
-        self.plant.set_state(self.k, theta, omega)
-
-    def set_supply_voltage(self, v: float) -> None:
-        self.plant.set_supply_voltage(self.k, v)

@@ -32,12 +32,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
-from sim_backend.physics import DutySource, PhysicsParams, PhysicsState, clip_duty, new_state
+from sim_backend.grid_plant import GridPlant
+from sim_backend.physics import PhysicsParams, PhysicsState, new_state
 from sim_backend.stepper import Coefficients
 
-_GRID_SNAP = 1e-9
 _MAX_STEP_STIFFNESS = 1.4  # as sim_backend.plant: half RK4's real-axis stability limit
 
 
@@ -69,15 +68,7 @@ class TwoLinkParams:
         return b11, b12, b22, h * (2 * w1 * w2 + w2 * w2), -h * w1 * w1, g1, m2 * lc2 * g * s12
 
 
-def servo_duty_source(servo: Any, t: float) -> DutySource:
-    """What `servo`'s firmware drives over (its last update, t]: its held duty, or its per-step loop.
-
-    EmulatedServo.duty_source, the choice its own update makes, so that a joint advanced by the other
-    servo's packet follows its own firmware exactly as if its own packet had triggered the step."""
-    return servo.duty_source(t)
-
-
-class CoupledArm:
+class CoupledArm(GridPlant):
     """The two-link plant (module docstring); `joint(k)` is servo k's physics (the ServoPhysics API)."""
 
     def __init__(
@@ -102,98 +93,18 @@ class CoupledArm:
                 "plant: step * friction slope / joint inertia is too stiff for RK4: raise "
                 "motor.rotor_inertia or friction.smoothing_velocity, or lower step"
             )
-        self._h = params.step
-        self._decay = math.exp(-params.step / params.thermal_time_constant)
+        self._init_grid(2, params.step, math.exp(-params.step / params.thermal_time_constant))
         self._v = [params.motor.supply_voltage] * 2
-        self._servos: list[Any] = [None, None]
-        self._given: list[DutySource] = [None, None]  # the last duty each joint's servo passed
-        self._duty: list[float | None] = [None, None]  # duties held over the current grid step
-        self._duty_known = False
-        self._duty_prev: list[float | None] = [None, None]
-        self.joints = (CoupledJoint(self, 0), CoupledJoint(self, 1))
         temp = params.ambient_temperature
         th = (float(theta0[0]), float(theta0[1]))
         self._anchor(float(t0), (th[0], 0.0, th[1], 0.0, temp, temp))
 
-    def joint(self, k: int) -> CoupledJoint:
-        return self.joints[k]
+    # -- the dynamics behind the grid protocol (sim_backend.grid_plant) ---------------------------------
+    def joint_params(self, k: int) -> PhysicsParams:
+        return self.params
 
-    def bind(self, k: int, servo: Any) -> None:
-        """Joint k's duty comes from `servo`'s firmware whenever the plant advances (module docstring)."""
-        self._servos[k] = servo
-
-    # -- integration ------------------------------------------------------------------------------------
-    @property
-    def t(self) -> float:
-        return self._t_last
-
-    def advance_to(self, t: float, k: int, duty: DutySource) -> None:
-        """Both joints to t; joint k (whose servo asked) drives `duty`, the other its servo's firmware.
-
-        As ServoPhysics.advance_to: the duties act from the last time advanced to, splitting its grid step
-        there when either joint's duty is not the one already held over that step."""
-        self._given[k] = duty
-        if t <= self._t_last:
-            return
-        sources = [self._source(j, t) for j in (0, 1)]
-        sources[k] = duty
-        if self._t_last > self._t_c and not self._same_sources(sources):
-            self._x, self._t_c = self._x_last, self._t_last
-            self._duty_prev, self._duty_known = list(self._d_last), False
-        h = self._h
-        n_target = math.floor((t - self._t_anchor) / h + _GRID_SNAP)
-        per_step = callable(sources[0]) or callable(sources[1])
-        while self._k < n_target:
-            d = self._step_duty(sources)
-            grid = self._t_anchor + self._k * h
-            if self._t_c > grid:  # the rest of a split step
-                dt = grid + h - self._t_c
-                self._x = self._run(self._x, 1, dt, math.exp(-dt / self.params.thermal_time_constant), d)
-                n = 1
-            else:
-                n = 1 if per_step else n_target - self._k
-                self._x = self._run(self._x, n, h, self._decay, d)
-            self._k += n
-            self._t_c = self._t_anchor + self._k * h
-            self._duty_prev = list(d)
-            self._duty_known = False
-        dt = t - self._t_c
-        if dt > _GRID_SNAP * h:
-            d = self._step_duty(sources)
-            x = self._run(self._x, 1, dt, math.exp(-dt / self.params.thermal_time_constant), d)
-        else:
-            x = self._x
-            d = self._duty if self._duty_known else self._duty_prev
-        self._t_last, self._x_last, self._d_last = t, x, list(d)
-
-    def _same_sources(self, sources: list[DutySource]) -> bool:
-        """Whether both joints' duties are those already held over the current grid step."""
-        if not self._duty_known:
-            return True
-        for src, held, d in zip(sources, self._step_sources, self._duty, strict=True):
-            if callable(src) or callable(held):
-                if src != held:
-                    return False
-            elif clip_duty(src) != d:
-                return False
-        return True
-
-    def _source(self, j: int, t: float) -> DutySource:
-        servo = self._servos[j]
-        return servo_duty_source(servo, t) if servo is not None else self._given[j]
-
-    def _step_duty(self, sources: list[DutySource]) -> list[float | None]:
-        if self._duty_known:
-            return self._duty
-        out: list[float | None] = []
-        for j, src in enumerate(sources):
-            out.append(
-                clip_duty(
-                    src(self._joint_state(j, self._t_c, self._x, self._duty_prev)) if callable(src) else src
-                )
-            )
-        self._duty, self._duty_known, self._step_sources = out, True, list(sources)
-        return out
+    def _split_decay(self, dt: float) -> float:
+        return math.exp(-dt / self.params.thermal_time_constant)
 
     def _run(self, x: tuple[float, ...], n: int, h: float, decay: float, d: list[float | None]) -> tuple:
         """n RK4 steps of (q1, q1', q2, q2') with the duties d held, each with the exact thermal update."""
@@ -245,22 +156,11 @@ class CoupledArm:
         return q1, w1, q2, w2, temp1, temp2
 
     # -- state ------------------------------------------------------------------------------------------
-    def _anchor(self, t: float, x: tuple[float, ...]) -> None:
-        self._t_anchor, self._k, self._x = t, 0, x
-        self._t_c = t  # the time of the committed state _x: grid point k, or a split inside step k
-        self._step_sources: list[DutySource] = [None, None]
-        self._t_last, self._x_last = t, x
-        self._d_last = list(self._duty_prev)
-        self._duty_known = False
-
     def _joint_state(self, j: int, t: float, x: tuple[float, ...], d: list[float | None]) -> PhysicsState:
         th, om, temp = x[2 * j], x[2 * j + 1], x[4 + j]
         dj = d[j]
         i = 0.0 if dj is None else (dj * self._v[j] - self._c.ke * om) * self._c.inv_r
         return new_state(t, th, om, i, self._c.kt * i, self._v[j], temp)
-
-    def state(self, j: int) -> PhysicsState:
-        return self._joint_state(j, self._t_last, self._x_last, self._d_last)
 
     def set_state(self, j: int, theta: float, omega: float) -> None:
         x = list(self._x_last)
@@ -272,32 +172,3 @@ class CoupledArm:
             raise ValueError(f"supply voltage {v!r}: use a finite value >= 0")
         self._v[j] = float(v)
         self._anchor(self._t_last, self._x_last)
-
-
-class CoupledJoint:
-    """Joint k of a CoupledArm behind the ServoPhysics API that EmulatedServo and EmulatedBus use."""
-
-    def __init__(self, plant: CoupledArm, k: int) -> None:
-        self.plant, self.k = plant, k
-
-    @property
-    def params(self) -> PhysicsParams:
-        return self.plant.params
-
-    @property
-    def state(self) -> PhysicsState:
-        return self.plant.state(self.k)
-
-    @property
-    def gear_angle(self) -> float:
-        return self.plant.state(self.k).theta  # a rigid gear train
-
-    def advance_to(self, t: float, duty: DutySource) -> PhysicsState:
-        self.plant.advance_to(t, self.k, duty)
-        return self.plant.state(self.k)
-
-    def set_state(self, theta: float, omega: float) -> None:
-        self.plant.set_state(self.k, theta, omega)
-
-    def set_supply_voltage(self, v: float) -> None:
-        self.plant.set_supply_voltage(self.k, v)
