@@ -221,12 +221,33 @@ class Run:
         summary["exit_code"] = reason.exit_code if confirmed else STOP_UNCONFIRMED_EXIT
         with contextlib.suppress(Exception):
             self.sink.close()
+        failure = getattr(self.sink, "failure", None)
+        if failure and not reason.is_fault:  # the plan ran, but its recording did not all reach the disk
+            reason, detail = self._recording_failed(summary, failure, confirmed)
         if self.write_summary is not None:
             try:
                 self.write_summary(summary)
             except Exception as exc:  # the summary is still returned (and printed) by the caller
                 self.log_line(f"could not write the summary: {exc}")
         return reason, detail, summary
+
+    def _recording_failed(
+        self, summary: dict[str, Any], failure: str, confirmed: bool
+    ) -> tuple[ExitReason, str]:
+        """A write error that surfaced only at the final flush (the run outran the writer): the run ends
+        `recording_error` all the same, in its summary too."""
+        reason = ExitReason.RECORDING_ERROR
+        self._event(f"{reason.value}: {failure}", "error")
+        summary.update(
+            exit_reason=reason.value,
+            detail=failure,
+            exit_code=reason.exit_code if confirmed else STOP_UNCONFIRMED_EXIT,
+            events=[
+                *summary["events"],
+                {"t": self.events[-1][0], "text": self.events[-1][1], "level": "error"},
+            ],
+        )
+        return reason, failure
 
     def _supply_sag(self) -> None:
         """A warning note when a servo's measured supply fell more than SUPPLY_SAG of its value at arming:

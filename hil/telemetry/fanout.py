@@ -49,3 +49,8 @@ class MultiSink:
     @property
     def dropped(self) -> int:
         return sum(int(getattr(s, "dropped", 0)) for s in self.sinks)
+
+    @property
+    def failure(self) -> str | None:
+        """The first sink's account of a recording that went wrong (RunRecorder.failure), else None."""
+        return next((f for s in self.sinks if (f := getattr(s, "failure", None))), None)

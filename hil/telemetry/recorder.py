@@ -39,6 +39,9 @@ from hil.telemetry.ring import RowRing
 from hil.telemetry.schema import CYCLE_COLUMNS, Event, check_level, column_unit
 
 JOURNAL_SUFFIX = ".partial.arrows"
+# Rows per record batch: a writer that fell behind (virtual time outruns it) writes its backlog in pieces,
+# so that a disk that fills up keeps every piece that fitted instead of losing the whole backlog.
+BATCH_ROWS = 256
 EVENTS_SUFFIX = ".partial.events.jsonl"
 _EVENTS_KEY = b"tbg_hil.events"
 
@@ -181,13 +184,14 @@ class RunRecorder:
                 return
             rows = self._ring.take()
             try:
-                if len(rows):
+                for i in range(0, len(rows), BATCH_ROWS):
+                    part = rows[i : i + BATCH_ROWS]
                     batch = pa.RecordBatch.from_arrays(
-                        [pa.array(rows[:, k]) for k in range(rows.shape[1])], schema=self._schema
+                        [pa.array(part[:, k]) for k in range(part.shape[1])], schema=self._schema
                     )
                     self._writer.write_batch(batch)
                     self._file.flush()
-                    self.rows_written += len(rows)
+                    self.rows_written += len(part)
                 while self._events:
                     ev = self._events.popleft()
                     self._all_events.append(ev)
@@ -235,6 +239,17 @@ class RunRecorder:
             with contextlib.suppress(OSError):
                 os.close(self._lock)
             self._lock = -1
+
+    @property
+    def failure(self) -> str | None:
+        """What went wrong with the recording once it is closed (write errors, rows dropped), else None."""
+        if not (self.write_errors or self.dropped):
+            return None
+        last = f" (last: {self.last_error})" if self.last_error else ""
+        return (
+            f"recording {self.path}: {self.rows_written} rows saved, {self.dropped} rows dropped, "
+            f"{self.write_errors} write errors{last}"
+        )
 
     @property
     def saved(self) -> bool:
