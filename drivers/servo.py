@@ -61,6 +61,7 @@ from drivers.errors import (
 )
 from drivers.freshness import stale_watchdog
 from drivers.models import ServoModel, model_by_name, model_by_number
+from drivers.operating_mode import restore_modes
 from drivers.safe_stop import stop_servo
 from drivers.scan import require_here
 from drivers.servo_slot import NARROW_LEN, NARROW_START, P1_LEN, WIDE_LEN, WIDE_START, p1_state
@@ -208,7 +209,10 @@ class TorqueServo:
                 raise HardwareError(sid, hw)
             self._set(s, "bus_watchdog", 0)
             self._set(s, "return_delay_time", 0, skip_if_equal=True)
-            self._set(s, "operating_mode", act.operating_mode, skip_if_equal=True)
+            mode = self._read_back(sid, s.table["operating_mode"])
+            s.found_mode = mode if s.found_mode is None else s.found_mode  # the first configure's
+            if mode != act.operating_mode:
+                self._set(s, "operating_mode", act.operating_mode)
             for name, value in act.limits:
                 self._set(s, name, value, skip_if_equal=True)
             self._set(s, "status_return_level", 1)
@@ -293,9 +297,11 @@ class TorqueServo:
         return StopReport(confirmed, tuple(failures))
 
     def close(self) -> None:
-        """Safe stop if armed, then release the port."""
+        """Safe stop if armed, the Operating Modes found at configure back where asked (restore_modes),
+        then release the port."""
         if self._enabled:
             self.safe_stop()
+        self.stop_log.extend(restore_modes(self.bus, self._slots))
         self.bus.close()
 
     @property

@@ -39,6 +39,7 @@ class Slot:
     __slots__ = (
         "act",
         "current_scale",
+        "found_mode",
         "id",
         "model",
         "narrow_pkt",
@@ -60,6 +61,7 @@ class Slot:
         self.table: ControlTable = MX28_P2 if bus.protocol == 2 else MX28_P1
         self.current_scale = 0.0
         self.act: Actuation | None = None
+        self.found_mode: int | None = None  # Operating Mode (11) as configure() found it
         self.voltage = self.temperature = math.nan  # not measured yet
         self.state: ServoState | None = None
         self.ticks = TickCheck()  # Realtime Tick: tells a late reply from this cycle's

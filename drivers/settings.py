@@ -14,13 +14,16 @@ class ServoSettings:
     """One servo: its ID, the PWM limit (duty fraction, written to PWM Limit(36)), its motor model (None:
     the model's own constants, drivers/models), the model it must be (None: whichever shipped model
     answers; checked against Model Number(0) at connect) and its actuation ("auto": current mode where
-    the model has current sensing, else PWM; "pwm"; "current")."""
+    the model has current sensing, else PWM; "pwm"; "current"). restore_mode: on close, with torque off
+    confirmed, write back the Operating Mode found at configure (identify drives a current-mode servo in
+    PWM mode for its experiments and leaves it as it found it)."""
 
     id: int = field(default=1, metadata={"lo": 0, "hi": 252})
     pwm_limit: float = field(default=1.0, metadata={"lo": 0, "lo_open": True, "hi": 1.0, "unit": "duty"})
     motor: MotorModel | None = None
     model: str | None = None
     actuation: str = field(default="auto", metadata={"choices": ("auto", "pwm", "current")})
+    restore_mode: bool = False
 
 
 @dataclass(frozen=True, slots=True)

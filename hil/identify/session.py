@@ -87,10 +87,20 @@ def _connector(cfg: AppConfig, options: IdentifyOptions, joint: JointConfig, clo
     servo itself refuses more; and the in-process emulator's bus, if that is the backend."""
     from drivers.servo import ServoSettings
     from hil import wiring
+    from hil.wiring.servo_models import joint_servo
 
     use_hw = wiring.use_hardware(cfg, options.port, options.emulator, options.virtual_time)
     motor = wiring.motor_model(cfg)
-    servos = [ServoSettings(id=joint.id, pwm_limit=options.spec.duty_max)]
+    servos = [
+        ServoSettings(
+            id=joint.id,
+            pwm_limit=options.spec.duty_max,
+            motor=motor,
+            model=joint_servo(joint).name,
+            actuation="pwm",
+            restore_mode=True,
+        )
+    ]
     if use_hw:
         port = options.port or cfg.experiment.port
         advice = wiring.low_latency_advice(port)
