@@ -46,6 +46,8 @@ def run_loop(
         verdict = supervisor.check(t, cmd)
         p2 = perf()
         values = {"theta": cmd.q, "dtheta": cmd.dq, "voltage": states.voltage}
+        if states.current is not None:  # Present Current [A], NaN without current sensing
+            values["current"] = states.current
         if verdict.stop is not None:
             if not cmd.done:
                 log.append(t, cmd.phase, values, (p1 - p0, p2 - p1, 0.0))

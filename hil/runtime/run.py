@@ -175,10 +175,10 @@ class Run:
         states = self._first_valid_read()
         plan = self.controller.on_activate(states)
         q, dq = self.controller.joint_coordinates(states)
-        self.cycles.append(
-            self.clock.now(), Phase.FIRST_READ, {"theta": q, "dtheta": dq, "voltage": states.voltage},
-            (time.perf_counter() - p, 0.0, 0.0),
-        )  # fmt: skip
+        first = {"theta": q, "dtheta": dq, "voltage": states.voltage}
+        if states.current is not None:
+            first["current"] = states.current
+        self.cycles.append(self.clock.now(), Phase.FIRST_READ, first, (time.perf_counter() - p, 0.0, 0.0))
         tau_max = self.torque_limit(states)
         sup.set_clamp(tau_max)
         clamp = ", ".join(f"{x:.3f}" for x in tau_max)

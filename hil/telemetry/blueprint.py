@@ -39,6 +39,7 @@ _CYCLE_GROUPS: tuple[SeriesGroup, ...] = (
     SeriesGroup("plots/duty", ("duty", "saturated"), ("duty", "saturated (0/1)"), "PWM duty"),
     SeriesGroup("plots/goal_pwm", ("goal_pwm",), ("Goal PWM",), "Goal PWM (counts)"),
     SeriesGroup("plots/voltage", ("voltage",), ("voltage",), "supply (V)"),
+    SeriesGroup("plots/current", ("current",), ("Present Current",), "Present Current (A)"),
     SeriesGroup(
         "plots/timing",
         ("period", "t_read", "t_compute", "t_write", "t_log"),
@@ -87,9 +88,8 @@ def build_blueprint(groups: Sequence[SeriesGroup], window: float = 10.0) -> rrb.
     }
     motion = [views.pop(e) for e in ("plots/theta", "plots/dtheta", "plots/error") if e in views]
     effort = [views.pop(e) for e in ("plots/v", "plots/tau") if e in views]
-    effort_tabs = [
-        views.pop(e) for e in ("plots/duty", "plots/goal_pwm", "plots/voltage", "plots/state") if e in views
-    ]
+    tabs = ("plots/duty", "plots/goal_pwm", "plots/current", "plots/voltage", "plots/state")
+    effort_tabs = [views.pop(e) for e in tabs if e in views]
     timing = [views.pop("plots/timing")] if "plots/timing" in views else []
     rest = list(views.values())
     if effort_tabs:

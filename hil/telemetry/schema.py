@@ -1,6 +1,6 @@
 """The per-cycle record shared by the loop and every telemetry sink.
 
-One row per control cycle, float64 throughout, SI units (s, rad, rad/s, rad/s^2, N m, V). The loop
+One row per control cycle, float64 throughout, SI units (s, rad, rad/s, rad/s^2, N m, V, A). The loop
 fills a preallocated row (index it with `COLUMN_INDEX`) and hands it to `Sink.append`; a sink copies
 it and returns, so the loop may reuse the row at once.
 """
@@ -28,6 +28,7 @@ CYCLE_COLUMNS: tuple[str, ...] = (
     "goal_pwm",
     "saturated",
     "voltage",
+    "current",
     "period",
     "t_read",
     "t_compute",
@@ -41,7 +42,7 @@ COLUMN_INDEX: Mapping[str, int] = {name: i for i, name in enumerate(CYCLE_COLUMN
 # The columns that exist once per joint; the rest (t, period, the phase timings, state) once per cycle.
 PER_JOINT_COLUMNS: tuple[str, ...] = (
     "theta", "dtheta", "theta_ref", "dtheta_ref", "e1", "e2", "v", "tau", "duty", "goal_pwm", "saturated",
-    "voltage",
+    "voltage", "current",
 )  # fmt: skip
 
 
@@ -82,6 +83,9 @@ COLUMN_UNITS: Mapping[str, str] = {
     "goal_pwm": "count",  # Goal PWM register value sent (e-manual: Goal PWM, +-885)
     "saturated": "bool",  # 1 when the torque clamp was active this cycle
     "voltage": "V",
+    # Present Current (126), measured in the cycle's read (any mode); NaN where the servo has no current
+    # sensing (MX-28, XL430: 126 is Present Load there) and on cycles without a read
+    "current": "A",
     "period": "s",  # time since the previous cycle started
     "t_read": "s",
     "t_compute": "s",
