@@ -156,6 +156,9 @@ def identify(
             record = None
         finally:
             outcome = sup.stop(group, reason, detail)
+    for note in getattr(group, "stop_log", ()):  # the Operating Mode not written back (torque not off)
+        if "Operating Mode" in note:
+            print(f"tbg-hil identify: warning: {note}", file=sys.stderr)
     result = IdentifyResult(
         reason, detail, outcome.stop, info, record, joint=joint, model=model, emulator=emulator
     )
