@@ -3,6 +3,10 @@ the run's supervisor -> the supervisor's safe stop -> the fits (hil.identify.fit
 
 Every exit goes through `Supervisor.stop` (torque off, confirmed by reading back), as `run`'s does; the
 fits run only on a completed sequence, with torque already off.
+
+The experiments command duty, so the joint's servo is driven in PWM mode (Operating Mode 16) whatever its
+`actuation`: a current-mode servo (XM430, MX-64/106(2.0), XL330, XC330) is switched for the sequence, and
+the driver writes the mode it found back once torque off reads back (drivers/operating_mode.py).
 """
 
 from __future__ import annotations
