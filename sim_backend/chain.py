@@ -23,6 +23,13 @@ plant's test oracle on arm2.
 denser or lighter part), so that a run can put the true plant off the controller's URDF (the robustness
 check of Theorem 3.3). The encoder and velocity quantization, the control table and the servo ID are each
 servo's own (sim_backend.servo). Backlash is not modelled here (a ValueError).
+
+`ChainParams.rest_until_armed`: the links rest in their power-up pose, held still (a real arm sits on its
+stand, or in the user's hand, when it is switched on), until any joint's bridge first drives (a servo took
+torque: duty not None); from then on gravity and the motors alone. Without it a pose that is not an
+equilibrium falls at once with every bridge open: the emulator has no table and no contacts, so an OMX
+switched on in its home pose swung through its base to hang near q_2 = pi before a client had armed it
+(issue 27).
 """
 
 from __future__ import annotations
@@ -50,13 +57,15 @@ class ChainParams:
     paths); gravity [m/s^2] along the URDF world's -z; mass_scale: one factor per moving joint's child link
     (mass and rotational inertia; () = all 1); theta0: each joint's angle at power-up [rad] (() = the
     `[emulator] theta0` for every joint); mount: each servo's angle at the URDF's q = 0 [rad] (() = 0; a
-    real OMX reads 2048 ticks = pi there): the servo reports q + mount."""
+    real OMX reads 2048 ticks = pi there): the servo reports q + mount; rest_until_armed: the links are held
+    in the power-up pose until a joint first drives (module docstring)."""
 
     urdf: str
     gravity: float = field(default=9.80665, metadata={"lo": 0.0, "unit": "m/s^2"})
     mass_scale: tuple[float, ...] = ()
     theta0: tuple[float, ...] = ()
     mount: tuple[float, ...] = ()
+    rest_until_armed: bool = False
 
     def __post_init__(self) -> None:
         if any(not (math.isfinite(s) and s > 0.0) for s in self.mass_scale):
@@ -118,6 +127,7 @@ class ChainPlant(GridPlant):
         q0 = theta - self._mount
         self._init_grid(n, self._h, self._decay)
         temps = np.array([p.ambient_temperature for p in params])
+        self.resting = bool(chain.rest_until_armed)  # held in the power-up pose until a joint drives
         self._anchor(float(t0), (q0, np.zeros(n), temps))
 
     def _setup_coefficients(self) -> None:
@@ -160,6 +170,13 @@ class ChainPlant(GridPlant):
         rng = range(self.n)
         q, w, temp = x[0].tolist(), x[1].tolist(), x[2].tolist()
         drv = [dj is not None for dj in d]
+        if self.resting and any(drv):
+            self.resting = False  # the first duty: from this step on the arm is free of its rest
+        if self.resting:  # still on its stand: no motion, every winding cold (bridges open)
+            dec = decay.tolist()
+            for _ in range(n):
+                temp = [temp[j] * dec[j] + (1.0 - dec[j]) * self._t_amb[j] for j in rng]
+            return x[0], np.zeros(self.n), np.array(temp)
         dv = [0.0 if dj is None else dj * v for dj, v in zip(d, self._v.tolist(), strict=True)]
         kt, inv_r, ke = self._kt.tolist(), self._inv_r.tolist(), self._ke.tolist()
         u = [kt[j] * inv_r[j] * dv[j] for j in rng]
