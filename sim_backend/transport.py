@@ -17,7 +17,9 @@ which they become readable:
 
 A host at a baud rate no servo listens at gets no valid reply, as on a real bus (the servos' UARTs see
 framing errors). Instruction packets pass the fault injector (`sim_backend.faults`) before any servo
-hears them; each servo's supply follows `sim_backend.supply` when `[emulator.supply]` is set.
+hears them; each servo's supply follows `sim_backend.supply` when `[emulator.supply]` is set. On a
+`sim_backend.catchup.LaggingClock` a packet's catch-up integration is bounded: an emulator that cannot keep
+up with real time drops behind it (`clock.lag`) instead of making every transaction longer than the last.
 `bus.counters` counts received instruction packets and sent status packets per instruction name, so a
 test can prove what one control cycle costs on the wire.
 """
@@ -33,6 +35,7 @@ from dataclasses import dataclass, field
 import serial
 from dynamixel_sdk import PortHandler
 
+from sim_backend.catchup import LaggingClock
 from sim_backend.chain import ChainParams, ChainPlant
 from sim_backend.clock import Clock
 from sim_backend.control_table import code_from_baud
@@ -107,6 +110,7 @@ class EmulatedBus:
             self.set_supply(supply)
         self._last_rx = -math.inf
         self._rx_baud: int | None = None
+        self._t_caught = clock.now()  # every servo's physics is at least here (see _catch_up)
 
     def servo(self, servo_id: int) -> EmulatedServo:
         for s in self.servos:
@@ -133,17 +137,39 @@ class EmulatedBus:
     def tick(self, now: float | None = None) -> None:
         """Bring every servo's physics up to `now` (the pty server calls this while idle, so that a packet
         never waits for a long catch-up integration)."""
-        now = self.clock.now() if now is None else now
+        now = self._catch_up(self.clock.now() if now is None else now)
         self._run_delayed(now)
+        self._bring(now)
+
+    def _bring(self, t: float) -> None:
         for s in self.servos:
             if self._supplies:
-                self._power(s, now)
-            s.update(now)
+                self._power(s, t)
+            s.update(t)
+
+    def _catch_up(self, now: float) -> float:
+        """On a LaggingClock: every servo brought towards `now` in chunks until the host's time budget is
+        spent; the time reached (now, or earlier with the rest dropped into the clock's lag). Otherwise
+        `now`, the servos left to integrate it themselves."""
+        clock = self.clock
+        # _t_caught moves only when every servo is brought (a servo at another baud hears no packet)
+        if not isinstance(clock, LaggingClock) or now - self._t_caught <= clock.chunk:
+            return now
+        start = clock.host.now()
+        t = self._t_caught
+        while t < now:
+            t = min(t + clock.chunk, now)
+            self._bring(t)
+            if t < now and clock.host.now() - start > clock.budget:
+                clock.drop(now - t)
+                now = t
+        self._t_caught = now
+        return now
 
     # ---- host -> servos ----------------------------------------------------------------------------------
     def receive(self, data: bytes, baud: int, t: float | None = None) -> None:
         """Bytes from the host, written at `baud`, finishing their write at `t` (default: now)."""
-        now = self.clock.now() if t is None else t
+        now = self._catch_up(self.clock.now() if t is None else t)
         self._run_delayed(now)
         self._out.request(now)  # a late reply held for the next request lands in this transaction
         if baud != self._rx_baud or (self.wire_timing and now - self._last_rx > INTER_BYTE_TIMEOUT):

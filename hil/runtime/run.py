@@ -110,6 +110,7 @@ class Run:
         self.group: JointGroup | None = None
         self.events: list[tuple[float, str, str]] = []
         self.notes: list[str] = []
+        self.stop_notes: list[Callable[[], str | None]] = []  # asked after the stop: a warning, or None
         self.feasibility: list[dict[str, Any]] = []
         self.outcome: Outcome | None = None
 
@@ -208,6 +209,10 @@ class Run:
             else:
                 self._event("stop not read back (torque was never switched on by this run)", "info")
         self._supply_sag()  # its note belongs to the record
+        for ask in self.stop_notes:
+            text = ask()
+            if text:
+                self._note(text)
         record = self.record()
         joints = joint_reports(record)  # the rows are final: their settling is computed once
         if reason is ExitReason.COMPLETED:  # the plan ran to its end: did it do what it promised?

@@ -45,7 +45,7 @@ from hil.laws.tbg import TBG
 from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
-from hil.wiring.group import emulator_connect, joint_group
+from hil.wiring.group import emulator_connect, emulator_lag_note, joint_group
 from hil.wiring.servo_models import capability, is_current_mode, motor_for, run_servo
 
 
@@ -392,6 +392,8 @@ def build_experiment(
     if prepared is not None:
         notes.append(prepared.describe())
     run.notes.extend(notes)
+    if emulator is not None:
+        run.stop_notes.append(lambda: emulator_lag_note(emulator))
     return Experiment(cfg, options, clock, run, emulator, recorder, prepared)
 
 

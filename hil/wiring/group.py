@@ -30,8 +30,28 @@ def emulator_bus(cfg: AppConfig, clock: Clock) -> Any:
         else:
             table["models"] = names
     ecfg = emulator_config(table, f"{cfg.source} [emulator]")
-    # Virtual time is lock step: replies are ready at once (no wire time against a clock that jumps).
-    return build_bus(ecfg, clock, wire_timing=False if isinstance(clock, VirtualClock) else None)
+    if isinstance(clock, VirtualClock):
+        # Virtual time is lock step: replies are ready at once (no wire time against a clock that jumps).
+        return build_bus(ecfg, clock, wire_timing=False)
+    # Real time: a bus call's catch-up is bounded, so that a plant costlier than real time drops behind
+    # the clock instead of stretching every transaction, and the run's stop (signals) stays prompt.
+    from sim_backend.catchup import LaggingClock
+
+    return build_bus(ecfg, LaggingClock(clock))
+
+
+def emulator_lag_note(bus_emu: Any) -> str | None:
+    """The run's note when the in-process emulator dropped behind real time (sim_backend.catchup), else
+    None."""
+    clock = getattr(bus_emu, "clock", None)
+    lag, cuts = getattr(clock, "lag", 0.0), getattr(clock, "cut_short", 0)
+    if not cuts:
+        return None
+    return (
+        f"the in-process emulator fell {lag:.3f} s behind real time ({cuts} catch-ups cut short at "
+        f"{clock.budget * 1e3:g} ms): its physics could not keep up on this machine, so the emulated arm "
+        "ran slower than the clock; this run's timing figures are this machine's, not a servo bus's"
+    )
 
 
 def emulator_port(bus_emu: Any) -> Any:

@@ -1,0 +1,48 @@
+"""Real time that the emulator cannot keep up with: a bounded catch-up, and the lag it leaves.
+
+The emulator integrates lazily: a packet brings the physics from its last time to the packet's arrival.
+When integrating costs more host time than the time it covers (a 4-joint chain at 1 kHz on a loaded
+2-core machine), every transaction finds a longer gap than the last and takes longer still: the host's
+cycles grow without bound, and a stop request (SIGTERM, Ctrl-C), which the host's loop polls between
+transactions, waited 89 s for the OMX at load 10 (issue 27), its safe stop's packets each waiting on the
+backlog too. A real servo never falls behind; an emulator that cannot keep up must drop behind and say so.
+
+`LaggingClock` is the emulator's time: the host's clock minus `lag`. An `EmulatedBus` on one catches up
+in chunks of `chunk` [s of emulated time] and, once a catch-up has taken `budget` [s of host time], stops
+where it is: the rest of the gap is added to `lag` (the emulated world ran slower than the clock there)
+and counted in `cut_short`. A bus call then costs at most about `budget` plus one chunk's integration,
+whatever the backlog. A catch-up shorter than one chunk is never cut, so a bus that keeps up is exactly
+the unbounded one.
+"""
+
+from __future__ import annotations
+
+from sim_backend.clock import Clock
+
+__all__ = ["CATCH_UP_BUDGET_S", "CATCH_UP_CHUNK_S", "LaggingClock"]
+
+CATCH_UP_BUDGET_S = 0.02  # [s] host time one bus call may spend catching up (a 1 kHz host's 20 cycles)
+CATCH_UP_CHUNK_S = 0.005  # [s] emulated time integrated between two looks at the host's clock
+
+
+class LaggingClock:
+    """The emulator's clock: `host.now() - lag` (module docstring)."""
+
+    def __init__(
+        self, host: Clock, budget: float = CATCH_UP_BUDGET_S, chunk: float = CATCH_UP_CHUNK_S
+    ) -> None:
+        if not (budget > 0.0 and chunk > 0.0):
+            raise ValueError(f"budget and chunk must be > 0, got {budget!r}, {chunk!r}")
+        self.host = host
+        self.budget = float(budget)
+        self.chunk = float(chunk)
+        self.lag = 0.0  # [s] how far the emulated time is behind the host's
+        self.cut_short = 0  # catch-ups stopped at the budget
+
+    def now(self) -> float:
+        return self.host.now() - self.lag
+
+    def drop(self, dt: float) -> None:
+        """The emulated world skips `dt` of the host's time (a catch-up cut short)."""
+        self.lag += dt
+        self.cut_short += 1

@@ -1,0 +1,93 @@
+"""The bounded catch-up of an emulated bus on a `LaggingClock` (sim_backend.catchup), in injected time.
+
+A host clock whose every reading costs `cost` seconds stands for a machine on which integrating is slow:
+the catch-up looks at it once per chunk, so the budget is spent after a number of chunks known here.
+- a backlog of 10 s is not integrated in one transaction: the packet is answered after at most
+  budget / cost + 1 chunks of emulated time, the rest of the backlog is the clock's lag, counted once;
+- a bus that keeps up (gaps shorter than a chunk, or a reading that costs nothing) is the unbounded bus:
+  the same trajectory to the bit, lag 0."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from dynamixel_sdk import PacketHandler
+
+from hil.clock import VirtualClock
+from sim_backend.catchup import LaggingClock
+from sim_backend.transport import EmulatedPortHandler, EmulatorConfig, build_bus
+
+BAUD = 3_000_000
+GOAL_PWM, TORQUE_ENABLE, OPERATING_MODE, PRESENT_POSITION = 100, 64, 11, 132
+
+
+class CostlyClock:
+    """Host time that advances by `cost` at every reading (and by `advance`)."""
+
+    def __init__(self, cost: float) -> None:
+        self.t, self.cost = 0.0, cost
+
+    def now(self) -> float:
+        self.t += self.cost
+        return self.t
+
+    def advance(self, dt: float) -> None:
+        self.t += dt
+
+
+def _bus(clock):
+    bus = build_bus(EmulatorConfig(ids=(1,), baud=BAUD, theta0=0.3), clock, wire_timing=False)
+    port = EmulatedPortHandler(bus)
+    assert port.openPort() and port.setBaudRate(BAUD)
+    ph = PacketHandler(2.0)
+    assert ph.write1ByteTxRx(port, 1, OPERATING_MODE, 16)[1] == 0  # PWM mode
+    assert ph.write1ByteTxRx(port, 1, TORQUE_ENABLE, 1)[1] == 0
+    assert ph.write2ByteTxRx(port, 1, GOAL_PWM, 300)[1] == 0  # the pendulum swings up: real motion
+    return bus, port, ph
+
+
+def test_a_backlog_is_not_caught_up_in_one_transaction_but_dropped_into_the_lag() -> None:
+    cost, budget, chunk = 1e-3, 0.02, 0.005
+    host = CostlyClock(cost)
+    clock = LaggingClock(host, budget=budget, chunk=chunk)
+    bus, port, ph = _bus(clock)
+    servo = bus.servo(1)
+    t_before = servo.physics.state.t
+    host.advance(10.0)  # a 10 s backlog (a plant that cost more than real time for a while)
+    _, result, _ = ph.read4ByteTxRx(port, 1, PRESENT_POSITION)
+    assert result == 0  # answered
+    covered = servo.physics.state.t - t_before
+    # one reading per chunk: the budget is spent after budget / cost chunks, the last one finished
+    max_chunks = math.ceil(budget / cost) + 1
+    assert chunk <= covered <= max_chunks * chunk + 1e-9, covered
+    assert clock.cut_short == 1
+    # the backlog, less what was integrated, is the lag (the host's time spent meanwhile is not)
+    assert 10.0 - max_chunks * chunk - 1e-9 <= clock.lag <= 10.0
+    # the emulated time goes on from where the catch-up stopped: not 10 s later, and never backwards
+    t1 = clock.now()
+    assert t_before + covered <= t1 < t_before + covered + 1.0
+    _, result, _ = ph.read4ByteTxRx(port, 1, PRESENT_POSITION)
+    assert result == 0 and servo.physics.state.t >= t1 and clock.cut_short == 1
+
+
+def test_a_bus_that_keeps_up_is_the_unbounded_bus() -> None:
+    plain, lagging = VirtualClock(), VirtualClock()
+    clock = LaggingClock(lagging, budget=0.02, chunk=0.005)
+    (bus_a, port_a, ph_a), (bus_b, port_b, ph_b) = _bus(plain), _bus(clock)
+    gaps = [1e-3] * 200 + [0.05, 1e-3, 0.2, 3e-3]  # longer gaps are caught up in chunks (free readings)
+    for gap in gaps:
+        plain.advance(gap)
+        lagging.advance(gap)
+        a = ph_a.read4ByteTxRx(port_a, 1, PRESENT_POSITION)
+        b = ph_b.read4ByteTxRx(port_b, 1, PRESENT_POSITION)
+        assert a == b
+    sa, sb = bus_a.servo(1).physics.state, bus_b.servo(1).physics.state
+    assert (sb.t, sb.theta, sb.omega) == pytest.approx((sa.t, sa.theta, sa.omega), abs=1e-12)
+    assert abs(sa.theta - 0.3) > 0.1  # it moved
+    assert clock.lag == 0.0 and clock.cut_short == 0
+
+
+def test_lagging_clock_refuses_a_budget_or_chunk_of_zero() -> None:
+    with pytest.raises(ValueError, match="budget and chunk"):
+        LaggingClock(VirtualClock(), budget=0.0)
