@@ -392,9 +392,32 @@ def build_experiment(
     if prepared is not None:
         notes.append(prepared.describe())
     run.notes.extend(notes)
+    run.stop_notes.append(lambda: rate_note(run))
     if emulator is not None:
         run.stop_notes.append(lambda: emulator_lag_note(emulator))
     return Experiment(cfg, options, clock, run, emulator, recorder, prepared)
+
+
+MISSED_DEADLINES_NOTE = 0.01  # a run that skipped more than this fraction of its deadlines says so
+
+
+def rate_note(run: Run) -> str | None:
+    """A warning when the loop skipped more than MISSED_DEADLINES_NOTE of its deadlines (hil.runtime.pacing's
+    overruns): the rate it held, beside the one it was configured for, else None. The move's own verdict is
+    not changed (it is about the target), but a user must not read the run as one at the configured rate."""
+    pacer = run.pacer
+    if pacer.t0 <= 0.0 and pacer.overruns == 0:
+        return None  # never armed
+    elapsed = run.clock.now() - pacer.t0
+    deadlines = elapsed / run.period
+    if deadlines < 1.0 or pacer.overruns <= MISSED_DEADLINES_NOTE * deadlines:
+        return None
+    held = (deadlines - pacer.overruns) / elapsed
+    return (
+        f"the loop did not hold {run.spec.rate_hz:g} Hz: {pacer.overruns} of {deadlines:.0f} deadlines "
+        f"missed ({pacer.overruns / deadlines:.0%}), about {held:.0f} Hz held; the controller's sampling "
+        f"assumed {run.period * 1e3:g} ms (lower experiment.rate_hz to what this machine holds)"
+    )
 
 
 def run_experiment(
