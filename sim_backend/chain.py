@@ -24,12 +24,14 @@ denser or lighter part), so that a run can put the true plant off the controller
 check of Theorem 3.3). The encoder and velocity quantization, the control table and the servo ID are each
 servo's own (sim_backend.servo). Backlash is not modelled here (a ValueError).
 
-`ChainParams.rest_until_armed`: the links rest in their power-up pose, held still (a real arm sits on its
-stand, or in the user's hand, when it is switched on), until any joint's bridge first drives (a servo took
-torque: duty not None); from then on gravity and the motors alone. Without it a pose that is not an
-equilibrium falls at once with every bridge open: the emulator has no table and no contacts, so an OMX
-switched on in its home pose swung through its base to hang near q_2 = pi before a client had armed it
-(issue 27).
+`ChainParams.rest_until_armed`: each joint rests in its power-up pose, held still (a real arm sits on its
+stand, or in the user's hand, when it is switched on), until its own bridge first drives (its servo took
+torque: duty not None); from then on gravity and its motor alone. While some joints are held and others
+free, the free ones move by the reduced equations B_ff q_f'' = tau_f - (C q' + g)_f (CRBA and the
+nonlinear effects, the held joints' q' = q'' = 0). Without it a pose that is not an equilibrium falls at
+once with every bridge open: the emulator has no table and no contacts, so an OMX switched on in its home
+pose swung through its base to hang near q_2 = pi before a client had armed it (issue 27); and while a
+client arms its servos one at a time, the joints not yet armed fell freely.
 """
 
 from __future__ import annotations
@@ -57,8 +59,8 @@ class ChainParams:
     paths); gravity [m/s^2] along the URDF world's -z; mass_scale: one factor per moving joint's child link
     (mass and rotational inertia; () = all 1); theta0: each joint's angle at power-up [rad] (() = the
     `[emulator] theta0` for every joint); mount: each servo's angle at the URDF's q = 0 [rad] (() = 0; a
-    real OMX reads 2048 ticks = pi there): the servo reports q + mount; rest_until_armed: the links are held
-    in the power-up pose until a joint first drives (module docstring)."""
+    real OMX reads 2048 ticks = pi there): the servo reports q + mount; rest_until_armed: each joint is
+    held in its power-up pose until its own servo first drives (module docstring)."""
 
     urdf: str
     gravity: float = field(default=9.80665, metadata={"lo": 0.0, "unit": "m/s^2"})
@@ -127,7 +129,7 @@ class ChainPlant(GridPlant):
         q0 = theta - self._mount
         self._init_grid(n, self._h, self._decay)
         temps = np.array([p.ambient_temperature for p in params])
-        self.resting = bool(chain.rest_until_armed)  # held in the power-up pose until a joint drives
+        self.held = [bool(chain.rest_until_armed)] * n  # joint j still on its rest (until it drives)
         self._anchor(float(t0), (q0, np.zeros(n), temps))
 
     def _setup_coefficients(self) -> None:
@@ -170,9 +172,8 @@ class ChainPlant(GridPlant):
         rng = range(self.n)
         q, w, temp = x[0].tolist(), x[1].tolist(), x[2].tolist()
         drv = [dj is not None for dj in d]
-        if self.resting and any(drv):
-            self.resting = False  # the first duty: from this step on the arm is free of its rest
-        if self.resting:  # still on its stand: no motion, every winding cold (bridges open)
+        held = self.held = [h and not dr for h, dr in zip(self.held, drv, strict=True)]  # a duty frees it
+        if all(held):  # still on its stand: no motion, every winding cold (bridges open)
             dec = decay.tolist()
             for _ in range(n):
                 temp = [temp[j] * dec[j] + (1.0 - dec[j]) * self._t_amb[j] for j in rng]
@@ -200,8 +201,11 @@ class ChainPlant(GridPlant):
                 ]
             else:
                 tau = [u[j] - b[j] * w[j] - fc[j] * tanh(w[j] * inv_eps[j]) for j in rng]
-            return aba(model, data, array(q), array(w), array(tau)).tolist()
+            if free is None:
+                return aba(model, data, array(q), array(w), array(tau)).tolist()
+            return self._held_acc(array(q), array(w), array(tau), free)
 
+        free = None if not any(held) else [j for j in rng if not held[j]]
         hh, h6 = 0.5 * h, h / 6.0
         for _ in range(n):
             a1 = acc(q, w)
@@ -220,6 +224,16 @@ class ChainPlant(GridPlant):
             q = [q[j] + h6 * (w[j] + 2.0 * w2[j] + 2.0 * w3[j] + w4[j]) for j in rng]
             w = [w[j] + h6 * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j]) for j in rng]
         return np.array(q), np.array(w), np.array(temp)
+
+    def _held_acc(self, q: np.ndarray, w: np.ndarray, tau: np.ndarray, free: list[int]) -> list[float]:
+        """q'' with the joints not in `free` held (their q' is 0): B_ff q_f'' = tau_f - (C q' + g)_f."""
+        pin = self._pin
+        b = pin.crba(self.model, self.data, q)  # the upper triangle, armature on the diagonal
+        b = np.triu(b) + np.triu(b, 1).T
+        rhs = tau - pin.nonLinearEffects(self.model, self.data, q, w)
+        out = np.zeros(self.n)
+        out[free] = np.linalg.solve(b[np.ix_(free, free)], rhs[free])
+        return out.tolist()
 
     # -- state ------------------------------------------------------------------------------------------
     def _joint_state(self, j: int, t: float, x: tuple, d: list[float | None]) -> PhysicsState:
