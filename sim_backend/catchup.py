@@ -38,6 +38,16 @@ class LaggingClock:
         self.chunk = float(chunk)
         self.lag = 0.0  # [s] how far the emulated time is behind the host's
         self.cut_short = 0  # catch-ups stopped at the budget
+        self._mark = (0.0, 0)
+
+    def mark(self) -> None:
+        """Count `since_mark` from here (a client connects: the idle time before it is not its lag)."""
+        self._mark = (self.lag, self.cut_short)
+
+    @property
+    def since_mark(self) -> tuple[float, int]:
+        """(lag [s], catch-ups cut short) since the last `mark()`."""
+        return self.lag - self._mark[0], self.cut_short - self._mark[1]
 
     def now(self) -> float:
         return self.host.now() - self.lag

@@ -44,7 +44,7 @@ def emulator_lag_note(bus_emu: Any) -> str | None:
     """The run's note when the in-process emulator dropped behind real time (sim_backend.catchup), else
     None."""
     clock = getattr(bus_emu, "clock", None)
-    lag, cuts = getattr(clock, "lag", 0.0), getattr(clock, "cut_short", 0)
+    lag, cuts = getattr(clock, "since_mark", (0.0, 0))
     if not cuts:
         return None
     return (
@@ -66,6 +66,10 @@ def emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[C
     bus_emu = emulator_bus(cfg, clock)
 
     def connect() -> JointGroup:
+        lagging = getattr(bus_emu.clock, "mark", None)
+        if lagging is not None:  # the time since the bus was built (imports, planning) is not the run's lag
+            bus_emu.tick()
+            lagging()
         return joint_group(emulator_port(bus_emu), cfg, motor, clock)
 
     return connect, bus_emu
