@@ -38,21 +38,28 @@ class LaggingClock:
         self.chunk = float(chunk)
         self.lag = 0.0  # [s] how far the emulated time is behind the host's
         self.cut_short = 0  # catch-ups stopped at the budget
+        self.armed_lag = 0.0  # [s] the part of `lag` dropped while a servo had torque on
+        self.armed_cut_short = 0
         self._mark = (0.0, 0)
 
     def mark(self) -> None:
         """Count `since_mark` from here (a client connects: the idle time before it is not its lag)."""
-        self._mark = (self.lag, self.cut_short)
+        self._mark = (self.armed_lag, self.armed_cut_short)
 
     @property
     def since_mark(self) -> tuple[float, int]:
-        """(lag [s], catch-ups cut short) since the last `mark()`."""
-        return self.lag - self._mark[0], self.cut_short - self._mark[1]
+        """(lag [s], catch-ups cut short) while a servo had torque on, since the last `mark()`: the lag that
+        changed what a client drove (a resting, unpowered arm is the same a little later)."""
+        return self.armed_lag - self._mark[0], self.armed_cut_short - self._mark[1]
 
     def now(self) -> float:
         return self.host.now() - self.lag
 
-    def drop(self, dt: float) -> None:
-        """The emulated world skips `dt` of the host's time (a catch-up cut short)."""
+    def drop(self, dt: float, armed: bool = True) -> None:
+        """The emulated world skips `dt` of the host's time (a catch-up cut short); `armed`: while a servo
+        had torque on."""
         self.lag += dt
         self.cut_short += 1
+        if armed:
+            self.armed_lag += dt
+            self.armed_cut_short += 1

@@ -27,8 +27,8 @@ servo's own (sim_backend.servo). Backlash is not modelled here (a ValueError).
 `ChainParams.rest_until_armed`: each joint rests in its power-up pose, held still (a real arm sits on its
 stand, or in the user's hand, when it is switched on), until its own bridge first drives (its servo took
 torque: duty not None); from then on gravity and its motor alone. While some joints are held and others
-free, the free ones move by the reduced equations B_ff q_f'' = tau_f - (C q' + g)_f (CRBA and the
-nonlinear effects, the held joints' q' = q'' = 0). Without it a pose that is not an equilibrium falls at
+free, the free ones move by the reduced equations B_ff q_f'' = tau_f - (C q' + g)_f (ABA on pinocchio's
+reduced model, the held joints locked: q' = q'' = 0). Without it a pose that is not an equilibrium falls at
 once with every bridge open: the emulator has no table and no contacts, so an OMX switched on in its home
 pose swung through its base to hang near q_2 = pi before a client had armed it (issue 27); and while a
 client arms its servos one at a time, the joints not yet armed fell freely.
@@ -130,6 +130,7 @@ class ChainPlant(GridPlant):
         self._init_grid(n, self._h, self._decay)
         temps = np.array([p.ambient_temperature for p in params])
         self.held = [bool(chain.rest_until_armed)] * n  # joint j still on its rest (until it drives)
+        self._reduced_models: dict[tuple[int, ...], tuple[Any, Any]] = {}
         self._anchor(float(t0), (q0, np.zeros(n), temps))
 
     def _setup_coefficients(self) -> None:
@@ -203,9 +204,15 @@ class ChainPlant(GridPlant):
                 tau = [u[j] - b[j] * w[j] - fc[j] * tanh(w[j] * inv_eps[j]) for j in rng]
             if free is None:
                 return aba(model, data, array(q), array(w), array(tau)).tolist()
-            return self._held_acc(array(q), array(w), array(tau), free)
+            a = [0.0] * self.n  # the held joints: q' = q'' = 0
+            af = aba(red, red_data, array([q[j] for j in free]), array([w[j] for j in free]),
+                     array([tau[j] for j in free]))  # fmt: skip
+            for j, aj in zip(free, af.tolist(), strict=True):
+                a[j] = aj
+            return a
 
         free = None if not any(held) else [j for j in rng if not held[j]]
+        red, red_data = (None, None) if free is None else self._reduced(free, q)
         hh, h6 = 0.5 * h, h / 6.0
         for _ in range(n):
             a1 = acc(q, w)
@@ -225,15 +232,18 @@ class ChainPlant(GridPlant):
             w = [w[j] + h6 * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j]) for j in rng]
         return np.array(q), np.array(w), np.array(temp)
 
-    def _held_acc(self, q: np.ndarray, w: np.ndarray, tau: np.ndarray, free: list[int]) -> list[float]:
-        """q'' with the joints not in `free` held (their q' is 0): B_ff q_f'' = tau_f - (C q' + g)_f."""
-        pin = self._pin
-        b = pin.crba(self.model, self.data, q)  # the upper triangle, armature on the diagonal
-        b = np.triu(b) + np.triu(b, 1).T
-        rhs = tau - pin.nonLinearEffects(self.model, self.data, q, w)
-        out = np.zeros(self.n)
-        out[free] = np.linalg.solve(b[np.ix_(free, free)], rhs[free])
-        return out.tolist()
+    def _reduced(self, free: list[int], q: list[float]) -> tuple[Any, Any]:
+        """The chain with every joint but `free` locked at its angle in `q` (pinocchio's reduced model, so
+        that ABA gives B_ff q_f'' = tau_f - (C q' + g)_f exactly), cached until the held set changes."""
+        key = tuple(free)
+        if key not in self._reduced_models:
+            pin = self._pin
+            locked = [j + 1 for j in range(self.n) if j not in free]  # pinocchio's joint 0 is the universe
+            red = pin.buildReducedModel(self.model, locked, np.array(q))
+            red.armature = self.model.armature[free]
+            red.gravity = self.model.gravity
+            self._reduced_models = {key: (red, red.createData())}  # only the current held set is kept
+        return self._reduced_models[key]
 
     # -- state ------------------------------------------------------------------------------------------
     def _joint_state(self, j: int, t: float, x: tuple, d: list[float | None]) -> PhysicsState:
@@ -257,6 +267,7 @@ class ChainPlant(GridPlant):
     def set_state(self, j: int, theta: float, omega: float) -> None:
         q, w, temp = (a.copy() for a in self._x_last)
         q[j], w[j] = float(theta) - self._mount[j], float(omega)
+        self._reduced_models = {}  # a held joint may have moved
         self._anchor(self._t_last, (q, w, temp))
 
     def set_supply_voltage(self, j: int, v: float) -> None:

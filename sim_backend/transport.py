@@ -161,7 +161,7 @@ class EmulatedBus:
             t = min(t + clock.chunk, now)
             self._bring(t)
             if t < now and clock.host.now() - start > clock.budget:
-                clock.drop(now - t)
+                clock.drop(now - t, armed=any(s.mem_get("Torque Enable") for s in self.servos))
                 now = t
         self._t_caught = now
         return now

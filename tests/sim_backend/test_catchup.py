@@ -61,7 +61,8 @@ def test_a_backlog_is_not_caught_up_in_one_transaction_but_dropped_into_the_lag(
     # one reading per chunk: the budget is spent after budget / cost chunks, the last one finished
     max_chunks = math.ceil(budget / cost) + 1
     assert chunk <= covered <= max_chunks * chunk + 1e-9, covered
-    assert clock.cut_short == 1
+    assert clock.cut_short == 1 and clock.armed_cut_short == 1  # torque was on: the lag changed the run
+    assert clock.since_mark == (clock.armed_lag, 1)
     # the backlog, less what was integrated, is the lag (the host's time spent meanwhile is not)
     assert 10.0 - max_chunks * chunk - 1e-9 <= clock.lag <= 10.0
     # the emulated time goes on from where the catch-up stopped: not 10 s later, and never backwards
@@ -86,6 +87,18 @@ def test_a_bus_that_keeps_up_is_the_unbounded_bus() -> None:
     assert (sb.t, sb.theta, sb.omega) == pytest.approx((sa.t, sa.theta, sa.omega), abs=1e-12)
     assert abs(sa.theta - 0.3) > 0.1  # it moved
     assert clock.lag == 0.0 and clock.cut_short == 0
+
+
+def test_a_backlog_with_every_torque_off_is_lag_but_not_a_run_s_lag() -> None:
+    host = CostlyClock(1e-3)
+    clock = LaggingClock(host, budget=0.02, chunk=0.005)
+    _, port, ph = _bus(clock)
+    assert ph.write1ByteTxRx(port, 1, TORQUE_ENABLE, 0)[1] == 0
+    clock.mark()
+    host.advance(10.0)  # the client idles (plans, imports) with the servo unpowered
+    assert ph.read4ByteTxRx(port, 1, PRESENT_POSITION)[1] == 0
+    assert clock.cut_short == 1 and clock.lag > 9.0
+    assert clock.since_mark == (0.0, 0)
 
 
 def test_lagging_clock_refuses_a_budget_or_chunk_of_zero() -> None:
