@@ -1,8 +1,14 @@
 """Real time, two processes: `tbg-hil emulate --config configs/omx.toml` serves the 4-joint chain on a pty,
 `tbg-hil run configs/omx.toml --port PTY` drives it through the real driver, as a user would before powering
 a real OMX. Rate 200 Hz (a pty between two processes on a shared 2-core VM has 1-3 ms round trips; 1 kHz is
-for the in-process emulator and real hardware). Afterwards a second connection reads every servo's Torque
-Enable (0) and Present Position (within 1e-2 rad of the reach pose, from the emulated truth via the encoder).
+for the in-process emulator and real hardware). The emulator is started seconds before the run arms it, so
+this is also the bench situation of an arm switched on and left with its torque off: the arm rests in its
+power-up pose until then (`[emulator.chain] rest_until_armed`); without that rest it had swung down to hang
+at q_2 ~ pi (issue 27: the run then tripped joint 2's angle limit, reading 3.151 rad).
+
+Afterwards a second connection reads every servo's Torque Enable (0) and Present Position: joint 1 (its axis
+vertical: gravity does not turn it) still within 1e-2 rad of its reach pose; joints 2-4, no longer held,
+sag under gravity as a real OMX does with its torque off, so at least one of them has left the reach pose.
 """
 
 from __future__ import annotations
@@ -42,9 +48,10 @@ def _read(bus: Bus, dxl: int, name: str) -> int:
 
 
 @pytest.mark.xfail(
-    reason="known bug, open (issue 27): over `emulate --config configs/omx.toml` the run trips joint 2's "
-    "angle limit (reads 3.151 rad against the 1.5 rad window) where the in-process emulator completes; "
-    "never seen passing",
+    reason="issue 27: the 3.151 rad angle-limit trip is fixed (the arm fell before it was armed; "
+    "tests/sim_backend/test_chain_rest.py); not yet seen passing: at load 10-13 on the shared 2-core VM the "
+    "pty round trips (p99 50-80 ms) and seconds-long arming make the 200 Hz run lose comm or sag joint 3 "
+    "past its limit; to be judged alone on a quiet machine",
     strict=False,
 )
 def test_omx_on_a_pty_completes_and_ends_with_torque_off(tmp_path: Path) -> None:
@@ -67,15 +74,17 @@ def test_omx_on_a_pty_completes_and_ends_with_torque_off(tmp_path: Path) -> None
         assert run.returncode == 0, run.stderr
         out = json.loads(run.stdout)
         assert out["exit_reason"] == "completed" and out["settled_within_tau_s"] is True, out["detail"]
-        bus = Bus.open(path, 3_000_000, 2)
+        for j in out["joints"]:
+            assert j["settled_within_tau_s"] and j["final_error"]["angle"] < 1e-2, j
+        bus = Bus.open(path, 3_000_000, 2, margin_ms=10.0)
         try:
-            for dxl, target in zip(IDS, TARGETS, strict=True):
-                assert _read(bus, dxl, "Torque Enable") == 0
-                ticks = _read(bus, dxl, "Present Position")
-                q = ticks * 2 * math.pi / 4096 - math.pi  # mount pi: 2048 ticks at q = 0
-                assert abs(q - target) < 1e-2, (dxl, q)
+            assert [_read(bus, dxl, "torque_enable") for dxl in IDS] == [0, 0, 0, 0]
+            # mount pi: 2048 ticks at q = 0
+            q = [_read(bus, dxl, "present_position") * 2 * math.pi / 4096 - math.pi for dxl in IDS]
         finally:
             bus.close()
+        assert abs(q[0] - TARGETS[0]) < 1e-2, q
+        assert max(abs(a - b) for a, b in zip(q[1:], TARGETS[1:], strict=True)) > 0.05, q
     finally:
         emu.send_signal(signal.SIGTERM)
         try:
