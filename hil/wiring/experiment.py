@@ -403,20 +403,18 @@ MISSED_DEADLINES_NOTE = 0.01  # a run that skipped more than this fraction of it
 
 def rate_note(run: Run) -> str | None:
     """A warning when the loop skipped more than MISSED_DEADLINES_NOTE of its deadlines (hil.runtime.pacing's
-    overruns): the rate it held, beside the one it was configured for, else None. The move's own verdict is
-    not changed (it is about the target), but a user must not read the run as one at the configured rate."""
-    pacer = run.pacer
-    if pacer.t0 <= 0.0 and pacer.overruns == 0:
-        return None  # never armed
-    elapsed = run.clock.now() - pacer.t0
-    deadlines = elapsed / run.period
-    if deadlines < 1.0 or pacer.overruns <= MISSED_DEADLINES_NOTE * deadlines:
+    overruns): the rate it held (its cycles over their span), beside the one it was configured for, else
+    None. The move's own verdict is not changed (it is about the target), but a user must not read the run
+    as one at the configured rate."""
+    missed, cycles = run.pacer.overruns, run.timing.n
+    if cycles < 2 or missed <= MISSED_DEADLINES_NOTE * (cycles + missed):
         return None
-    held = (deadlines - pacer.overruns) / elapsed
+    start = run.timing.start
+    held = (cycles - 1) / float(start[-1] - start[0])
     return (
-        f"the loop did not hold {run.spec.rate_hz:g} Hz: {pacer.overruns} of {deadlines:.0f} deadlines "
-        f"missed ({pacer.overruns / deadlines:.0%}), about {held:.0f} Hz held; the controller's sampling "
-        f"assumed {run.period * 1e3:g} ms (lower experiment.rate_hz to what this machine holds)"
+        f"the loop did not hold {run.spec.rate_hz:g} Hz: {missed} of {cycles + missed} deadlines missed "
+        f"({missed / (cycles + missed):.0%}), about {held:.0f} Hz held; the controller's sampling assumed "
+        f"{run.period * 1e3:g} ms (lower experiment.rate_hz to what this machine holds)"
     )
 
 
