@@ -23,6 +23,15 @@ plant's test oracle on arm2.
 denser or lighter part), so that a run can put the true plant off the controller's URDF (the robustness
 check of Theorem 3.3). The encoder and velocity quantization, the control table and the servo ID are each
 servo's own (sim_backend.servo). Backlash is not modelled here (a ValueError).
+
+`ChainParams.rest_until_armed`: each joint rests in its power-up pose, held still (a real arm sits on its
+stand, or in the user's hand, when it is switched on), until its own bridge first drives (its servo took
+torque: duty not None); from then on gravity and its motor alone. While some joints are held and others
+free, the free ones move by the reduced equations B_ff q_f'' = tau_f - (C q' + g)_f (ABA on pinocchio's
+reduced model, the held joints locked: q' = q'' = 0). Without it a pose that is not an equilibrium falls at
+once with every bridge open: the emulator has no table and no contacts, so an OMX switched on in its home
+pose swung through its base to hang near q_2 = pi before a client had armed it (issue 27); and while a
+client arms its servos one at a time, the joints not yet armed fell freely.
 """
 
 from __future__ import annotations
@@ -50,13 +59,15 @@ class ChainParams:
     paths); gravity [m/s^2] along the URDF world's -z; mass_scale: one factor per moving joint's child link
     (mass and rotational inertia; () = all 1); theta0: each joint's angle at power-up [rad] (() = the
     `[emulator] theta0` for every joint); mount: each servo's angle at the URDF's q = 0 [rad] (() = 0; a
-    real OMX reads 2048 ticks = pi there): the servo reports q + mount."""
+    real OMX reads 2048 ticks = pi there): the servo reports q + mount; rest_until_armed: each joint is
+    held in its power-up pose until its own servo first drives (module docstring)."""
 
     urdf: str
     gravity: float = field(default=9.80665, metadata={"lo": 0.0, "unit": "m/s^2"})
     mass_scale: tuple[float, ...] = ()
     theta0: tuple[float, ...] = ()
     mount: tuple[float, ...] = ()
+    rest_until_armed: bool = False
 
     def __post_init__(self) -> None:
         if any(not (math.isfinite(s) and s > 0.0) for s in self.mass_scale):
@@ -118,6 +129,8 @@ class ChainPlant(GridPlant):
         q0 = theta - self._mount
         self._init_grid(n, self._h, self._decay)
         temps = np.array([p.ambient_temperature for p in params])
+        self.held = [bool(chain.rest_until_armed)] * n  # joint j still on its rest (until it drives)
+        self._reduced_models: dict[tuple[int, ...], tuple[Any, Any]] = {}
         self._anchor(float(t0), (q0, np.zeros(n), temps))
 
     def _setup_coefficients(self) -> None:
@@ -160,6 +173,12 @@ class ChainPlant(GridPlant):
         rng = range(self.n)
         q, w, temp = x[0].tolist(), x[1].tolist(), x[2].tolist()
         drv = [dj is not None for dj in d]
+        held = self.held = [h and not dr for h, dr in zip(self.held, drv, strict=True)]  # a duty frees it
+        if all(held):  # still on its stand: no motion, every winding cold (bridges open)
+            dec = decay.tolist()
+            for _ in range(n):
+                temp = [temp[j] * dec[j] + (1.0 - dec[j]) * self._t_amb[j] for j in rng]
+            return x[0], np.zeros(self.n), np.array(temp)
         dv = [0.0 if dj is None else dj * v for dj, v in zip(d, self._v.tolist(), strict=True)]
         kt, inv_r, ke = self._kt.tolist(), self._inv_r.tolist(), self._ke.tolist()
         u = [kt[j] * inv_r[j] * dv[j] for j in rng]
@@ -183,8 +202,17 @@ class ChainPlant(GridPlant):
                 ]
             else:
                 tau = [u[j] - b[j] * w[j] - fc[j] * tanh(w[j] * inv_eps[j]) for j in rng]
-            return aba(model, data, array(q), array(w), array(tau)).tolist()
+            if free is None:
+                return aba(model, data, array(q), array(w), array(tau)).tolist()
+            a = [0.0] * self.n  # the held joints: q' = q'' = 0
+            af = aba(red, red_data, array([q[j] for j in free]), array([w[j] for j in free]),
+                     array([tau[j] for j in free]))  # fmt: skip
+            for j, aj in zip(free, af.tolist(), strict=True):
+                a[j] = aj
+            return a
 
+        free = None if not any(held) else [j for j in rng if not held[j]]
+        red, red_data = (None, None) if free is None else self._reduced(free, q)
         hh, h6 = 0.5 * h, h / 6.0
         for _ in range(n):
             a1 = acc(q, w)
@@ -203,6 +231,19 @@ class ChainPlant(GridPlant):
             q = [q[j] + h6 * (w[j] + 2.0 * w2[j] + 2.0 * w3[j] + w4[j]) for j in rng]
             w = [w[j] + h6 * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j]) for j in rng]
         return np.array(q), np.array(w), np.array(temp)
+
+    def _reduced(self, free: list[int], q: list[float]) -> tuple[Any, Any]:
+        """The chain with every joint but `free` locked at its angle in `q` (pinocchio's reduced model, so
+        that ABA gives B_ff q_f'' = tau_f - (C q' + g)_f exactly), cached until the held set changes."""
+        key = tuple(free)
+        if key not in self._reduced_models:
+            pin = self._pin
+            locked = [j + 1 for j in range(self.n) if j not in free]  # pinocchio's joint 0 is the universe
+            red = pin.buildReducedModel(self.model, locked, np.array(q))
+            red.armature = self.model.armature[free]
+            red.gravity = self.model.gravity
+            self._reduced_models = {key: (red, red.createData())}  # only the current held set is kept
+        return self._reduced_models[key]
 
     # -- state ------------------------------------------------------------------------------------------
     def _joint_state(self, j: int, t: float, x: tuple, d: list[float | None]) -> PhysicsState:
@@ -226,6 +267,7 @@ class ChainPlant(GridPlant):
     def set_state(self, j: int, theta: float, omega: float) -> None:
         q, w, temp = (a.copy() for a in self._x_last)
         q[j], w[j] = float(theta) - self._mount[j], float(omega)
+        self._reduced_models = {}  # a held joint may have moved
         self._anchor(self._t_last, (q, w, temp))
 
     def set_supply_voltage(self, j: int, v: float) -> None:

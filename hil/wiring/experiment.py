@@ -45,7 +45,7 @@ from hil.laws.tbg import TBG
 from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
-from hil.wiring.group import emulator_connect, joint_group
+from hil.wiring.group import emulator_connect, emulator_lag_note, joint_group
 from hil.wiring.servo_models import capability, is_current_mode, motor_for, run_servo
 
 
@@ -392,7 +392,30 @@ def build_experiment(
     if prepared is not None:
         notes.append(prepared.describe())
     run.notes.extend(notes)
+    run.stop_notes.append(lambda: rate_note(run))
+    if emulator is not None:
+        run.stop_notes.append(lambda: emulator_lag_note(emulator))
     return Experiment(cfg, options, clock, run, emulator, recorder, prepared)
+
+
+MISSED_DEADLINES_NOTE = 0.01  # a run that skipped more than this fraction of its deadlines says so
+
+
+def rate_note(run: Run) -> str | None:
+    """A warning when the loop skipped more than MISSED_DEADLINES_NOTE of its deadlines (hil.runtime.pacing's
+    overruns): the rate it held (its cycles over their span), beside the one it was configured for, else
+    None. The move's own verdict is not changed (it is about the target), but a user must not read the run
+    as one at the configured rate."""
+    missed, cycles = run.pacer.overruns, run.timing.n
+    if cycles < 2 or missed <= MISSED_DEADLINES_NOTE * (cycles + missed):
+        return None
+    start = run.timing.start
+    held = (cycles - 1) / float(start[-1] - start[0])
+    return (
+        f"the loop did not hold {run.spec.rate_hz:g} Hz: {missed} of {cycles + missed} deadlines missed "
+        f"({missed / (cycles + missed):.0%}), about {held:.0f} Hz held; the controller's sampling assumed "
+        f"{run.period * 1e3:g} ms (lower experiment.rate_hz to what this machine holds)"
+    )
 
 
 def run_experiment(
