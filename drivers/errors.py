@@ -284,3 +284,16 @@ class ServoReset(BenchError):
             f"servo ID {servo_id} reset itself while armed (its Bus Watchdog reads 0 again; a brown-out "
             f"or a reboot): torque is off; check the supply under load (>= 11 V) and its wiring, then rerun"
         )
+
+
+class TorqueSwitchedOff(BenchError):
+    """Torque Enable reads 0 on a servo this host armed, without a hardware error, a watchdog trip or a
+    reset: something else on the bus wrote Torque Enable 0."""
+
+    def __init__(self, servo_id: int) -> None:
+        self.servo_id = servo_id
+        super().__init__(
+            f"servo ID {servo_id}: torque switched off by another client (Torque Enable reads 0 while "
+            f"armed): another program on this bus (a second tbg-hil, Dynamixel Wizard, a ROS node) or a "
+            f"controller wired to it wrote Torque Enable 0; close it and run again"
+        )

@@ -9,11 +9,11 @@ Per cycle, exactly one round trip plus one un-acknowledged write:
 - read: one READ (one servo) or one SYNC READ (N servos). Most cycles read Realtime Tick .. Present
   Position (120..135, 16 bytes: status packet 27 B per servo; the tick tells a late reply from a fresh
   one, drivers/freshness.py). Every `slow_period_s` (100 ms), and whenever the host has been silent long
-  enough to risk a watchdog trip, the same single read is widened to 98..146 (49 bytes: status 60 B)
-  which adds Bus Watchdog (98), Goal PWM (100), Present Input Voltage (144) and Present Temperature
-  (146). Why not always read 120..146 (27 bytes)? At 1 Mbps that costs 11 B = 110 us per servo on every
-  cycle; the widened read costs 37 B once per 100 cycles (0.37 B per cycle on average) and sees the
-  watchdog register too. Voltage and temperature change over seconds.
+  enough to risk a watchdog trip, the same single read is widened to 64..146 (83 bytes: status 94 B):
+  Torque Enable (64), Hardware Error Status (70), Bus Watchdog (98), Goal PWM (100), Present Input Voltage
+  (144), Present Temperature (146). Not always 120..146 (27 bytes): at 1 Mbps that costs 11 B = 110 us per
+  servo every cycle; the widened read, 67 B once per 100 cycles (0.67 B a cycle), sees the watchdog, and
+  Torque Enable 0 while armed (another client switched torque off) within `slow_period_s`.
 - write: the goal (Goal PWM (100) or Goal Current (102)) with Status Return Level 1 (WRITE, no reply) for
   one servo, SYNC WRITE for N (one per goal register when PWM and current servos share the bus).
 
@@ -367,7 +367,7 @@ class TorqueServo:
                 return self._failed(CorruptReply(s.id, "READ state", f"instruction error {err & 0x7F}"))
             data = reply.data
             if wide:  # a trip or reset first (a reset restarts the tick), confirmed by a fresh read
-                watchdog = struct.unpack_from("<b", data)[0]  # Bus Watchdog (98), signed
+                watchdog = struct.unpack_from("<b", data, 98 - WIDE_START)[0]  # Bus Watchdog, signed
                 if self._enabled and (watchdog == -1 or (watchdog == 0 and self._watchdog_raw > 0)):
                     stale = stale_watchdog(bus, s.table, s.id, watchdog)
                     if stale is not None:
@@ -380,6 +380,8 @@ class TorqueServo:
                 self._next_wide = float("-inf")
                 return self._failed(CorruptReply(s.id, "READ state", f"late reply (Realtime Tick {tick})"))
             if wide:
+                if self._enabled and (fault := s.wide_fault(data)) is not None:
+                    self._fatal(fault)  # a fresh reply (the tick): an alarm, or torque off by another client
                 volts, temp = _SUPPLY.unpack_from(data, 144 - WIDE_START)
                 s.voltage, s.temperature = volts * 0.1, float(temp)
             # 126 is Present Current on models that measure it, Present Load on the others
@@ -400,6 +402,11 @@ class TorqueServo:
             self._next_wide = t + self.settings.slow_period_s
         self._failures = 0
         return tuple(out)
+
+    def check_torque(self) -> None:
+        """Torque Enable and Hardware Error Status of each armed servo read now (a limit tripped: why?)."""
+        if faults := [f for s in self._slots if self._enabled and (f := s.torque_fault(self.bus))]:
+            self._fatal(faults[0])  # after the safe stop; a read that failed says nothing
 
     def _read_p1(self, t: float) -> tuple[ServoState, ...]:
         """Protocol 1.0 (1.0 firmware): one READ per servo (no SYNC READ in 1.0); reads only, no torque."""

@@ -10,14 +10,14 @@ from drivers import actuation as actuations
 from drivers.actuation import Actuation
 from drivers.control_table import MX28_P1, MX28_P2, RAD_PER_TICK, RAD_S_PER_P1_SPEED, ControlTable
 from drivers.dynamixel import Bus
-from drivers.errors import DriverError
+from drivers.errors import CommError, DriverError, HardwareError, TorqueSwitchedOff
 from drivers.freshness import TickCheck
 from drivers.models import ServoModel
 from drivers.settings import ServoSettings
 from drivers.state import ServoState
 
 NARROW_START, NARROW_LEN = 120, 16  # Realtime Tick .. Present Position
-WIDE_START, WIDE_LEN = 98, 49  # Bus Watchdog .. Present Temperature
+WIDE_START, WIDE_LEN = 64, 83  # Torque Enable .. Present Temperature
 P1_START, P1_LEN = 36, 8  # Present Position .. Present Temperature (Protocol 1.0)
 _P1 = struct.Struct("<HHHBB")
 
@@ -31,6 +31,14 @@ def p1_state(t: float, data: bytes, error: int) -> ServoState:
     return ServoState(
         t, pos * RAD_PER_TICK, speed_rad, 0.0, load_frac, volt * 0.1, float(temp), hardware_error=error
     )
+
+
+def armed_fault(servo_id: int, hardware_error: int, torque_enable: int) -> DriverError | None:
+    """An armed servo's Hardware Error Status (70) and Torque Enable (64): an alarm is a hardware error
+    (its firmware switched torque off); Torque Enable 0 without one is another client's write."""
+    if hardware_error:
+        return HardwareError(servo_id, hardware_error)
+    return TorqueSwitchedOff(servo_id) if torque_enable == 0 else None
 
 
 class Slot:
@@ -80,3 +88,16 @@ class Slot:
             self.act = actuations.for_model(model, st.actuation, st.motor, st.pwm_limit)
         except ValueError as exc:
             raise DriverError(f"servo ID {self.id}: {exc}") from None
+
+    def wide_fault(self, data: bytes) -> DriverError | None:
+        """`armed_fault` of a widened read's reply (WIDE_START..)."""
+        return armed_fault(self.id, data[70 - WIDE_START], data[64 - WIDE_START])
+
+    def torque_fault(self, bus: Bus) -> DriverError | None:
+        """`armed_fault` of Hardware Error Status and Torque Enable read now; None when a read fails."""
+        try:
+            hw = bus.read_register(self.id, self.table["hardware_error_status"])
+            on = bus.read_register(self.id, self.table["torque_enable"])
+        except CommError:
+            return None
+        return armed_fault(self.id, hw, on)

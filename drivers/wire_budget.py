@@ -11,7 +11,7 @@ instruction, parameters, CRC_L CRC_H; a status packet adds 0x55 and the error by
 
 At 57600 bps one servo's cycle is 55 B = 9.5 ms: a 1 kHz loop would overrun every deadline (issue 25 item
 4: 3857 overruns in 222 cycles, then the tracking limit). Byte stuffing and the widened read every 100 ms
-(33 B more per servo) are not counted: the refusal is for a rate the bus cannot carry at all.
+(67 B more per servo) are not counted: the refusal is for a rate the bus cannot carry at all.
 """
 
 from __future__ import annotations

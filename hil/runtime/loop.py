@@ -49,6 +49,8 @@ def run_loop(
         if verdict.stop is not None:
             if not cmd.done:
                 log.append(t, cmd.phase, values, (p1 - p0, p2 - p1, 0.0))
+            if verdict.stop[0] is ExitReason.LIMIT:  # the cause may be torque switched off by another client
+                supervisor.confirm_armed(group, verdict.stop[1])
             return verdict.stop
         try:
             sent = group.write(verdict.tau)

@@ -16,6 +16,7 @@ from drivers.errors import (
     PortError,
     ServoNotFound,
     ServoReset,
+    TorqueSwitchedOff,
     WatchdogTripped,
 )
 from hil.errors import RecordingError, UserError
@@ -33,6 +34,7 @@ class ExitReason(StrEnum):
     COMM_LOST = "comm_lost"
     HARDWARE_ERROR = "hardware_error"
     WATCHDOG = "watchdog"
+    TORQUE_SWITCHED_OFF = "torque_switched_off"  # Torque Enable read 0 while armed: another client on the bus
     LIMIT = "limit"
     INFEASIBLE = "infeasible"
     SETUP_ERROR = "setup_error"  # connect / configure failed (no servo, wrong port, ...)
@@ -72,6 +74,7 @@ class StopRun(Exception):
 # The one table: a driver fault while armed -> the reason. First match wins (subclasses first).
 ARMED_FAULTS: tuple[tuple[type[BaseException], ExitReason], ...] = (
     (WatchdogTripped, ExitReason.WATCHDOG),
+    (TorqueSwitchedOff, ExitReason.TORQUE_SWITCHED_OFF),
     (HardwareError, ExitReason.HARDWARE_ERROR),
     (ServoReset, ExitReason.HARDWARE_ERROR),  # the servo rebooted or browned out while armed
     (PortError, ExitReason.COMM_LOST),

@@ -169,6 +169,19 @@ class Supervisor:
                 return Verdict(out, clamped, (ExitReason.LIMIT, who + violation.describe()))
         return Verdict(out, clamped)
 
+    def confirm_armed(self, group: JointGroup, limit: str) -> None:
+        """Before a limit is named: a servo whose torque another client switched off falls and trips the
+        tracking limit first. The group's read of Torque Enable (`check_torque`, where it has one) names
+        that instead (StopRun, the limit in its detail); a servo still armed leaves the limit as it was."""
+        check = getattr(group, "check_torque", None)
+        if check is None:
+            return
+        try:
+            check()
+        except DriverError as exc:
+            reason, detail = classify(exc, armed=True)
+            raise StopRun(reason, f"{detail} (found when a limit tripped: {limit})") from exc
+
     def written(self, saturated: np.ndarray) -> None:
         """The driver's PWM saturation of the command just written (feeds the next cycle's clamp trip)."""
         self._pwm_saturated = np.asarray(saturated, dtype=bool)

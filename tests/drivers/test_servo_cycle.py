@@ -4,7 +4,7 @@ and e-manual units), and how a failed or late reply is counted.
 
 e-manual Protocol 2.0 Instruction Packet: FF FF FD 00, ID, LEN_L, LEN_H, INST (0x02 READ), then the start
 address and the length, 2 bytes each, little-endian. The narrow read is Realtime Tick (120) .. Present
-Position (135), 16 bytes; the widened one Bus Watchdog (98) .. Present Temperature (146), 49 bytes.
+Position (135), 16 bytes; the widened one Torque Enable (64) .. Present Temperature (146), 83 bytes.
 Times are binary fractions (1/1024 s steps) so that "exactly 100 ms later" is exact in floating point.
 """
 
@@ -21,7 +21,7 @@ from drivers.servo import DriverSettings
 from tests.drivers.conftest import Rig, RigFactory
 from tests.sim_backend.emanual_client import crc_16
 
-NARROW, WIDE = (120, 16), (98, 49)
+NARROW, WIDE = (120, 16), (64, 83)
 DT = 1 / 1024
 
 
@@ -234,7 +234,7 @@ def test_read_and_write_are_the_joint_group_seam_of_read_all_and_command_torques
 
 
 def _late_widened_reply_saying(r: Rig, watchdog: int) -> None:
-    """The test's own READ of 98..146 is answered with Bus Watchdog `watchdog` in it (poked for that one
+    """The test's own READ of 64..146 is answered with Bus Watchdog `watchdog` in it (poked for that one
     reply, as after a trip or a reset) and held until the driver's next widened read, 64 cycles on."""
     emu = r.emu.servo(1)
     keep = emu.register("Bus Watchdog")

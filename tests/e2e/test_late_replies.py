@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from drivers.servo_slot import WIDE_START
 from hil.clock import VirtualClock
 from hil.config.app import AppConfig, with_overrides
 from hil.runtime.outcome import ExitReason
@@ -88,7 +89,7 @@ def test_a_reply_100_ms_late_is_a_missed_read_not_a_fresh_state(cfg: AppConfig, 
 
 
 def test_a_late_widened_reply_saying_reset_is_not_a_hardware_error(cfg: AppConfig) -> None:
-    """A widened read (Bus Watchdog .. Present Temperature) whose reply is late and carries Bus Watchdog
+    """A widened read (Torque Enable .. Present Temperature) whose reply is late and carries Bus Watchdog
     0 (as after a reset), delivered to the next widened read: v1 said "servo reset itself"."""
     state: dict[str, Any] = {}
 
@@ -97,7 +98,7 @@ def test_a_late_widened_reply_saying_reset_is_not_a_hardware_error(cfg: AppConfi
         receive = bus.receive
 
         def tap(data: bytes, baud: int, t: float | None = None) -> None:
-            wide_read = data[7] == 0x02 and (data[8] | data[9] << 8) == 98
+            wide_read = data[7] == 0x02 and (data[8] | data[9] << 8) == WIDE_START
             if wide_read and "done" not in state:
                 state["done"] = True
                 servo = bus.servo(1)
