@@ -33,7 +33,11 @@ def run_loop(
         pacer.wait()
         t = clock.now()
         p0 = perf()
-        states = supervisor.admit(group)
+        try:
+            states = supervisor.admit(group)
+        except StopRun:  # the cycle that ends the run is in the figures too: a stall before it shows
+            timing.record(t, perf() - p0, 0.0, 0.0, 0.0)
+            raise
         p1 = perf()
         if states is None:  # a missed read: no command this cycle (the servo holds the last one)
             log.append(t, controller_phase(controller), {}, (p1 - p0, 0.0, 0.0))
@@ -42,11 +46,13 @@ def run_loop(
         try:
             cmd = controller.update(t, states)
         except Exception as exc:
+            timing.record(t, p1 - p0, perf() - p1, 0.0, 0.0)
             raise StopRun(ExitReason.CONTROL_ERROR, f"{type(exc).__name__} in the controller: {exc}") from exc
         verdict = supervisor.check(t, cmd)
         p2 = perf()
         values = {"theta": cmd.q, "dtheta": cmd.dq, "voltage": states.voltage}
         if verdict.stop is not None:
+            timing.record(t, p1 - p0, p2 - p1, 0.0, 0.0)
             if not cmd.done:
                 log.append(t, cmd.phase, values, (p1 - p0, p2 - p1, 0.0))
             if verdict.stop[0] is ExitReason.LIMIT:  # the cause may be torque switched off by another client
@@ -55,6 +61,7 @@ def run_loop(
         try:
             sent = group.write(verdict.tau)
         except DriverError as exc:
+            timing.record(t, p1 - p0, p2 - p1, perf() - p2, 0.0)
             raise StopRun(*classify(exc, armed=True)) from exc
         p3 = perf()
         supervisor.written(sent.saturated)

@@ -72,6 +72,9 @@ class LoopStats:
     """Loop timing over a run: actual periods between cycle starts and per-phase costs [us].
 
     drift_s: the last cycle's start minus its ideal time t0 + k T (0 for a perfect loop).
+    stall_max_ms, stall_at_s: the longest time on the clock in which no cycle started, up to the loop's
+    end (a process stopped by SIGSTOP or a VM pause runs no cycle boundary: the clock still shows it),
+    and the clock time it began (NaN without one).
     """
 
     cycles: int
@@ -85,6 +88,8 @@ class LoopStats:
     compute_p99_us: float
     write_p99_us: float
     log_p99_us: float
+    stall_max_ms: float = 0.0
+    stall_at_s: float = math.nan
 
     def as_dict(self) -> dict[str, float | int]:
         return {name: getattr(self, name) for name in self.__slots__}
@@ -101,6 +106,7 @@ class TimingLog:
         self._used = chunk
         self.n = 0
         self._dropped = 0
+        self.t_end: float | None = None  # the clock when the loop ended (`stats` counts a final stall)
 
     def record(self, t_start: float, t_read: float, t_compute: float, t_write: float, t_log: float) -> None:
         if self.n >= self.capacity:
@@ -140,6 +146,9 @@ class TimingLog:
             return float(np.percentile(a, q) * 1e6) if a.size else 0.0
 
         ph = table[:, 1:]
+        marks = start if self.t_end is None or not n else np.append(start, max(self.t_end, start[-1]))
+        gaps = np.diff(marks)
+        k_stall = int(np.argmax(gaps)) if gaps.size else -1
         drift = 0.0
         if n:
             k_last = round((start[n - 1] - t0) / period)
@@ -156,6 +165,8 @@ class TimingLog:
             compute_p99_us=pct(ph[:, 1], 99),
             write_p99_us=pct(ph[:, 2], 99),
             log_p99_us=pct(ph[:, 3], 99),
+            stall_max_ms=float(gaps[k_stall] * 1e3) if k_stall >= 0 else 0.0,
+            stall_at_s=float(marks[k_stall]) if k_stall >= 0 else math.nan,
         )
 
 

@@ -32,6 +32,9 @@ from hil.runtime.supervisor import Outcome, Supervisor
 from hil.telemetry.schema import Phase
 
 SUPPLY_SAG = 0.15  # a fall of the measured supply past this fraction of its start value is warned
+# A stall: no cycle began for this long on the clock (and at least STALL_PERIODS periods). One that ended
+# within STALL_END_S of the loop's end explains a fault (a watchdog trip) found right after it.
+STALL_S, STALL_PERIODS, STALL_END_S = 0.02, 10, 0.25
 
 TorqueLimit = Callable[[JointStates], np.ndarray]  # the measured state -> torque clamp per joint [N m]
 
@@ -196,7 +199,10 @@ class Run:
             for note in notes:
                 self._event(note, "info")
                 self.notes.append(note)
-            return run_loop(group, self.controller, sup, self.pacer, self.clock, self.cycles, self.timing)
+            try:
+                return run_loop(group, self.controller, sup, self.pacer, self.clock, self.cycles, self.timing)
+            finally:
+                self.timing.t_end = self.clock.now()
 
     # -- the end --------------------------------------------------------------------------------------
     def _stop(self, reason: ExitReason, detail: str) -> tuple[ExitReason, str, dict[str, Any]]:
@@ -208,6 +214,7 @@ class Run:
             else:
                 self._event("stop not read back (torque was never switched on by this run)", "info")
         self._supply_sag()  # its note belongs to the record
+        detail = self._stall(reason, detail)
         record = self.record()
         joints = joint_reports(record)  # the rows are final: their settling is computed once
         if reason is ExitReason.COMPLETED:  # the plan ran to its end: did it do what it promised?
@@ -266,6 +273,26 @@ class Run:
                     f"{SUPPLY_SAG:.0%}): the servo had less torque than the clamp and the plan assumed; "
                     "check the power supply and its leads"
                 )
+
+    def _stall(self, reason: ExitReason, detail: str) -> str:
+        """A stall of the loop on the clock (no cycle began for STALL_PERIODS periods and at least STALL_S)
+        is noted; one that ran into the end of a faulted run is named in its detail: the process was not
+        running (SIGSTOP, a VM pause), which no bus fault explains."""
+        st = self._stats()
+        stall_s = st.stall_max_ms * 1e-3
+        if stall_s < max(STALL_S, STALL_PERIODS * self.period):
+            return detail
+        missed = max(round(stall_s / self.period) - 1, 0)
+        text = (
+            f"the loop did not run for {st.stall_max_ms:.0f} ms from t = {st.stall_at_s:.3f} s (on the "
+            f"clock, {missed} deadlines missed): the process was stalled (SIGSTOP, a VM pause, swapping, "
+            f"an overloaded machine), not the bus"
+        )
+        self._note(text)
+        t_end = self.timing.t_end if self.timing.t_end is not None else self.clock.now()
+        if reason.is_fault and st.stall_at_s + stall_s >= t_end - STALL_END_S:
+            return f"{detail}; {text}"
+        return detail
 
     def _note(self, text: str) -> None:
         self._event(text, "warn")

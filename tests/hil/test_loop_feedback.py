@@ -111,7 +111,8 @@ def test_the_supervisor_and_the_controller_are_told_what_the_driver_wrote(torque
         )
         for cost in ("t_read", "t_compute", "t_write"):  # perf_counter differences of this cycle [s]
             assert 0.0 <= row[col[cost]] < 0.5, (n, cost, row[col[cost]])
-    _phase_costs_are_this_cycles(result.stats, len(cycles))  # the stopped cycle is not timed
+    # the stopped cycle is timed too: its start is in the periods (a stall before it shows, issue 26)
+    _phase_costs_are_this_cycles(result.stats, len(cycles) + 1)
     last = rows[-1]
     assert (
         last[col["t_write"]] == 0.0
@@ -148,7 +149,8 @@ def test_a_controller_that_raises_stops_the_run_as_a_control_error_naming_it() -
 def test_a_missed_read_is_a_row_without_a_command_in_the_current_phase() -> None:
     """The servo muted after cycle 100: each failed read is one row (NaN state, no torque, its own read
     cost, no compute or write cost, the MOVE phase the schedule is in) until the supervisor's
-    max_missed_reads-th consecutive failure ends the run as COMM_LOST (that one read raises: no row)."""
+    max_missed_reads-th consecutive failure ends the run as COMM_LOST (that one read raises: no row, but
+    it is timed)."""
     cfg = load_config(ROOT / "configs" / "pendulum.toml")
     cfg = with_overrides(cfg, experiment={"hold_s": 0.2, "realtime": False})
     exp = build_experiment(cfg, RunOptions(virtual_time=True, duration=0.5), clock=VirtualClock())
@@ -173,4 +175,5 @@ def test_a_missed_read_is_a_row_without_a_command_in_the_current_phase() -> None
     np.testing.assert_allclose(np.diff(missed[:, col["t"]]), 1e-3, atol=1e-9)  # one row per cycle
     assert rows[-1, col["t"]] == missed[-1, col["t"]]  # they are the last rows: the run ended there
     # 4 of ~105 cycles: a missed read's compute or write cost of 1 s would be the p99
-    _phase_costs_are_this_cycles(result.stats, rows.shape[0] - 1)
+    # ... and the read that raised (the run's last cycle, timed though it has no row)
+    _phase_costs_are_this_cycles(result.stats, rows.shape[0])
