@@ -342,7 +342,7 @@ class TorqueServo:
         if bus.protocol == 1:
             return self._read_p1(t)
         wide = t >= self._next_wide or (t - self._last_tx_t) > self._gap_check
-        gap = t - self._last_tx_t
+        prev = self._last_tx_t  # a trip is judged by the silence up to the reply: a stall before the send
         self._last_tx_t = t
         start, length = (WIDE_START, WIDE_LEN) if wide else (NARROW_START, NARROW_LEN)
         replies = []
@@ -373,7 +373,7 @@ class TorqueServo:
                     if stale is not None:
                         return self._failed(stale)
                     if watchdog == -1:
-                        self._fatal(WatchdogTripped(s.id, gap, self.settings.watchdog_s))
+                        self._fatal(WatchdogTripped(s.id, self.clock.now() - prev, self.settings.watchdog_s))
                     self._fatal(ServoReset(s.id))  # RAM back to defaults
             tick, pwm, load, vel, pos = _NARROW.unpack_from(data, NARROW_START - start)
             if not s.ticks.fresh(tick):  # a late reply to an earlier read; look wide next: a reset?

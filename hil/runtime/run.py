@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -35,6 +36,7 @@ SUPPLY_SAG = 0.15  # a fall of the measured supply past this fraction of its sta
 # A stall: no cycle began for this long on the clock (and at least STALL_PERIODS periods). One that ended
 # within STALL_END_S of the loop's end explains a fault (a watchdog trip) found right after it.
 STALL_S, STALL_PERIODS, STALL_END_S = 0.02, 10, 0.25
+_HELD_UP = re.compile(r" \(this host's last packet went out [^()]*held up on the way[^()]*\)")
 
 TorqueLimit = Callable[[JointStates], np.ndarray]  # the measured state -> torque clamp per joint [N m]
 
@@ -291,7 +293,9 @@ class Run:
         self._note(text)
         t_end = self.timing.t_end if self.timing.t_end is not None else self.clock.now()
         if reason.is_fault and st.stall_at_s + stall_s >= t_end - STALL_END_S:
-            return f"{detail}; {text}"
+            # the driver judged the trip by its last gap between packets, which a stall between two of
+            # them (after a read, before the write) does not show: the clock's account replaces its guess
+            return f"{_HELD_UP.sub('', detail)}; {text}"
         return detail
 
     def _note(self, text: str) -> None:

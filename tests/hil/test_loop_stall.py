@@ -106,3 +106,25 @@ def test_a_loop_without_stalls_reports_none(cfg: AppConfig) -> None:
     loop = res.summary["loop"]
     assert loop["stall_max_ms"] == pytest.approx(1.0, abs=1e-6)  # one period: no cycle was late
     assert not any("stalled" in n for n in res.summary["notes"])
+
+
+def test_a_stall_between_the_read_and_the_write_is_not_blamed_on_the_bus(cfg: AppConfig) -> None:
+    """The process stops after a cycle's read, before its write: the driver's next packets go out 1 ms
+    apart, so by its own gaps the trip looks like "packets held up on the way"; the clock saw the loop
+    stop for 0.5 s, and that is what the detail says."""
+    clock = VirtualClock()
+    exp = build_experiment(cfg, RunOptions(virtual_time=True), clock=clock)
+    real, calls = exp.run.controller.update, []
+
+    def update(t: float, states: Any) -> Any:
+        calls.append(t)
+        if len(calls) == AT:
+            clock.advance(JUMP_S)  # between this cycle's read and its write
+        return real(t, states)
+
+    exp.run.controller.update = update  # type: ignore[method-assign]
+    res = exp.execute()
+    assert res.reason is ExitReason.WATCHDOG, res.detail
+    assert "held up on the way" not in res.detail
+    assert "the process was stalled" in res.detail and "bus watchdog tripped" in res.detail
+    assert res.summary["loop"]["stall_max_ms"] >= JUMP_S * 1e3
