@@ -146,9 +146,7 @@ class TimingLog:
             return float(np.percentile(a, q) * 1e6) if a.size else 0.0
 
         ph = table[:, 1:]
-        marks = start if self.t_end is None or not n else np.append(start, max(self.t_end, start[-1]))
-        gaps = np.diff(marks)
-        k_stall = int(np.argmax(gaps)) if gaps.size else -1
+        gap, at, _io = self.stall()
         drift = 0.0
         if n:
             k_last = round((start[n - 1] - t0) / period)
@@ -165,9 +163,23 @@ class TimingLog:
             compute_p99_us=pct(ph[:, 1], 99),
             write_p99_us=pct(ph[:, 2], 99),
             log_p99_us=pct(ph[:, 3], 99),
-            stall_max_ms=float(gaps[k_stall] * 1e3) if k_stall >= 0 else 0.0,
-            stall_at_s=float(marks[k_stall]) if k_stall >= 0 else math.nan,
+            stall_max_ms=gap * 1e3,
+            stall_at_s=at,
         )
+
+    def stall(self) -> tuple[float, float, float]:
+        """The longest time on the clock without a cycle start, up to `t_end` [s]; the clock time it began
+        (NaN without one); and of it, the time inside that cycle's bus read and write (perf_counter) [s]."""
+        table = self._table()
+        if not self.n:
+            return 0.0, math.nan, 0.0
+        start = table[:, 0]
+        marks = start if self.t_end is None else np.append(start, max(self.t_end, start[-1]))
+        gaps = np.diff(marks)
+        if not gaps.size:
+            return 0.0, math.nan, 0.0
+        k = int(np.argmax(gaps))
+        return float(gaps[k]), float(marks[k]), float(table[k, 1] + table[k, 3])
 
 
 @contextlib.contextmanager

@@ -278,21 +278,30 @@ class Run:
 
     def _stall(self, reason: ExitReason, detail: str) -> str:
         """A stall of the loop on the clock (no cycle began for STALL_PERIODS periods and at least STALL_S)
-        is noted; one that ran into the end of a faulted run is named in its detail: the process was not
-        running (SIGSTOP, a VM pause), which no bus fault explains."""
-        st = self._stats()
-        stall_s = st.stall_max_ms * 1e-3
+        is noted; one that ran into the end of a faulted run is named in its detail. Outside the bus's read
+        and write (measured), the process was not running (SIGSTOP, a VM pause), which no bus fault
+        explains; inside one, a blocked adapter and a stopped process look alike: both are said."""
+        stall_s, at, io_s = self.timing.stall()
         if stall_s < max(STALL_S, STALL_PERIODS * self.period):
             return detail
         missed = max(round(stall_s / self.period) - 1, 0)
-        text = (
-            f"the loop did not run for {st.stall_max_ms:.0f} ms from t = {st.stall_at_s:.3f} s (on the "
-            f"clock, {missed} deadlines missed): the process was stalled (SIGSTOP, a VM pause, swapping, "
-            f"an overloaded machine), not the bus"
+        head = (
+            f"the loop did not run for {stall_s * 1e3:.0f} ms from t = {at:.3f} s (on the clock, {missed} "
+            "deadlines missed)"
         )
+        if stall_s - io_s >= STALL_S:
+            why = (
+                "the process was stalled (SIGSTOP, a VM pause, swapping, an overloaded machine), not the bus"
+            )
+        else:
+            why = (
+                f"{io_s * 1e3:.0f} ms of it inside one bus read or write: a stalled USB adapter, or the "
+                "process was stalled during it"
+            )
+        text = f"{head}: {why}"
         self._note(text)
         t_end = self.timing.t_end if self.timing.t_end is not None else self.clock.now()
-        if reason.is_fault and st.stall_at_s + stall_s >= t_end - STALL_END_S:
+        if reason.is_fault and at + stall_s >= t_end - STALL_END_S:
             # the driver judged the trip by its last gap between packets, which a stall between two of
             # them (after a read, before the write) does not show: the clock's account replaces its guess
             return f"{_HELD_UP.sub('', detail)}; {text}"

@@ -1,8 +1,8 @@
 """A process stall the run did not see, the user's case (issue 26, item 7): `tbg-hil run --port PTY`
 against `tbg-hil emulate`, the run process stopped with SIGSTOP for 500 ms, then continued. The servo's
-100 ms Bus Watchdog trips; the run ends `watchdog` with the stall in its loop figures (from the clock:
-before, a 36 ms max period) and its detail names a stalled process, never "packets held up on the way"
-(said in 2 of 6 runs before).
+300 ms Bus Watchdog (pendulum.toml) trips; the run ends `watchdog` with the stall in its loop figures
+(from the clock: before, a 36 ms max period) and its detail names a stalled process, never "packets held
+up on the way" (said in 2 of 6 runs before).
 """
 
 from __future__ import annotations

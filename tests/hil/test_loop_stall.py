@@ -1,7 +1,7 @@
 """A stall the process did not see is in the loop figures (issue 26, item 7): the process stopped for
 500 ms (SIGSTOP, a VM pause) runs no cycle boundary, but the clock moves on. Deterministic: the injected
-VirtualClock jumps 0.5 s between two cycles (the emulator shares it, so the servo's 100 ms Bus Watchdog
-sees 0.5 s of silence and trips, as a real one does).
+VirtualClock jumps 0.5 s between two cycles (the emulator shares it, so the servo's 300 ms Bus Watchdog
+(pendulum.toml) sees 0.5 s of silence and trips, as a real one does).
 
 Before: the cycle that found the trip ended the run unrecorded, so the figures showed a 1 ms max period
 for a run that had stopped for half a second, and the stop's detail did not say the process had stalled.
@@ -10,6 +10,7 @@ for a run that had stopped for half a second, and the stop's detail did not say 
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -64,7 +65,7 @@ def cfg() -> AppConfig:
 def test_a_half_second_stall_is_in_the_loop_figures_and_named(cfg: AppConfig) -> None:
     res, jump = run_jumping(cfg)
     period = 1.0 / cfg.experiment.rate_hz
-    # the servo's Bus Watchdog (100 ms) saw the silence: the run ends on it, at the first cycle after
+    # the servo's Bus Watchdog (300 ms) saw the silence: the run ends on it, at the first cycle after
     assert res.reason is ExitReason.WATCHDOG, res.detail
     loop = res.summary["loop"]
     # the next cycle starts on the first deadline after the jump: JUMP_S after cycle AT, or one period
@@ -128,3 +129,31 @@ def test_a_stall_between_the_read_and_the_write_is_not_blamed_on_the_bus(cfg: Ap
     assert "held up on the way" not in res.detail
     assert "the process was stalled" in res.detail and "bus watchdog tripped" in res.detail
     assert res.summary["loop"]["stall_max_ms"] >= JUMP_S * 1e3
+
+
+def test_a_stall_inside_a_bus_read_is_said_to_be_either(
+    cfg: AppConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The loop stuck 400 ms inside one read (measured by perf_counter: a real 400 ms sleep, with the
+    clock moved on as much): a blocked USB adapter and a stopped process look alike there, so the detail
+    says both, and not "not the bus"."""
+    from drivers.servo import TorqueServo
+
+    clock = VirtualClock()
+    block_s = 0.4
+    state = {"n": 0}
+    real_read = TorqueServo.read
+
+    def read(self: TorqueServo) -> Any:
+        state["n"] += 1
+        if state["n"] == AT:
+            time.sleep(block_s)
+            clock.advance(block_s)
+        return real_read(self)
+
+    monkeypatch.setattr(TorqueServo, "read", read)
+    res = build_experiment(cfg, RunOptions(virtual_time=True), clock=clock).execute()
+    assert res.reason is ExitReason.WATCHDOG, res.detail
+    assert "inside one bus read or write: a stalled USB adapter, or the process was stalled" in res.detail
+    assert "not the bus" not in res.detail
+    assert res.summary["loop"]["stall_max_ms"] >= block_s * 1e3 - 1e-6
