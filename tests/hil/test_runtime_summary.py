@@ -142,7 +142,10 @@ def test_the_run_state_is_reported_as_it_was(one) -> None:
     assert s["safe_stop"] == {"confirmed": True, "failures": []}
     assert exp.emulator.servo(1).register("Torque Enable") == 0
     assert s["loop"] == exp.run._stats().as_dict()
-    assert s["loop"]["cycles"] == s["cycles"] - 1  # every loop cycle is timed; the first read is not
+    # every loop cycle is timed, the one that found the plan's end too (it has no row, issue 26: a stall
+    # before it shows); the first read (a row) is not a loop cycle
+    assert res.reason is ExitReason.COMPLETED
+    assert s["loop"]["cycles"] == s["cycles"]
     assert s["feasibility"] == exp.run.feasibility and s["feasibility"][0]["feasible"] is True
     assert s["notes"] == exp.run.notes
     assert [(e["t"], e["text"], e["level"]) for e in s["events"]] == exp.run.events
