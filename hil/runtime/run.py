@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -32,6 +33,10 @@ from hil.runtime.supervisor import Outcome, Supervisor
 from hil.telemetry.schema import Phase
 
 SUPPLY_SAG = 0.15  # a fall of the measured supply past this fraction of its start value is warned
+# A stall: no cycle began for this long on the clock (and at least STALL_PERIODS periods). One that ended
+# within STALL_END_S of the loop's end explains a fault (a watchdog trip) found right after it.
+STALL_S, STALL_PERIODS, STALL_END_S = 0.02, 10, 0.25
+_HELD_UP = re.compile(r" \(this host's last packet went out [^()]*held up on the way[^()]*\)")
 
 TorqueLimit = Callable[[JointStates], np.ndarray]  # the measured state -> torque clamp per joint [N m]
 
@@ -197,7 +202,10 @@ class Run:
             for note in notes:
                 self._event(note, "info")
                 self.notes.append(note)
-            return run_loop(group, self.controller, sup, self.pacer, self.clock, self.cycles, self.timing)
+            try:
+                return run_loop(group, self.controller, sup, self.pacer, self.clock, self.cycles, self.timing)
+            finally:
+                self.timing.t_end = self.clock.now()
 
     # -- the end --------------------------------------------------------------------------------------
     def _stop(self, reason: ExitReason, detail: str) -> tuple[ExitReason, str, dict[str, Any]]:
@@ -213,6 +221,7 @@ class Run:
             text = ask()
             if text:
                 self._note(text)
+        detail = self._stall(reason, detail)
         record = self.record()
         joints = joint_reports(record)  # the rows are final: their settling is computed once
         if reason is ExitReason.COMPLETED:  # the plan ran to its end: did it do what it promised?
@@ -271,6 +280,37 @@ class Run:
                     f"{SUPPLY_SAG:.0%}): the servo had less torque than the clamp and the plan assumed; "
                     "check the power supply and its leads"
                 )
+
+    def _stall(self, reason: ExitReason, detail: str) -> str:
+        """A stall of the loop on the clock (no cycle began for STALL_PERIODS periods and at least STALL_S)
+        is noted; one that ran into the end of a faulted run is named in its detail. Outside the bus's read
+        and write (measured), the process was not running (SIGSTOP, a VM pause), which no bus fault
+        explains; inside one, a blocked adapter and a stopped process look alike: both are said."""
+        stall_s, at, io_s = self.timing.stall()
+        if stall_s < max(STALL_S, STALL_PERIODS * self.period):
+            return detail
+        missed = max(round(stall_s / self.period) - 1, 0)
+        head = (
+            f"the loop did not run for {stall_s * 1e3:.0f} ms from t = {at:.3f} s (on the clock, {missed} "
+            "deadlines missed)"
+        )
+        if stall_s - io_s >= STALL_S:
+            why = (
+                "the process was stalled (SIGSTOP, a VM pause, swapping, an overloaded machine), not the bus"
+            )
+        else:
+            why = (
+                f"{io_s * 1e3:.0f} ms of it inside one bus read or write: a stalled USB adapter, or the "
+                "process was stalled during it"
+            )
+        text = f"{head}: {why}"
+        self._note(text)
+        t_end = self.timing.t_end if self.timing.t_end is not None else self.clock.now()
+        if reason.is_fault and at + stall_s >= t_end - STALL_END_S:
+            # the driver judged the trip by its last gap between packets, which a stall between two of
+            # them (after a read, before the write) does not show: the clock's account replaces its guess
+            return f"{_HELD_UP.sub('', detail)}; {text}"
+        return detail
 
     def _note(self, text: str) -> None:
         self._event(text, "warn")
