@@ -21,16 +21,22 @@ import math
 from dataclasses import dataclass
 
 from sim_backend.control_table import MX28_P2, ControlTable, Register
-from sim_backend.plant import MotorParams
+from sim_backend.plant import MX28_BACKLASH, MotorParams
 
 RPM = 2.0 * math.pi / 60.0
+# The e-manual's "Backlash" rows (ROBOTIS-GIT/emanual _data/dxl_mx_info.yml, dxl_x_info.yml): the MX series
+# 20 arcmin (0.33 deg, the figure used, as for the MX-28), the metal-geared XM430 15 arcmin (0.25 deg); the
+# XL430, XL330 and XC330 say "N/A", so they keep 0 (rigid).
+_MX_PLAY = MX28_BACKLASH
+_X_PLAY = math.radians(0.25)
 
 
 @dataclass(frozen=True)
 class FirmwareModel:
     """One model as the emulator serves it. current_unit [A/LSB] of Goal/Present Current (None: no current
     sensing, Present Load at 126); k_e_nominal [V s/rad]: the firmware's back-EMF estimate behind Present
-    Load on models without current sensing."""
+    Load on models without current sensing; backlash [rad]: the gear play of the e-manual's specification
+    table, the default of `[emulator.plant.friction] backlash` for a single joint (0 where it says N/A)."""
 
     name: str
     model_number: int
@@ -38,6 +44,7 @@ class FirmwareModel:
     motor: MotorParams
     current_unit: float | None = None
     k_e_nominal: float = 2.08
+    backlash: float = 0.0
 
     @property
     def current_limit_default(self) -> int:
@@ -140,13 +147,14 @@ def _x330(number: int, current_limit: int, velocity_limit: int, shutdown: int) -
 
 
 def _models() -> dict[int, FirmwareModel]:
-    mx28 = FirmwareModel("MX-28(2.0)", 30, MX28_P2, MotorParams())
+    mx28 = FirmwareModel("MX-28(2.0)", 30, MX28_P2, MotorParams(), backlash=MX28_BACKLASH)
     mx64 = FirmwareModel(
         "MX-64(2.0)",
         311,
         _derive(311, changes={"Velocity Limit": {"default": 435}}, current_limit=1941),
         _motor(6.0, 4.1, 63.0, 12.0, 200.0, 0.0120 / 200.0**2),
         current_unit=3.36e-3,
+        backlash=_MX_PLAY,
     )
     mx106 = FirmwareModel(
         "MX-106(2.0)",
@@ -154,6 +162,7 @@ def _models() -> dict[int, FirmwareModel]:
         _derive(321, changes={"Velocity Limit": {"default": 360}}, current_limit=2047),
         _motor(8.4, 5.2, 45.0, 12.0, 225.0, 0.0266 / 225.0**2),
         current_unit=3.36e-3,
+        backlash=_MX_PLAY,
     )
     xm430 = FirmwareModel(
         "XM430-W350",
@@ -165,6 +174,7 @@ def _models() -> dict[int, FirmwareModel]:
         ),
         _motor(4.1, 2.3, 46.0, 12.0, 353.5, 8.7e-8),
         current_unit=2.69e-3,
+        backlash=_X_PLAY,
     )
     xl430 = FirmwareModel(
         "XL430-W250",

@@ -43,11 +43,10 @@ class MotorParams:
         return self.k_t * self.k_e / self.resistance
 
 
-# The MX-28's gear play (datasheet: 0.33 deg). Backlash is meant to be on by default (issue 23), but the
-# shipped pendulum gains miss the target with it (issue 24: the hold hunts through the play), so the default
-# stays off until they are redesigned: flip this one switch then.
+# The MX-28's gear play (e-manual: 20 arcmin, 0.33 deg). The emulated MX-28's default: its row in
+# `sim_backend.firmware_models` carries it, and the config reader puts it under the single joint's friction
+# (`hil.config.emulator`); FrictionParams itself defaults to the rigid gear train.
 MX28_BACKLASH = math.radians(0.33)
-BACKLASH_ON_BY_DEFAULT = False
 
 _LOAD = {"lo": 0.0, "hi": 1.0}  # a fraction of the torque carried through the gearbox
 _QUAD = {"lo": 0.0, "unit": "1/(N m)"}
@@ -66,8 +65,9 @@ class FrictionParams:
     differ),
     load_motor_stribeck / load_external_stribeck (K_lms / K_les) the same times the Stribeck factor, and
     quadratic_motor / quadratic_external (K_qm / K_qe) M6's quadratic terms.
-    backlash [rad] is the total play of the gear train (datasheet: 0.33 deg = 5.8e-3 rad, MX28_BACKLASH; off
-    by default while BACKLASH_ON_BY_DEFAULT is False); 0 keeps the rigid model. With backlash, gear_stiffness
+    backlash [rad] is the total play of the gear train; 0 (this class's default) keeps the rigid model. The
+    emulated servo's default is its model's datasheet play (`FirmwareModel.backlash`: the MX-28's 0.33 deg =
+    5.76e-3 rad, MX28_BACKLASH), set by the config reader for a single joint. With backlash, gear_stiffness
     [N m/rad] and gear_damping [N m s/rad] describe the contact once the play is taken up (guesses: 100 N m/
     rad deflects 1.4 deg at the 2.5 N m stall torque).
     smoothing_velocity is the tanh width of the coupled arm's Coulomb friction (`sim_backend.coupled`, which
@@ -77,9 +77,7 @@ class FrictionParams:
     coulomb: float = field(default=0.03, metadata={"lo": 0.0, "unit": "N m"})
     viscous: float = field(default=0.005, metadata={"lo": 0.0, "unit": "N m s/rad"})
     stiction: float = field(default=0.0, metadata={"lo": 0.0, "unit": "N m"})
-    backlash: float = field(
-        default=MX28_BACKLASH if BACKLASH_ON_BY_DEFAULT else 0.0, metadata={"lo": 0.0, "unit": "rad"}
-    )
+    backlash: float = field(default=0.0, metadata={"lo": 0.0, "unit": "rad"})
     smoothing_velocity: float = field(default=5e-3, metadata={"lo": 0.0, "lo_open": True, "unit": "rad/s"})
     stribeck_velocity: float = field(default=0.05, metadata={"lo": 0.0, "lo_open": True, "unit": "rad/s"})
     gear_stiffness: float = field(default=100.0, metadata={"lo": 0.0, "lo_open": True, "unit": "N m/rad"})

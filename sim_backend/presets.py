@@ -14,7 +14,9 @@ What we chose where the source is silent:
 - supply 15 V for the MX (BAM's `MXActuator` and its recordings), 5.0 V for the XL330 (its rated supply:
   the params file does not say what the fit was recorded at, BAM's `XL330Actuator` defaults to 7.5 V);
 - BAM's XL330 `q_offset` (a bench calibration error) is not carried over; the load is the user's
-  (`emulator.plant.pendulum` / `inertia`), as the preset describes the servo, not the bench.
+  (`emulator.plant.pendulum` / `inertia`), as the preset describes the servo, not the bench;
+- backlash 0: BAM's models have no gear-play term, so a preset is BAM's plant as published, without the
+  servo model's datasheet play (`FirmwareModel.backlash`) on top; `friction.backlash` in the table adds it.
 No MX-28 fit is published: the MX-28 default plant stays on datasheet constants (`sim_backend.plant`).
 """
 
@@ -65,13 +67,18 @@ def _m6(base: float, stribeck: float, lm: float, le: float, lms: float, les: flo
         "stribeck_velocity": vs,
         "stribeck_exponent": alpha,
         "viscous": visc,
+        "backlash": 0.0,
     }
+
+
+def _m1(coulomb: float, viscous: float) -> dict[str, float]:
+    return {"coulomb": coulomb, "viscous": viscous, "backlash": 0.0}
 
 
 PRESETS: dict[str, Preset] = {
     "bam-mx64-m1": Preset(
         _motor(1.6224667906987444, 3.949433673232461, 0.011951238325312509, 200.0, 15.0),
-        {"coulomb": 0.09038677246291783, "viscous": 0.011691602145974832},
+        _m1(0.09038677246291783, 0.011691602145974832),
         _SOURCE.format(servo="mx64", model="m1"),
     ),
     "bam-mx64-m6": Preset(
@@ -93,7 +100,7 @@ PRESETS: dict[str, Preset] = {
     ),
     "bam-mx106-m1": Preset(
         _motor(2.1913757006745245, 2.9649903987776804, 0.026609234235148084, 225.0, 15.0),
-        {"coulomb": 0.10352026623606064, "viscous": 0.03520238029013507},
+        _m1(0.10352026623606064, 0.03520238029013507),
         _SOURCE.format(servo="mx106", model="m1"),
     ),
     "bam-mx106-m6": Preset(
@@ -115,7 +122,7 @@ PRESETS: dict[str, Preset] = {
     ),
     "bam-xl330-m1": Preset(
         _motor(0.3866957639281311, 4.017129222290597, 0.0018141672784458866, 288.35, 5.0),
-        {"coulomb": 0.01283272036582759, "viscous": 0.003661672282824312},
+        _m1(0.01283272036582759, 0.003661672282824312),
         _SOURCE.format(servo="xl330", model="m1"),
     ),
     "bam-xl330-m6": Preset(

@@ -77,14 +77,20 @@ def _load(d: Mapping[str, Any], where: str, prefix: str) -> PendulumLoad | Inert
 
 
 def plant_params(
-    d: Mapping[str, Any], where: str, prefix: str = "emulator.plant.", motor_base: MotorParams | None = None
+    d: Mapping[str, Any],
+    where: str,
+    prefix: str = "emulator.plant.",
+    motor_base: MotorParams | None = None,
+    backlash: float = 0.0,
 ) -> PhysicsParams:
     """`[emulator.plant]`: optional `preset` (a published fit, `sim_backend.presets`), subtables `motor`,
     `friction` and `pendulum` or `inertia`, and the scalars of `PhysicsParams` (step, ambient_temperature,
     thermal_resistance, thermal_time_constant).
     `where` names the file, `prefix` the section's dotted path for messages. Unknown keys and bad values
     raise `ConfigError` naming the dotted key. `motor_base`: the servo model's motor, which the keys of
-    `motor` override (default: MotorParams', the MX-28's)."""
+    `motor` override (default: MotorParams', the MX-28's). `backlash`: the servo model's datasheet play,
+    the default of `friction.backlash` (a preset's own 0 and the table's key win) where the joint has a
+    load side for the play to act on (a load inertia and a rotor; a bare rotor stays rigid)."""
     if not isinstance(d, Mapping):
         raise ConfigError(where, prefix.rstrip(".") or "<root>", d, "expected a table")
     try:
@@ -102,13 +108,32 @@ def plant_params(
     if motor_base is not None and isinstance(given, Mapping):
         given = {**dataclasses.asdict(motor_base), **given}
     motor = from_mapping(MotorParams, given, where, prefix + "motor.")
-    friction = from_mapping(FrictionParams, d.get("friction", {}), where, prefix + "friction.")
+    friction_raw = d.get("friction", {})
+    friction = from_mapping(FrictionParams, friction_raw, where, prefix + "friction.")
     load = _load(d, where, prefix)
     base = from_mapping(keys, {k: v for k, v in d.items() if k not in _PLANT_TABLES}, where, prefix)
     try:
-        return PhysicsParams(motor=motor, friction=friction, load=load, **vars(base))
+        plant = PhysicsParams(motor=motor, friction=friction, load=load, **vars(base))
     except ValueError as exc:
         raise ConfigError(where, prefix.rstrip(".") or "<root>", dict(d), str(exc)) from None
+    if backlash > 0.0 and "backlash" not in friction_raw and load.inertia > 0.0 and motor.rotor_inertia > 0.0:
+        return _with_play(plant, backlash, where, prefix)
+    return plant
+
+
+def _with_play(plant: PhysicsParams, backlash: float, where: str, prefix: str) -> PhysicsParams:
+    """`plant` with the servo model's datasheet backlash; a ConfigError naming `friction.backlash` if only
+    the play makes it unfit (the two-inertia model too stiff for the step)."""
+    try:
+        return dataclasses.replace(plant, friction=dataclasses.replace(plant.friction, backlash=backlash))
+    except ValueError as exc:
+        raise ConfigError(
+            where,
+            prefix + "friction.backlash",
+            backlash,
+            f"the servo's datasheet backlash (the default) does not fit this plant: {exc}; or set "
+            f"{prefix}friction.backlash = 0 for a rigid gear train",
+        ) from None
 
 
 def _model(name: Any, where: str, key: str) -> FirmwareModel:
@@ -132,7 +157,8 @@ def _models(rest: dict[str, Any], where: str, prefix: str, n_ids: int) -> tuple[
 def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulator.") -> EmulatorConfig:
     """The `[emulator]` table (ids, protocol, baud, latency_ms, wire_timing, return_delay_us, theta0,
     `model` (every ID; sim_backend.firmware_models) or `models` (one per ID), `[emulator.faults]`,
-    `[emulator.firmware]`, `[emulator.plant]` (its `motor` keys override the model's own motor),
+    `[emulator.firmware]`, `[emulator.plant]` (its `motor` keys override the model's own motor; a single
+    joint's `friction.backlash` defaults to the model's datasheet play, `FirmwareModel.backlash`),
     `[emulator.arm]` (the coupled two-link arm, sim_backend.coupled.TwoLinkParams), `[emulator.chain]`
     (any URDF chain, hil.config.chain); see
     `sim_backend.EmulatorConfig`)."""
@@ -148,9 +174,16 @@ def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulato
     skip = ("plant", "arm", "chain", "model", "models", "plants")
     base = from_mapping(_scalars(EmulatorConfig, skip), rest, where, prefix=prefix)
 
+    # The coupled arm and the URDF chain do not model backlash (they refuse it): there the servo model's
+    # datasheet play is not the default, only a single joint gets it.
+    coupled = arm_raw is not None or chain_raw is not None
+
     def plant_for(name: str) -> PhysicsParams:
-        motor = firmware_model(name).motor
-        return plant_params(plant_raw if plant_raw is not None else {}, where, prefix + "plant.", motor)
+        fm = firmware_model(name)
+        play = 0.0 if coupled else fm.backlash
+        return plant_params(
+            plant_raw if plant_raw is not None else {}, where, prefix + "plant.", fm.motor, play
+        )
 
     plants = tuple(plant_for(m) for m in models) if len(set(models)) > 1 else ()
     plant = plant_for(models[0] if models else model)

@@ -99,3 +99,67 @@ def test_from_mapping_errors_name_the_key(section, key):
         plant_params(section, "configs/pendulum.toml", prefix="emulator.plant.")
     assert info.value.key == key
     assert "configs/pendulum.toml" in str(info.value) and key in str(info.value)
+
+
+# The e-manual's "Backlash" rows (ROBOTIS-GIT/emanual _data/dxl_mx_info.yml, dxl_x_info.yml), in degrees;
+# None where it says "N/A".
+DATASHEET_PLAY_DEG = {
+    "MX-28(2.0)": 0.33,
+    "MX-64(2.0)": 0.33,
+    "MX-106(2.0)": 0.33,
+    "XM430-W350": 0.25,
+    "XL430-W250": None,
+    "XL330-M288": None,
+    "XC330-M288": None,
+}
+
+
+@pytest.mark.parametrize(("model", "deg"), DATASHEET_PLAY_DEG.items())
+def test_a_single_joint_has_its_models_datasheet_backlash_by_default(model: str, deg: float | None) -> None:
+    play = emulator_config({"model": model}, "rig.toml").plant.friction.backlash
+    assert play == (0.0 if deg is None else pytest.approx(deg * 3.141592653589793 / 180.0, rel=1e-12))
+
+
+def test_the_default_emulator_is_the_mx28_with_its_play_and_the_play_acts() -> None:
+    """No [emulator] keys at all (the README's `tbg-hil run`, `tbg-hil emulate`): the MX-28 with 0.33 deg,
+    and its servo's physics is a dead band: a small duty from rest turns the gear, not the pendulum."""
+    cfg = emulator_config({}, "rig.toml")
+    assert cfg.model == "MX-28(2.0)"
+    assert cfg.plant.friction.backlash == pytest.approx(0.33 * 3.141592653589793 / 180.0, rel=1e-12)
+    physics = build_bus(cfg, VirtualClock()).servos[0].physics
+    s = physics.advance_to(2e-3, 0.3)
+    assert s.theta == 0.0 and 0.0 < physics.gear_angle < cfg.plant.friction.backlash / 2
+
+
+@pytest.mark.parametrize(
+    ("table", "why"),
+    [
+        ({"plant": {"friction": {"backlash": 0.0}}}, "the table's own key wins"),
+        ({"plant": {"friction": {"backlash": 0.001}}}, "the table's own key wins"),
+        ({"plant": {"preset": "bam-mx64-m6"}}, "a published BAM fit has no gear play"),
+        ({"plant": {"inertia": 0.0}}, "a bare rotor has no load side for the play"),
+        ({"plant": {"motor": {"rotor_inertia": 0.0}}}, "no gear side"),
+        ({"ids": [1, 2], "arm": {}}, "the coupled arm refuses backlash"),
+        ({"ids": [1, 2], "chain": {"urdf": "arm2"}}, "the URDF chain refuses backlash"),
+    ],
+)
+def test_where_the_datasheet_play_is_not_the_default(table: dict, why: str) -> None:
+    want = table.get("plant", {}).get("friction", {}).get("backlash", 0.0)
+    assert emulator_config(table, "rig.toml").plant.friction.backlash == want, why
+
+
+def test_a_preset_takes_the_play_from_the_table() -> None:
+    cfg = emulator_config({"plant": {"preset": "bam-mx64-m1", "friction": {"backlash": 0.002}}}, "rig.toml")
+    assert cfg.plant.friction.backlash == 0.002
+
+
+def test_a_plant_the_default_play_does_not_fit_names_the_backlash_key() -> None:
+    """A load so light that the two-inertia contact is too stiff for the 0.1 ms step: the error says the
+    default play is the cause and how to turn it off; a plant unfit without it keeps its own message."""
+    with pytest.raises(ConfigError) as info:
+        emulator_config({"plant": {"inertia": 1e-7}}, "rig.toml")
+    assert info.value.key == "emulator.plant.friction.backlash" and "backlash = 0" in str(info.value)
+    assert emulator_config({"plant": {"inertia": 1e-7, "friction": {"backlash": 0}}}, "r").plant
+    with pytest.raises(ConfigError) as info:
+        emulator_config({"plant": {"friction": {"smoothing_velocity": 1e-7}}}, "rig.toml")
+    assert info.value.key == "emulator.plant"

@@ -647,11 +647,13 @@ def test_cases_owned_by_others(case: Case, tmp_path: Path) -> None:
 
 def test_a_long_max_run_s_costs_no_memory_up_front(tmp_path: Path) -> None:
     """max_run_s = 3e4 is a legal bound (8 h): the run must start at once and complete, because the
-    recording grows in chunks instead of being preallocated for 3e7 cycles (v1: 4.5 GB, 14 s)."""
+    recording grows in chunks instead of being preallocated for 3e7 cycles (v1: 4.5 GB, 14 s). The shipped
+    config with that bound: a file with only [limits] would run the code defaults (the paper's (12), no hold
+    band), which miss the target against the emulated MX-28's default backlash."""
     import resource
 
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    res = cli(*_max_run("3e4")(tmp_path), "experiment.hold_s=0.2", cwd=tmp_path)
+    res = cli("run", "--virtual-time", "limits.max_run_s=3e4", "experiment.hold_s=0.2", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     assert max(peak_kib, before) < 1_000_000  # KiB: far below the 1.2 GB a preallocation would take
