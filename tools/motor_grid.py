@@ -8,7 +8,8 @@ three virtual-time runs through the real driver and emulator: the default start,
 (theta0 0.6 rad released 0.15 s before the first read) and a true bob mass and damping +20 %. Prints
 each run's exit reason and settling time, then the count that did not complete. About 3 minutes.
 The shipped gains now come from `tbg-hil gains` (docs/gains.md); this grid checks them (docs/testing.md).
-With backlash: add emulator.plant.friction.backlash=0.00576.
+The emulated MX-28's datasheet backlash (0.00576 rad) is on by default; rigid: add
+emulator.plant.friction.backlash=0.
 """
 
 from __future__ import annotations
