@@ -195,6 +195,9 @@ def test_a_plant_with_less_viscous_loss_than_the_config_writes_no_negative_drag_
         "emulator.plant.pendulum.damping=0.05",
         "emulator.plant.friction.coulomb=0.02",
         "emulator.plant.friction.viscous=0.002",
+        # identify fits the rigid Coulomb-viscous model and b_true below is that model's term: the emulated
+        # MX-28's default 0.33 deg play is pinned off (with it the fit gives 0.00489, not 0.004 +- 10 %)
+        "emulator.plant.friction.backlash=0",
     ]
     pendulum = str(ROOT / "configs" / "pendulum.toml")
     argv = ["identify", pendulum, "--emulator", "--virtual-time", "--json", "--out", str(out), *plant]

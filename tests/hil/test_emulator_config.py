@@ -163,3 +163,20 @@ def test_a_plant_the_default_play_does_not_fit_names_the_backlash_key() -> None:
     with pytest.raises(ConfigError) as info:
         emulator_config({"plant": {"friction": {"smoothing_velocity": 1e-7}}}, "rig.toml")
     assert info.value.key == "emulator.plant"
+
+
+def test_the_users_paths_meet_the_play() -> None:
+    """`tbg-hil emulate` without arguments and the in-process emulator of `tbg-hil run` / `identify` on the
+    packaged default config both build the MX-28 with 0.33 deg; `emulate --model XL330-M288` none."""
+    import argparse
+
+    from hil.commands.emulate import load_config as emulate_config
+    from hil.config.app import load_config
+    from hil.wiring.group import emulator_bus
+
+    play = pytest.approx(0.33 * 3.141592653589793 / 180.0, rel=1e-12)
+    flags = dict(config=None, ids=None, protocol=None, baud=None, latency_ms=None, no_wire_timing=False)
+    assert emulate_config(argparse.Namespace(**flags, model=None)).plant.friction.backlash == play
+    assert emulate_config(argparse.Namespace(**flags, model="XL330-M288")).plant.friction.backlash == 0.0
+    bus = emulator_bus(load_config(None), VirtualClock())
+    assert bus.servos[0].physics.params.friction.backlash == play
