@@ -27,14 +27,15 @@ applied with exact sticking: a joint at rest stays exactly at rest while the net
 budget (`sim_backend.stepper`; no tanh creep), plus viscous friction K_v omega. Named parameter sets from
 the published fits are in `sim_backend.presets`.
 
-Backlash (0.33 deg on the datasheet; off by default): the MX-28's absolute encoder (AS5045) reads the
-output shaft, so with backlash the model splits into two inertias. The gear side (reflected rotor J_m,
-driven by the motor, with the gear friction) and the load side (J_load, gravity and damping; its angle is
-theta, what Present Position reports) interact through a contact torque that is zero inside the play
+Backlash (0.33 deg on the datasheet; the single joint's default through the servo model's row in
+`sim_backend.firmware_models`, FrictionParams itself being rigid): the MX-28's absolute encoder (AS5045)
+reads the output shaft, so with backlash the model splits into two inertias. The gear side (reflected rotor
+J_m, driven by the motor, with the gear friction) and the load side (J_load, gravity and damping; its angle
+is theta, what Present Position reports) interact through a contact torque that is zero inside the play
 |gear - theta| < backlash / 2 and a stiff, damped spring beyond it (gear_stiffness, gear_damping), pushing
-only. The current then follows the gear-side speed, and the friction acts on the gear side. A bare
-inertia with no load-side damping coasts freely inside the play, so it may run slightly ahead of the gear
-at steady speed.
+only. The current then follows the gear-side speed, and the friction acts on the gear side. A bare inertia
+with no load-side damping coasts freely inside the play, so it may run slightly ahead of the gear at steady
+speed.
 
 Loads:
 - `PendulumLoad`, the paper's rig (Sec. IV.B): point mass m at length l, J_load = m l**2, gravity torque

@@ -72,7 +72,12 @@ def _run_config(tmp_path: Path) -> Path:
 def test_a_registered_law_runs_through_run(
     registered: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code = main(["run", str(_run_config(tmp_path)), "--virtual-time", "--json", "experiment.hold_s=0.5"])
+    # Under test is the registry's path into run, with a plain PD (the soft K_f = [11, 1.1] of Theorem 3.2)
+    # and no hold: on the emulated MX-28's default 0.33 deg play it ends 0.058 rad off, as the linear law
+    # does (docs/gains.md), so the plant's play is pinned off here.
+    rigid = "emulator.plant.friction.backlash=0"
+    argv = ["run", str(_run_config(tmp_path)), "--virtual-time", "--json", "experiment.hold_s=0.5", rigid]
+    code = main(argv)
     out = json.loads(capsys.readouterr().out)
     assert code == 0, out["detail"]
     assert out["segments"][0]["law"] == "tbg_pd" and TBGPD.instances > 3000
