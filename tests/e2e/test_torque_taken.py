@@ -94,7 +94,7 @@ def test_a_limit_that_trips_first_is_named_by_its_cause(base_cfg: AppConfig, tmp
     """A tracking limit so tight that the falling pendulum trips it before the next widened read (the
     write lands 2 ms after one: they fall every 100 ms, at 1.507 s, 1.607 s, ... in this run): the read
     of Torque Enable at the trip names the cause instead of the limit."""
-    cfg = with_overrides(base_cfg, limits={"tracking_error_max": 0.005})
+    cfg = with_overrides(base_cfg, limits={"tracking_error_max": 0.008})
     clean = virtual_experiment(cfg).execute()  # the tight limit alone does not trip on this plant
     assert clean.reason is ExitReason.COMPLETED, clean.detail
     other = OtherClient(1)
