@@ -28,7 +28,6 @@ class MotorModel:
     R: float = field(default=8.6, metadata={"lo": 0, "lo_open": True, "unit": "ohm"})
     friction_coulomb: float = field(default=0.0, metadata={"lo": 0, "unit": "N m"})
     friction_viscous: float = field(default=0.0, metadata={"lo": 0, "unit": "N m s/rad"})
-    min_voltage: float = field(default=6.0, metadata={"lo": 0, "lo_open": True, "unit": "V"})
 
     @property
     def torque_per_volt(self) -> float:
@@ -50,13 +49,17 @@ class MotorModel:
         """Duty in [-inf, inf] (not clamped: the caller clamps to the PWM limit and reports saturation)
         that produces joint torque `tau` [N m] at speed `omega` [rad/s] on supply `voltage` [V].
 
-        A supply reading below `min_voltage` (brown-out, or no reading yet) is replaced by `min_voltage`
-        so that the division cannot blow up; the result is then conservative (smaller |duty|) only
-        if the real voltage is higher, which it must be for the servo to run at all."""
-        v = max(voltage, self.min_voltage)
-        return (tau + self.friction(omega) + self.damping * omega) / (self.torque_per_volt * v)
+        Exact at every positive supply: a sagged supply needs more duty, and no floor may hide that (a
+        floor above the real voltage made the plan optimistic). With no supply (voltage <= 0) no duty
+        produces a torque other than the back-EMF's: +-inf (0 where nothing is needed), so the caller's
+        clamp saturates and feasibility refuses."""
+        need = tau + self.friction(omega) + self.damping * omega
+        if voltage <= 0.0:
+            return math.copysign(math.inf, need) if need else 0.0
+        return need / (self.torque_per_volt * voltage)
 
     def torque_for_duty(self, duty: float, omega: float, voltage: float) -> float:
-        """Joint torque [N m] the motor produces at `duty` and speed `omega` on supply `voltage`."""
-        v = max(voltage, self.min_voltage)
+        """Joint torque [N m] the motor produces at `duty` and speed `omega` on supply `voltage` (a
+        negative reading counts as no supply)."""
+        v = max(voltage, 0.0)
         return self.torque_per_volt * duty * v - self.damping * omega - self.friction(omega)

@@ -29,15 +29,17 @@ class CurrentCapability:
 
     def duty_for_torque(self, tau: float, omega: float, voltage: float) -> float:
         m = self.motor
-        v = max(voltage, m.min_voltage)
         i = (tau + m.friction(omega)) / m.k_t
-        u = max(abs(i) / self.i_limit, abs(m.R * i + m.k_e * omega) / (v * self.duty_max))
-        return math.copysign(u, i)
+        bridge = abs(m.R * i + m.k_e * omega)  # the voltage the winding needs
+        # exact at every positive supply, no floor (one above it was optimistic); with no supply nothing
+        # but 0 is reachable (drivers/motor_model.py)
+        supply = bridge / (voltage * self.duty_max) if voltage > 0.0 else (math.inf if bridge else 0.0)
+        return math.copysign(max(abs(i) / self.i_limit, supply), i)
 
     def torque_for_duty(self, duty: float, omega: float, voltage: float) -> float:
         """The torque at normalized command `duty`: the current both bounds allow, through k_t."""
         m = self.motor
-        v = max(voltage, m.min_voltage)
+        v = max(voltage, 0.0)
         want = duty * self.i_limit
         hi = (v * self.duty_max - m.k_e * omega) / m.R
         lo = (-v * self.duty_max - m.k_e * omega) / m.R
@@ -70,7 +72,7 @@ class CurrentActuation:
         saturated = abs(raw) > self.limit_raw
         raw = max(-self.limit_raw, min(self.limit_raw, raw))
         i_cmd = raw * self.unit
-        v = max(voltage, m.min_voltage)
+        v = max(voltage, 0.0)
         # what the servo's loop can push at this speed (it saturates, the driver only reports it)
         hi = (v * self.duty_max - m.k_e * omega) / m.R
         lo = (-v * self.duty_max - m.k_e * omega) / m.R

@@ -88,12 +88,10 @@ class ServoModel:
     def motor_model(self) -> MotorModel:
         """The driver's default DC-motor model (drivers/motor_model.py) for this model: the file's
         [motor] table where it has one (the MX-28's historical constants), else derived from the stall
-        point; friction zero until identified. min_voltage: the bottom of the supply range."""
+        point; friction zero until identified."""
         if self.motor_override is not None:
             return self.motor_override
-        return MotorModel(
-            k_t=self.k_t, k_e=self.k_e, R=self.resistance, min_voltage=min(self.supply_range[0], 6.0)
-        )
+        return MotorModel(k_t=self.k_t, k_e=self.k_e, R=self.resistance)
 
 
 def _from_data(data: Mapping) -> ServoModel:
@@ -118,11 +116,7 @@ def _from_data(data: Mapping) -> ServoModel:
         operating_modes=tuple(int(m) for m in data["operating_modes"]),
         supply_range=(float(data["supply_range_v"][0]), float(data["supply_range_v"][1])),
         emanual=data["emanual"],
-        motor_override=(
-            MotorModel(k_t=motor["k_t"], k_e=motor["k_e"], R=motor["R"], min_voltage=motor["min_voltage"])
-            if motor
-            else None
-        ),
+        motor_override=(MotorModel(k_t=motor["k_t"], k_e=motor["k_e"], R=motor["R"]) if motor else None),
     )
 
 

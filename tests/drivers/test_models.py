@@ -246,9 +246,8 @@ def test_mx28_keeps_its_historical_motor_constants():
     """The MX-28 file's [motor] (k_t 1.79, k_e 2.08, R 8.6: facts/dynamixel-mx28.md) so that the pendulum
     default run keeps its numbers; other models derive theirs from the stall point."""
     mx28 = model_by_name("MX-28(2.0)").motor_model()
-    assert (mx28.k_t, mx28.k_e, mx28.R, mx28.min_voltage) == (1.79, 2.08, 8.6, 6.0)
+    assert (mx28.k_t, mx28.k_e, mx28.R) == (1.79, 2.08, 8.6)
     xl330 = model_by_name("XL330-M288").motor_model()
     assert xl330.k_t == pytest.approx(0.52 / 1.47)
     resistance = xl330.R
     assert resistance == pytest.approx(5.0 / 1.47)
-    assert xl330.min_voltage <= 3.7  # a 5 V servo: the brown-out floor must not sit above its supply

@@ -122,10 +122,10 @@ def _reference_torque(duty: float, omega: float, volts: float, c: float, b: floa
     c sign(omega), faded in linearly below 0.05 rad/s, plus viscous b omega."""
     k_t, k_e, R = 1.79, 2.08, 8.6
     coulomb = c * (omega / 0.05 if abs(omega) < 0.05 else (1.0 if omega > 0 else -1.0))
-    return k_t / R * duty * max(volts, 6.0) - k_t * k_e / R * omega - (coulomb + b * omega)
+    return k_t / R * duty * volts - k_t * k_e / R * omega - (coulomb + b * omega)  # the supply as measured
 
 
-@given(st.floats(-3, 3), st.floats(-7, 7), st.floats(0, 16))
+@given(st.floats(-3, 3), st.floats(-7, 7), st.floats(0.1, 16))  # no supply (0 V): test_supply_exact.py
 def test_duty_and_torque_follow_the_motor_equation(tau: float, omega: float, voltage: float) -> None:
     """Both directions against the independently written equation (not against each other: they share
     the friction code, so a wrong friction term would cancel)."""
@@ -162,9 +162,16 @@ def test_friction_and_back_emf_are_compensated() -> None:
     assert moving - still == pytest.approx((m.damping * 2 + 0.05 + 0.02) / (m.torque_per_volt * 12.0))
 
 
-def test_brown_out_does_not_blow_up_the_duty() -> None:
+def test_brown_out_saturates_the_command_instead_of_dividing_by_zero() -> None:
+    """No supply (0 V): no duty makes torque, so the duty is unbounded (no ZeroDivisionError) and the PWM
+    actuation writes its limit and reports saturation; the torque it claims is none at rest."""
+    from drivers.actuation import PwmActuation
+    from drivers.models import model_by_name
+
     m = MotorModel()
-    assert math.isfinite(m.duty_for_torque(1.0, 0.0, 0.0))
+    assert m.duty_for_torque(1.0, 0.0, 0.0) == math.inf
+    goal, cmd = PwmActuation(model_by_name("MX-28(2.0)"), m, 0.5).command(1.0, 0.0, 0.0)
+    assert goal == round(0.5 * 885) and cmd.saturated and cmd.tau_commanded == 0.0
 
 
 def test_motor_model_from_mapping_names_the_bad_key() -> None:

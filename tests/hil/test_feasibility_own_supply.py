@@ -47,7 +47,7 @@ def _states(theta: np.ndarray, voltage: np.ndarray) -> JointStates:
 
 
 def test_each_pendulum_joint_is_checked_at_its_own_supply() -> None:
-    # tau_s = 1.8 s: 56 % of the duty at 12 V, 85 % at 8 V (above the driver's 6 V floor, min_voltage)
+    # tau_s = 1.8 s: 56 % of the duty at 12 V, 85 % at 8 V
     text = (ROOT / "configs" / "pendulum.toml").read_text().replace(
         "tau_s = 3.0 ", "tau_s = 1.8 "
     ) + TWO_JOINTS
