@@ -60,8 +60,7 @@ def paced(seconds: float) -> dict[str, float]:
 def naive(seconds: float) -> dict[str, float]:
     cfg = load_config(None)
     clock = RealClock()
-    motor = motor_model(cfg)
-    connect, _emu = emulator_connect(cfg, clock, motor)
+    connect, _emu = emulator_connect(cfg, clock, [motor_model(cfg)])
     servo = connect()
     servo.configure()
     st = servo.read_all()[0]

@@ -71,21 +71,27 @@ def check_coupled(
     tau_s: float,
     e_i: np.ndarray,
     q_d: np.ndarray,
-    motor: TorqueModel,
+    motors: Sequence[TorqueModel],
     voltage: np.ndarray,
     margin: float,
-    friction: FrictionCompensation | None = None,
+    friction: Sequence[FrictionCompensation | None] | None = None,
 ) -> list[Feasibility]:
-    """Per joint: the coupled demand's peak torque and duty against the margin, and the smallest tau_s
-    (shared by the joints: one TBG per segment) at which every joint is feasible. `friction`: the
-    controller's feed-forward along the reference (mode "reference"), part of the demand."""
+    """Per joint: the coupled demand's peak torque and duty (through joint j's own torque model
+    `motors[j]`: a bus may mix servo models) against the margin, and the smallest tau_s (shared by the
+    joints: one TBG per segment) at which every joint is feasible. `friction`: per joint, the controller's
+    feed-forward along the reference (mode "reference"), part of the demand."""
+    m = len(q_d)
+    if len(motors) != m:
+        raise ValueError(f"{m} joints but {len(motors)} torque models")
+    frs = tuple(friction) if friction is not None else (None,) * m
 
     def peaks(ts: float) -> tuple[np.ndarray, np.ndarray]:
         tau, dq, _ = coupled_demand(model, make_tbg(ts), e_i, q_d)
-        if friction is not None:
-            tau = tau + friction.coulomb * np.sign(dq) + friction.viscous * dq
+        for j, fr in enumerate(frs):
+            if fr is not None:
+                tau[:, j] = tau[:, j] + fr.coulomb * np.sign(dq[:, j]) + fr.viscous * dq[:, j]
         duty = np.array(
-            [[motor.duty_for_torque(tau[k, j], dq[k, j], voltage[j]) for j in range(tau.shape[1])]
+            [[motors[j].duty_for_torque(tau[k, j], dq[k, j], voltage[j]) for j in range(m)]
              for k in range(tau.shape[0])]
         )  # fmt: skip
         return np.abs(tau).max(axis=0), np.abs(duty).max(axis=0)
@@ -98,7 +104,7 @@ def check_coupled(
             tau_s,
             float(peak_tau[j]),
             float(peak_duty[j]),
-            stall_torque(motor, float(voltage[j])),
+            stall_torque(motors[j], float(voltage[j])),
             float(voltage[j]),
             margin,
             bool(peak_duty[j] <= margin),
@@ -120,13 +126,14 @@ class ArmController:
         tbg_for: Callable[[float], TBG],
         mount: np.ndarray,
         sampling: Any = None,
-        friction: FrictionCompensation | None = None,
+        friction: Sequence[FrictionCompensation | None] | None = None,
         feasibility: Callable[[Segment, np.ndarray, np.ndarray, np.ndarray], list[Feasibility]] | None = None,
     ) -> None:
         self.joint_names = tuple(joint_names)
         self.m = len(self.joint_names)
         self.model, self.segments, self.law = model, segments, law
-        self.tbg_for, self.sampling, self.friction = tbg_for, sampling, friction
+        self.tbg_for, self.sampling = tbg_for, sampling
+        self.friction = tuple(friction) if friction is not None else (None,) * self.m  # per joint
         self.feasibility = feasibility
         self.mount = np.asarray(mount, dtype=float)
         self.schedule = Schedule(segments)
@@ -196,9 +203,8 @@ class ArmController:
             e_ref = law.reference(t)[0] if self._uses_ref else (0.0, 0.0)
             ref_q[j], ref_dq[j] = self._target[j] + float(e_ref[0]), float(e_ref[1])
         tau = self.model.computed_torque(q, dq, v)
-        fr = self.friction
-        if fr is not None:
-            for j in range(self.m):
+        for j, fr in enumerate(self.friction):
+            if fr is not None:
                 tau[j] += fr.torque(float(ref_dq[j]), float(e1[j]), float(dq[j]), float(v[j]))
         telemetry = {"theta_ref": ref_q, "dtheta_ref": ref_dq, "e1": e1, "e2": dq, "v": v}
         tracking = q - ref_q if self.law.entry.uses_tbg else None
@@ -258,10 +264,10 @@ def arm_model(cfg: Any) -> tuple[RigidBodyModel, ArmModelConfig, np.ndarray]:
 
 def build_arm_controller(
     cfg: Any,
-    motor: TorqueModel,
+    motors: Sequence[TorqueModel],
     tbgs: Callable[[float], TBG],
     segments: tuple[Segment, ...],
-    fr: FrictionCompensation | None,
+    fr: Sequence[FrictionCompensation | None] | None,
 ) -> ArmController:
     """The arm controller of an `[arm]` config, from hil.wiring.experiment.build_controller's dispatch (which
     gives the TBG cache, the segments and the friction feed-forward: the wiring is that layer's job)."""
@@ -283,7 +289,7 @@ def build_arm_controller(
     margin = cfg.limits.feasibility_margin
 
     def feasibility(seg: Segment, e_i: np.ndarray, q_d: np.ndarray, voltage: np.ndarray) -> list[Feasibility]:
-        return check_coupled(model, tbgs, seg.tau_s, e_i, q_d, motor, voltage, margin, fr)
+        return check_coupled(model, tbgs, seg.tau_s, e_i, q_d, motors, voltage, margin, fr)
 
     controller = ArmController(
         [j.name for j in cfg.joint_list()], model, segments, LawChoice(entry, cfg.law_params[entry.name]),

@@ -71,7 +71,7 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     """The config keys identify writes, in order (see the module docstring for the mapping)."""
     from hil.wiring.experiment import motor_model
 
-    fit, model, motor = result.model_fit, result.model, motor_model(cfg)
+    fit, model, motor = result.model_fit, result.model, motor_model(cfg, result.joint)
     g, l, fv, kt = model.gravity, model.length, motor.friction_viscous, motor.k_t
     out = []
 

@@ -94,7 +94,7 @@ def _connector(cfg: AppConfig, options: IdentifyOptions, joint: JointConfig, clo
     from hil.wiring.servo_models import joint_servo
 
     use_hw = wiring.use_hardware(cfg, options.port, options.emulator, options.virtual_time)
-    motor = wiring.motor_model(cfg)
+    motor = wiring.motor_model(cfg, joint)  # the identified joint's own servo model
     servos = [
         ServoSettings(
             id=joint.id,
@@ -110,9 +110,9 @@ def _connector(cfg: AppConfig, options: IdentifyOptions, joint: JointConfig, clo
         advice = wiring.low_latency_advice(port)
         if advice is not None:
             print(f"tbg-hil identify: {advice}", file=sys.stderr)
-        return (lambda: wiring.joint_group(port, cfg, motor, clock, servos)), None
+        return (lambda: wiring.joint_group(port, cfg, [motor], clock, servos)), None
     bus_emu = wiring.emulator_bus(cfg, clock)
-    return (lambda: wiring.joint_group(wiring.emulator_port(bus_emu), cfg, motor, clock, servos)), bus_emu
+    return (lambda: wiring.joint_group(wiring.emulator_port(bus_emu), cfg, [motor], clock, servos)), bus_emu
 
 
 def _setup(connect: Callable[[], Any], sup: Supervisor) -> tuple[Any, PingResult | None]:
@@ -176,7 +176,7 @@ def _fit(cfg: AppConfig, options: IdentifyOptions, result: IdentifyResult, perio
     assert record is not None and model is not None
     from hil.wiring import motor_model
 
-    motor = motor_model(cfg)
+    motor = motor_model(cfg, result.joint)
     vcheck = velocity_check(record.traces, period)
     guess = {
         "J": model.inertia,

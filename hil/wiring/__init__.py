@@ -6,8 +6,9 @@
   preparation;
 - `emulator_bus`, `emulator_port`, `emulator_connect`: the in-process emulator sharing the clock;
 - `joint_group`: the driver's joint group on a port (any servo settings) (these four: hil.wiring.group);
-- `motor_model`, `driver_motor_model`, `friction_compensation`, `segments_for`, `TBGCache`,
-  `build_controller`, `prepare_law`: the pieces of a run's controller and driver.
+- `motor_model`, `driver_motor_model(s)`, `capabilities`, `friction_compensation`, `segments_for`,
+  `TBGCache`, `build_controller`, `prepare_law`: the pieces of a run's controller and driver, per joint
+  (each joint's own servo model: a bus may mix models).
 """
 
 from drivers.latency import is_pty
@@ -17,7 +18,9 @@ from hil.wiring.experiment import (
     TBGCache,
     build_controller,
     build_experiment,
+    capabilities,
     driver_motor_model,
+    driver_motor_models,
     friction_compensation,
     low_latency_advice,
     motor_model,
@@ -34,7 +37,9 @@ __all__ = [
     "TBGCache",
     "build_controller",
     "build_experiment",
+    "capabilities",
     "driver_motor_model",
+    "driver_motor_models",
     "emulator_bus",
     "emulator_connect",
     "emulator_port",

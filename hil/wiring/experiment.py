@@ -46,7 +46,7 @@ from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
 from hil.wiring.group import emulator_connect, joint_group
-from hil.wiring.servo_models import capability, is_current_mode, motor_for, run_servo
+from hil.wiring.servo_models import capability, is_current_mode, joint_motor, one_joint
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,36 +107,50 @@ def segments_for(cfg: AppConfig) -> tuple[Segment, ...]:
     return tuple(out)
 
 
-def motor_model(cfg: AppConfig) -> MotorModel:
-    """The identified motor model of [motor] over the servo model's own constants (hil.wiring.servo_models),
-    friction terms included."""
-    return motor_for(cfg, run_servo(cfg))
+def motor_model(cfg: AppConfig, joint: JointConfig | None = None) -> MotorModel:
+    """The identified motor model of [motor] over the joint's own servo model's constants
+    (hil.wiring.servo_models), friction terms included; `joint` may be omitted when every joint has the
+    same servo model (`one_joint`)."""
+    return joint_motor(cfg, one_joint(cfg, joint))
 
 
-def driver_motor_model(cfg: AppConfig) -> MotorModel:
-    """The driver's motor model: its measured-velocity friction compensation only in mode "measured";
-    otherwise zero friction, so that the loop's feed-forward is not counted twice."""
-    motor = motor_model(cfg)
+def driver_motor_model(cfg: AppConfig, joint: JointConfig | None = None) -> MotorModel:
+    """The driver's motor model of the joint: its measured-velocity friction compensation only in mode
+    "measured"; otherwise zero friction, so that the loop's feed-forward is not counted twice."""
+    motor = motor_model(cfg, joint)
     if cfg.controller.friction_compensation == "measured":
         return motor
     return replace(motor, friction_coulomb=0.0, friction_viscous=0.0)
 
 
-def friction_compensation(cfg: AppConfig) -> FrictionCompensation | None:
-    """The loop's feed-forward (mode "reference") from [motor]'s identified friction, else None."""
+def driver_motor_models(cfg: AppConfig) -> tuple[MotorModel, ...]:
+    """`driver_motor_model` of every joint, in [[joint]] order: each with its own servo model's constants."""
+    return tuple(driver_motor_model(cfg, j) for j in cfg.joint_list())
+
+
+def friction_compensation(cfg: AppConfig, joint: JointConfig | None = None) -> FrictionCompensation | None:
+    """The joint's loop feed-forward (mode "reference") from [motor]'s identified friction, else None; its
+    back-EMF correction is the joint's own motor's (none in current mode)."""
     ctrl = cfg.controller
     if ctrl.friction_compensation != "reference":
         return None
     from drivers.control_table import RAD_S_PER_P2_VEL
 
-    motor = motor_model(cfg)
+    joint = one_joint(cfg, joint)
+    motor = motor_model(cfg, joint)
     return FrictionCompensation(
         motor.friction_coulomb,
         motor.friction_viscous,
         ctrl.friction_deadband,
-        back_emf=0.0 if is_current_mode(cfg) else motor.damping,  # current mode: no back-EMF term
+        back_emf=0.0 if is_current_mode(cfg, joint) else motor.damping,  # current mode: no back-EMF term
         velocity_lsb=RAD_S_PER_P2_VEL if ctrl.velocity_truncated else 0.0,
     )
+
+
+def capabilities(cfg: AppConfig, motors: Sequence[MotorModel]) -> tuple[TorqueModel, ...]:
+    """Each joint's torque capability (hil.wiring.servo_models.capability) from its motor in `motors`:
+    the duty in PWM mode, Current Limit and the supply bound in current mode."""
+    return tuple(capability(j, m) for j, m in zip(cfg.joint_list(), motors, strict=True))
 
 
 def make_sink(cfg: AppConfig, options: RunOptions, columns: Sequence[str]) -> tuple[Any, RunRecorder | None]:
@@ -200,17 +214,21 @@ def _joint_model(cfg: AppConfig, joint: JointConfig) -> PendulumParams:
 
 
 def build_controller(
-    cfg: AppConfig, motor: TorqueModel, prepared: Any = None
+    cfg: AppConfig, motors: Sequence[TorqueModel], prepared: Any = None
 ) -> tuple[PendulumController, TBGCache]:
-    """The pendulum controller of `cfg`: the registered law per joint, the TBGs built before the loop."""
+    """The pendulum controller of `cfg`: the registered law per joint, the TBGs built before the loop.
+    `motors`: each joint's torque capability (`capabilities`), which its feasibility check uses."""
+    joints = cfg.joint_list()
+    if len(motors) != len(joints):
+        raise ValueError(f"{len(joints)} joints but {len(motors)} torque models")
+    frs = [friction_compensation(cfg, j) for j in joints]  # each joint's own back-EMF term
     if cfg.arm:  # a URDF arm: computed torque on its rigid-body model (hil.controllers.arm)
         from hil.controllers.arm import build_arm_controller
 
         arm_tbgs = TBGCache(cfg)
-        arm = build_arm_controller(cfg, motor, arm_tbgs, segments_for(cfg), friction_compensation(cfg))
+        arm = build_arm_controller(cfg, motors, arm_tbgs, segments_for(cfg), frs)
         return arm, arm_tbgs  # type: ignore[return-value]
     ctrl, exp = cfg.controller, cfg.experiment
-    joints = cfg.joint_list()
     models = [_joint_model(cfg, j) for j in joints]
     tbgs = TBGCache(cfg)
     segments = segments_for(cfg)
@@ -223,11 +241,12 @@ def build_controller(
     sampling = Sampling(dt, "zoh") if ctrl.sampling == "zoh" else None
     margin = cfg.limits.feasibility_margin
 
-    fr = friction_compensation(cfg)
-
     def feasibility(j: int, seg: Segment, target: float, e_i: np.ndarray, voltage: float) -> Feasibility:
-        # the loop's own model: the driver's motor (duty with back-EMF) and the controller's friction push
-        return check_feasibility(tbgs, seg.tau_s, e_i, target, models[j], motor, voltage, margin, friction=fr)
+        # the loop's own model: joint j's driver motor (its duty with back-EMF, or its Current Limit and
+        # supply bound) and the controller's friction push
+        return check_feasibility(
+            tbgs, seg.tau_s, e_i, target, models[j], motors[j], voltage, margin, friction=frs[j]
+        )
 
     controller = PendulumController(
         [j.name for j in joints],
@@ -238,7 +257,7 @@ def build_controller(
         tbgs,
         dt,
         sampling,
-        [fr] * len(joints),
+        frs,
         feasibility,
     )
     return controller, tbgs
@@ -266,14 +285,16 @@ def use_hardware(cfg: AppConfig, port: str | None, emulator: bool, virtual_time:
     return use_hw
 
 
-def _hardware_connect(cfg: AppConfig, options: RunOptions, clock: Clock, motor: MotorModel, notes: list[str]):
+def _hardware_connect(
+    cfg: AppConfig, options: RunOptions, clock: Clock, motors: Sequence[MotorModel], notes: list[str]
+):
     port = options.port or cfg.experiment.port
     advice = low_latency_advice(port)  # 1 kHz needs the 1 ms latency timer
     if advice is not None:
         notes.append(advice)
 
     def connect() -> JointGroup:
-        return joint_group(port, cfg, motor, clock)
+        return joint_group(port, cfg, motors, clock)
 
     return connect
 
@@ -329,19 +350,18 @@ def build_experiment(
     _refuse_a_bus_too_slow(cfg)
     if clock is None:
         clock = VirtualClock() if options.virtual_time else RealClock()
-    motor = driver_motor_model(cfg)
-    full_motor = motor_model(cfg)
+    motors = driver_motor_models(cfg)  # each joint's own servo model's (a bus may mix models)
     emulator = None
     notes: list[str] = []
     if use_hw:
-        connect = _hardware_connect(cfg, options, clock, motor, notes)
+        connect = _hardware_connect(cfg, options, clock, motors, notes)
     else:
-        connect, emulator = emulator_connect(cfg, clock, motor)
+        connect, emulator = emulator_connect(cfg, clock, motors)
     prepared = prepare_law(cfg, cfg.controller.law)
-    # feasibility and the clamp on the joint's own actuation: the duty in PWM mode, Current Limit and the
-    # supply bound in current mode (hil.wiring.servo_models)
-    controller, _tbgs = build_controller(cfg, capability(cfg, motor), prepared)
-    full_capability = capability(cfg, full_motor)
+    # feasibility and the clamp on each joint's own actuation: the duty in PWM mode, Current Limit and
+    # the supply bound in current mode (hil.wiring.servo_models)
+    controller, _tbgs = build_controller(cfg, capabilities(cfg, motors), prepared)
+    full = capabilities(cfg, [motor_model(cfg, j) for j in cfg.joint_list()])
 
     from hil.runtime.limits import effort_limits, joint_limits
 
@@ -351,7 +371,8 @@ def build_experiment(
         if cfg.limits.torque_max:
             base = np.full(states.m, cfg.limits.torque_max)
         else:
-            base = np.array([stall_torque(full_capability, float(v)) for v in states.voltage])
+            volts = states.voltage
+            base = np.array([stall_torque(cap, float(v)) for cap, v in zip(full, volts, strict=True)])
         return base if effort is None else np.minimum(base, effort)
 
     realtime = exp.realtime and not options.virtual_time

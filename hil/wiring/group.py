@@ -41,23 +41,25 @@ def emulator_port(bus_emu: Any) -> Any:
     return EmulatedPortHandler(bus_emu)
 
 
-def emulator_connect(cfg: AppConfig, clock: Clock, motor: MotorModel) -> tuple[Callable[[], JointGroup], Any]:
+def emulator_connect(
+    cfg: AppConfig, clock: Clock, motors: Sequence[MotorModel]
+) -> tuple[Callable[[], JointGroup], Any]:
     """`connect()` for the run's joint group on the in-process emulator (`emulator_bus`), and its bus."""
     bus_emu = emulator_bus(cfg, clock)
 
     def connect() -> JointGroup:
-        return joint_group(emulator_port(bus_emu), cfg, motor, clock)
+        return joint_group(emulator_port(bus_emu), cfg, motors, clock)
 
     return connect, bus_emu
 
 
 def joint_group(
-    port: Any, cfg: AppConfig, motor: MotorModel, clock: Clock, servos: Sequence[Any] | None = None
+    port: Any, cfg: AppConfig, motors: Sequence[MotorModel], clock: Clock, servos: Sequence[Any] | None = None
 ) -> JointGroup:
     """The joint group on `port` (a device path or an SDK port object): a TorqueServo on a Bus at the
     config's baud rate and protocol, with `servos` (drivers.servo.ServoSettings; default: every joint
-    with the driver's motor model `motor`), the Bus Watchdog and the missed-read tolerance of the config.
-    The bus is closed again if the group cannot be built."""
+    with its own driver motor model, `motors` in [[joint]] order), the Bus Watchdog and the missed-read
+    tolerance of the config. The bus is closed again if the group cannot be built."""
     from drivers.dynamixel import Bus
     from drivers.servo import DriverSettings, TorqueServo
 
@@ -66,7 +68,7 @@ def joint_group(
     # margin turns those waits into late cycles instead of lost replies.
     margin = {"margin_ms": 10.0} if isinstance(port, str) and is_pty(port) else {}
     if servos is None:
-        servos = servo_settings(cfg, motor)
+        servos = servo_settings(cfg, motors)
     bus = Bus.open(port, exp.baudrate, exp.protocol, **margin)
     try:
         return TorqueServo(

@@ -12,6 +12,7 @@ actuation, the driver settings, and the torque capability the feasibility check 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import Any
 
 from drivers.actuation import for_model
@@ -29,39 +30,48 @@ def joint_servo(joint: JointConfig) -> ServoModel:
     return model
 
 
-def run_servo(cfg: AppConfig) -> ServoModel:
-    """The servo model of the run's first joint: the controller and feasibility use its constants (a bus
-    of mixed models takes each joint's own in the driver)."""
-    return joint_servo(cfg.joint_list()[0])
-
-
 def motor_for(cfg: AppConfig, model: ServoModel) -> MotorModel:
     """`model`'s default motor model with `[motor]`'s keys on top."""
     base = dataclasses.asdict(model.motor_model())
     return from_mapping(MotorModel, {**base, **(cfg.motor or {})}, cfg.source, prefix="motor.")
 
 
-def is_current_mode(cfg: AppConfig, joint: JointConfig | None = None) -> bool:
-    """Whether the joint (default: the first) is driven in current mode."""
-    joint = joint or cfg.joint_list()[0]
+def one_joint(cfg: AppConfig, joint: JointConfig | None) -> JointConfig:
+    """`joint`, or without one the run's joint when every joint has the same servo model and actuation
+    (what a caller asking for "the" motor may assume); a bus of mixed models must name the joint."""
+    if joint is not None:
+        return joint
+    joints = cfg.joint_list()
+    kinds = {(joint_servo(j).name, j.actuation or "auto") for j in joints}
+    if len(kinds) > 1:
+        raise ValueError(f"{cfg.source}: the joints' servo models or actuations differ: name the joint")
+    return joints[0]
+
+
+def joint_motor(cfg: AppConfig, joint: JointConfig) -> MotorModel:
+    """The joint's motor model: its own servo model's constants under `[motor]`."""
+    return motor_for(cfg, joint_servo(joint))
+
+
+def is_current_mode(cfg: AppConfig, joint: JointConfig) -> bool:
+    """Whether the joint is driven in current mode."""
     model = joint_servo(joint)
     mode = joint.actuation or "auto"
     return mode == "current" or (mode == "auto" and model.has_current_mode)
 
 
-def capability(cfg: AppConfig, motor: MotorModel) -> Any:
-    """The first joint's torque capability (module docstring) for `motor`."""
-    joint = cfg.joint_list()[0]
+def capability(joint: JointConfig, motor: MotorModel) -> Any:
+    """The joint's torque capability (module docstring) for `motor` (that joint's motor model)."""
     return for_model(joint_servo(joint), joint.actuation or "auto", motor, 1.0).capability()
 
 
-def servo_settings(cfg: AppConfig, motor: MotorModel) -> list[ServoSettings]:
-    """The driver's settings per joint: ID, the model it must be, its actuation, the motor model (`motor`
-    where the joint has the run's model, else that joint's model's own constants under `[motor]`)."""
-    first = run_servo(cfg)
-    out = []
-    for j in cfg.joint_list():
-        model = joint_servo(j)
-        m = motor if model is first else motor_for(cfg, model)
-        out.append(ServoSettings(id=j.id, motor=m, model=model.name, actuation=j.actuation or "auto"))
-    return out
+def servo_settings(cfg: AppConfig, motors: Sequence[MotorModel]) -> list[ServoSettings]:
+    """The driver's settings per joint: ID, the model it must be, its actuation and its motor model
+    (`motors`, one per joint: each joint's own servo model's, hil.wiring.experiment.driver_motor_models)."""
+    joints = cfg.joint_list()
+    if len(motors) != len(joints):
+        raise ValueError(f"{len(joints)} joints but {len(motors)} motor models")
+    return [
+        ServoSettings(id=j.id, motor=m, model=joint_servo(j).name, actuation=j.actuation or "auto")
+        for j, m in zip(joints, motors, strict=True)
+    ]

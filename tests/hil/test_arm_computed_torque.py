@@ -56,7 +56,7 @@ def _controller():  # type: ignore[no-untyped-def]
     cfg = load_config(ROOT / "configs" / "arm2.toml")
     # no friction feed-forward: the torque is (27) alone; v is the law's own output (telemetry)
     cfg = with_overrides(cfg, controller={"friction_compensation": "off"})
-    return build_arm_controller(cfg, MotorModel(), TBGCache(cfg), segments_for(cfg), None)
+    return build_arm_controller(cfg, [MotorModel()] * 2, TBGCache(cfg), segments_for(cfg), None)
 
 
 def test_the_delivered_torque_is_b_v_plus_c_dq_plus_g_joint_by_joint() -> None:

@@ -23,7 +23,9 @@ def test_peak_torque_and_duty_are_the_coupled_demand_through_each_motor() -> Non
     q_d = np.array([1.0, 0.8])
     e_i = np.array([[-1.0, 0.0], [-0.8, 0.0]])
     tau_s = 0.8
-    [sh, el] = check_coupled(model, lambda ts: tbg_poly(2, ts), tau_s, e_i, q_d, motor, np.full(2, 12.0), 0.8)
+    [sh, el] = check_coupled(
+        model, lambda ts: tbg_poly(2, ts), tau_s, e_i, q_d, [motor] * 2, np.full(2, 12.0), 0.8
+    )
     # the demand, written out: the Prop. 3.4 closed form for n = 2 gives q = q_d + e_i1 h(s), s = t / tau_s
     s = np.linspace(0.0, 1.0, 3001)
     h = (1 - s) ** 3 * (1 + 3 * s + 6 * s**2)
@@ -64,7 +66,7 @@ def test_the_smallest_feasible_tau_s_is_feasible_and_10_ms_less_is_not() -> None
     q_d, e_i = np.array([1.5, 1.0]), np.array([[-1.5, 0.0], [-1.0, 0.0]])
 
     def check(ts: float) -> list:
-        return check_coupled(model, lambda x: tbg_poly(2, x), ts, e_i, q_d, motor, v, 0.5)
+        return check_coupled(model, lambda x: tbg_poly(2, x), ts, e_i, q_d, [motor] * 2, v, 0.5)
 
     first = check(0.2)
     assert not all(f.feasible for f in first)

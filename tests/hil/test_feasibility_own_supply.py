@@ -53,7 +53,7 @@ def test_each_pendulum_joint_is_checked_at_its_own_supply() -> None:
     ) + TWO_JOINTS
     assert "tau_s = 1.8 " in text
     cfg = loads_config(text, "pendulum.toml + two joints")
-    controller, _ = build_controller(cfg, MotorModel())
+    controller, _ = build_controller(cfg, [MotorModel()] * 2)
     volts = np.array([12.0, 8.0])
     plan = controller.on_activate(_states(np.zeros(2), volts))  # both hanging, the same move to theta_d
     left = [c for c in plan.checks if c["joint"] == "left"]
@@ -82,7 +82,9 @@ def test_each_arm_joint_is_checked_at_its_own_supply() -> None:
     q_d, e_i = np.array([1.0, 0.8]), np.array([[-1.0, 0.0], [-0.8, 0.0]])
 
     def check(volts: list[float]):  # type: ignore[no-untyped-def]
-        return check_coupled(model, lambda ts: tbg_poly(2, ts), 0.8, e_i, q_d, motor, np.array(volts), 0.8)
+        return check_coupled(
+            model, lambda ts: tbg_poly(2, ts), 0.8, e_i, q_d, [motor] * 2, np.array(volts), 0.8
+        )
 
     both12 = check([12.0, 12.0])
     sag = check([12.0, 8.0])

@@ -69,7 +69,9 @@ def _fit_result(b: float) -> tuple[object, SimpleNamespace]:
     params = {"k_e": 2.1, "a": 1.79 / 8.6, "coulomb": 0.02, "mgl": 0.08 * 9.80665 * 0.2, "b": b,
               "J": 0.08 * 0.04 + 3.2e-3, "mount": 0.0}  # fmt: skip
     fit = SimpleNamespace(params=params, free=list(params), cov=np.diag([1e-10] * len(params)), s2=1.0)
-    return cfg, SimpleNamespace(model_fit=fit, model=PendulumParams(), velocity=SimpleNamespace(runs=3))
+    return cfg, SimpleNamespace(
+        model_fit=fit, model=PendulumParams(), velocity=SimpleNamespace(runs=3), joint=None
+    )
 
 
 def test_a_joint_viscous_term_below_the_gear_share_is_written_whole_with_no_negative_drag() -> None:

@@ -94,7 +94,7 @@ def test_the_turn_puts_the_start_within_pi_of_the_target(theta: float) -> None:
     mount = 0.5  # the servo angle at which the pendulum hangs
     cfg = load_config(ROOT / "configs" / "pendulum.toml")
     cfg = with_overrides(cfg, model={"mount_angle": mount})
-    controller, _ = build_controller(cfg, MotorModel())
+    controller, _ = build_controller(cfg, [MotorModel()])
     target = cfg.experiment.theta_d  # pi, upright
     z = np.zeros(1)
     states = JointStates(0.0, np.array([theta]), z, z, z, 12 + z, 30 + z, np.zeros(1, dtype=int))
