@@ -202,7 +202,9 @@ class Bus:
 
     # ---------------------------------------------------------------- raw transactions
 
-    def _fail(self, result: int, servo_id: int | None, what: str) -> CommError:
+    def comm_error(self, result: int, servo_id: int | None, what: str) -> CommError:
+        """The error for the SDK's result code `result` of `what` (to `servo_id`), also for drivers.scan's
+        raw exchanges; clears the SDK's busy flag."""
         self.port.is_using = False  # the SDK leaves it set on some failure paths
         if result == sdk.COMM_RX_TIMEOUT:
             return CommTimeout(servo_id, what, f"{self.baudrate} bps, protocol {self.protocol}")
@@ -220,7 +222,7 @@ class Bus:
             self.port.is_using = False
             raise PortError(self.name, f"writing failed ({exc})", "check the adapter and cable") from None
         if result != COMM_SUCCESS:  # busy, or a packet the SDK cannot frame: no reply is involved
-            raise self._fail(result, None, what)
+            raise self.comm_error(result, None, what)
 
     def _packet(self, servo_id: int, instruction: int, params: Sequence[int]) -> list[int]:
         """An instruction packet for the SDK's txPacket, which fills in header, (stuffed) length and CRC
@@ -251,7 +253,7 @@ class Bus:
                 else:
                     rx, result = pk.rxPacket(port)
                 if result != COMM_SUCCESS:
-                    raise self._fail(result, servo_id, what)
+                    raise self.comm_error(result, servo_id, what)
                 if rx[4 if self.protocol == 2 else 2] != servo_id:
                     continue
                 if skip_stale and self.protocol == 2 and (rx[5] | (rx[6] << 8)) != n_params + 4:
@@ -374,7 +376,7 @@ class Bus:
         if result == sdk.COMM_RX_TIMEOUT:
             return None
         if result != COMM_SUCCESS:
-            raise self._fail(result, servo_id, "PING")
+            raise self.comm_error(result, servo_id, "PING")
         return int(model)
 
     def ping_info(self, servo_id: int) -> PingResult | None:
@@ -399,7 +401,7 @@ class Bus:
         try:
             model = self.ping(servo_id)
             if model is None and self.protocol == 2:
-                self._probe_protocol1(servo_id)
+                self.probe_protocol1(servo_id)
         finally:
             self.margin_ms = margin
         if model is None:
@@ -408,7 +410,7 @@ class Bus:
             self.calibrate(servo_id)
         return model
 
-    def _probe_protocol1(self, servo_id: int) -> None:
+    def probe_protocol1(self, servo_id: int) -> None:
         """Raise if `servo_id` answers a Protocol 1.0 ping (the SDK's: PING, then READ Model Number)."""
         try:
             model, result, _error = sdk.PacketHandler(1.0).ping(self.port, servo_id)
@@ -462,7 +464,7 @@ class Bus:
         finally:
             self.port.is_using = False
         if result not in (COMM_SUCCESS, sdk.COMM_RX_TIMEOUT):
-            raise self._fail(result, servo_id, "REBOOT")
+            raise self.comm_error(result, servo_id, "REBOOT")
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
             if self.ping(servo_id) is not None:

@@ -129,7 +129,7 @@ def _exchange(bus: Bus, txpacket: list[int], wait_ms: float) -> bytes:
     try:
         result = bus.packet.txPacket(port, txpacket)  # it clears the input first
         if result != sdk.COMM_SUCCESS:
-            raise bus._fail(result, None, "PING")
+            raise bus.comm_error(result, None, "PING")
         port.packet_start_time = port.getCurrentTime()
         port.packet_timeout = wait_ms
         raw = bytearray()
@@ -338,7 +338,7 @@ def _protocol1_at(bus: Bus, servo_id: int, baud: int) -> BenchError | None:
     own = bus.baudrate
     try:
         bus.set_baudrate(baud)
-        bus._probe_protocol1(servo_id)
+        bus.probe_protocol1(servo_id)
     except BenchError as exc:  # FirmwareUnsupported, ProtocolTypeOne, UnsupportedServo: each names its fix
         return exc
     finally:

@@ -24,9 +24,9 @@ if TYPE_CHECKING:
 def register_126(sv: EmulatedServo, s: PhysicsState, load: float) -> int:
     """Address 126: Present Current in the model's unit (the winding current, rounded, firmware
     frame) on models with current sensing; Present Load in 0.1 % on the others."""
-    if sv._current_unit:
+    if sv.current_unit:
         amps = 0.0 if sv.bridge_open else sv.cache.sign * s.current
-        return max(-32768, min(32767, round(amps / sv._current_unit)))
+        return max(-32768, min(32767, round(amps / sv.current_unit)))
     return max(-1000, min(1000, round(1000.0 * load)))
 
 
@@ -34,7 +34,6 @@ def current_loop_pwm(sv: EmulatedServo, s: PhysicsState, limit: float) -> float:
     """Current mode's output (the module docstring): the PWM that drives Goal Current, in 1/885."""
     c = sv.cache
     m = sv.physics.params.motor
-    i_goal = max(-c.current_limit, min(c.current_limit, c.goal_current)) * sv._current_unit
-    sv._i_goal = i_goal
+    i_goal = max(-c.current_limit, min(c.current_limit, c.goal_current)) * sv.current_unit
     duty = (i_goal * m.resistance + m.k_e * c.sign * s.omega) / max(s.voltage, 1e-3)
     return max(-limit, min(limit, duty * PWM_FULL))

@@ -104,7 +104,6 @@ class EmulatedServo:
         self.model: FirmwareModel = model or FIRMWARE_MODELS[30]
         self.table: ControlTable = self.model.table if protocol == 2 else TABLES[1]
         self._current_unit = (self.model.current_unit or 0.0) if protocol == 2 else 0.0
-        self._i_goal = 0.0
         self.srl_addr = self.table["Status Return Level"].addr
         self._id_addr = self.table["ID"].addr
         self._rdt_addr = self.table["Return Delay Time"].addr
@@ -135,6 +134,11 @@ class EmulatedServo:
     @property
     def cache(self) -> FirmwareCache:  # the decoded registers the firmware loop runs on
         return self._c
+
+    @property
+    def current_unit(self) -> float:
+        """[A] per LSB of Goal/Present Current (the model's); 0.0 without current sensing (or on 1.0)."""
+        return self._current_unit
 
     # ---- lifecycle -------------------------------------------------------------------------------------
     def power_up(self) -> None:

@@ -1,7 +1,8 @@
 """The dependency rule of docs/architecture.md, checked by import-linter's contracts in pyproject.toml and
-by three checks of our own over the tree: no import cycles (a strongly-connected-components search over
+by checks of our own over the tree: no import cycles (a strongly-connected-components search over
 grimp's module graph, the graph import-linter builds), no module using another module's `_private` name
-(a walk over the AST) and no two classes of hil/ with one name.
+nor reading another module's objects' `_private` attributes (walks over the AST) and no two classes of
+hil/ with one name.
 
 Each check is also run on a copy of the tree with a violation planted, and must catch it: a contract that
 cannot fail would prove nothing.
@@ -254,6 +255,76 @@ def private_uses(root: Path) -> set[str]:
 
 def test_no_module_uses_another_modules_private_names() -> None:
     assert private_uses(ROOT) - KNOWN_PRIVATE == set()
+
+
+def _defined_privates(tree: ast.Module) -> set[str]:
+    """The private names a module defines: functions, classes, module-level and `self.`/`cls.` names."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            out.add(node.name)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            out.add(node.id)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
+                out.add(node.attr)
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            out.add(node.target.id)
+    return {n for n in out if _private(n)}
+
+
+def private_attribute_uses(root: Path) -> set[str]:
+    """Every `obj._y` with obj not `self`/`cls` (another object: `sv._current_unit`, `self.bus._fail`) where
+    `_y` is a private name that another of our modules defines and this one does not: a module reaching into
+    the internals of another module's objects. The type of obj is not known statically, so a name this
+    module defines too counts as its own (an `other._x` of its own class), and a private of a library
+    (argparse's `parser._actions`) is out of scope: only names defined in the scanned tree are checked."""
+    trees = {
+        path: ast.parse(path.read_text(encoding="utf-8"))
+        for top in SCANNED
+        for path in sorted((root / top).rglob("*.py"))
+    }
+    owners: dict[str, set[str]] = {}
+    defined = {path: _defined_privates(tree) for path, tree in trees.items()}
+    for path, names in defined.items():
+        for name in names:
+            owners.setdefault(name, set()).add(_module(root, path))
+    found = set()
+    for path, tree in trees.items():
+        rel = path.relative_to(root).as_posix()
+        for node in ast.walk(tree):
+            if not (isinstance(node, ast.Attribute) and _private(node.attr)):
+                continue
+            if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
+                continue
+            if node.attr in defined[path] or node.attr not in owners:
+                continue
+            where = ", ".join(sorted(owners[node.attr]))
+            found.add(f"{rel}: {ast.unparse(node)} (private to {where})")
+    return found
+
+
+def test_no_module_reads_the_private_attributes_of_another_modules_objects() -> None:
+    assert private_attribute_uses(ROOT) == set()
+
+
+@pytest.mark.parametrize(
+    ("module", "line", "expected"),
+    [
+        (  # the reads sim_backend/current_mode.py made before EmulatedServo.current_unit
+            "sim_backend/current_mode.py",
+            "def peek(sv):\n    return sv._current_unit",
+            "sim_backend/current_mode.py: sv._current_unit (private to sim_backend.servo)",
+        ),
+        (  # through an attribute, as drivers/scan.py did with Bus._fail
+            "drivers/scan.py",
+            "def peek(self):\n    return self.bus._tx",
+            "drivers/scan.py: self.bus._tx (private to drivers.dynamixel)",
+        ),
+    ],
+)
+def test_a_planted_private_attribute_use_is_found(plant, module: str, line: str, expected: str) -> None:
+    assert private_attribute_uses(plant(module, line)) == {expected}
 
 
 @pytest.mark.parametrize(
