@@ -153,6 +153,12 @@ def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulato
         return plant_params(plant_raw if plant_raw is not None else {}, where, prefix + "plant.", motor)
 
     plants = tuple(plant_for(m) for m in models) if len(set(models)) > 1 else ()
+    if plants and arm_raw is not None:  # sim_backend.coupled drives both links with one motor
+        raise ConfigError(
+            where, prefix + "models", list(models), "[emulator.arm] (the two-link closed form) has one motor "
+            "for both joints: for servos of different models use [emulator.chain] (urdf = \"arm2\"), "
+            "each joint with its own motor",
+        )  # fmt: skip
     plant = plant_for(models[0] if models else model)
     arm = None if arm_raw is None else from_mapping(TwoLinkParams, arm_raw, where, prefix + "arm.")
     chain = None if chain_raw is None else chain_params(chain_raw, where, prefix + "chain.")

@@ -191,3 +191,47 @@ def test_the_arm_checks_each_joint_through_its_own_model() -> None:
     assert (shoulder["capability"], elbow["capability"]) == pytest.approx((4.1, 1.5), rel=1e-9)
     for c, u in ((shoulder, u_sh), (elbow, u_el)):
         assert c["feasible"] == (float(u.max()) <= MARGIN)
+
+
+def _mixed_arm_text() -> str:
+    text = (ROOT / "configs" / "arm2_xm430.toml").read_text()
+    for old, new in (
+        ('actuation = "current"', 'actuation = "auto"'),
+        ('name = "elbow"\nid = 2\n', 'name = "elbow"\nid = 2\nservo = "XL430-W250"\n'),
+        ('model = "XM430-W350"\nids', "ids"),  # the emulator serves each joint's model
+        ("realtime = true", "realtime = false"),
+    ):
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    return text
+
+
+def test_the_two_link_closed_form_refuses_servos_of_different_models() -> None:
+    """sim_backend.coupled drives both links with one motor: a mixed bus there would emulate the XL430
+    elbow with the XM430's motor, so the config is refused, naming the key and the way out."""
+    from hil.errors import ConfigError
+
+    cfg = loads_config(_mixed_arm_text(), "arm2_xm430.toml, elbow XL430")
+    with pytest.raises(ConfigError, match=r"emulator\.models.*\[emulator\.chain\]"):
+        virtual_experiment(cfg)
+
+
+def test_a_mixed_arm_on_the_chain_emulator_completes() -> None:
+    """The same arm on [emulator.chain] (each joint its own true motor): it completes within tau_s, each
+    servo in its own mode, each joint clamped at its own capability under the URDF's effort limit (2.5 N m,
+    hil/data/arm2.urdf: the MX-28's stall torque)."""
+    text = _mixed_arm_text()
+    start = text.index("[emulator.arm]")
+    end = text.index("[emulator.plant.friction]")
+    text = text[:start] + '[emulator.chain]\nurdf = "arm2"\n\n' + text[end:]
+    cfg = with_overrides(
+        loads_config(text, "arm2_xm430.toml, elbow XL430, chain"), experiment={"hold_s": 1.0}
+    )
+    exp = virtual_experiment(cfg)
+    res = exp.execute()
+    assert res.summary["exit_reason"] == "completed", res.detail
+    assert res.summary["settled_within_tau_s"] is True
+    assert [sv.true_state().operating_mode for sv in exp.emulator.servos] == [0, 16]
+    effort = 2.5
+    clamp = [min(_capability("a"), effort), min(_capability("b"), effort)]  # 2.5 and 1.5 N m
+    assert res.summary["torque_clamp"] == pytest.approx(clamp, rel=1e-9)
