@@ -6,8 +6,9 @@ per-cycle checks are scalar and allocation-free (they run at 1 kHz).
 
 Feasibility: before torque goes on, the planned TBG reference e(t) = H(t) e_i with feed-forward
 v(t) = K_t(t) e_i (Lemma 3.1, eq. (8)-(9)) is pushed through the computed torque (paper (27)) and the
-motor model; the peak duty it needs must stay within `feasibility_margin` of the PWM limit at the
-measured supply voltage. Otherwise the smallest feasible tau_s is found by bisection.
+joint's own torque model (hil.wiring.servo_models: in PWM mode the motor model's duty, in current mode
+Current Limit and the supply bound); the peak normalized command must stay within `feasibility_margin`
+at the joint's measured supply voltage. Otherwise the smallest feasible tau_s is found by bisection.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from hil.models.pendulum import PendulumParams, computed_torque
 
 
 class TorqueModel(Protocol):
-    """What the feasibility check needs from drivers.motor_model.MotorModel."""
+    """What the feasibility check needs from a joint's torque path: drivers.motor_model.MotorModel (PWM) or
+    drivers.actuation.CurrentCapability (current mode); |duty| <= 1 is within the servo's limits."""
 
     def duty_for_torque(self, tau: float, omega: float, voltage: float) -> float: ...
 
