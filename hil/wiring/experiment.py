@@ -45,13 +45,8 @@ from hil.laws.tbg import TBG
 from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
-<<<<<<< HEAD
 from hil.wiring.group import emulator_connect, emulator_lag_note, joint_group
-from hil.wiring.servo_models import capability, is_current_mode, motor_for, run_servo
-=======
-from hil.wiring.group import emulator_connect, joint_group
 from hil.wiring.servo_models import capability, is_current_mode, joint_motor, one_joint
->>>>>>> models
 
 
 @dataclass(frozen=True, slots=True)
