@@ -17,7 +17,9 @@ The fit is output error with multiple shooting: the records are cut into short s
 (RK4 at the loop period, duty held over each period, sign smoothed over half a velocity LSB) from its own
 fitted initial state, against Present Position (quantization tick / sqrt 12) and Present Velocity
 (corrected for truncation when the velocity check says so; LSB / sqrt 12). Confidence intervals: the
-covariance s^2 (J^T J)^-1 of the global parameters, s^2 the residual variance per degree of freedom.
+sandwich covariance over the segments (hil.identify.covariance: the quantization error is not white, so
+the classic s^2 (J^T J)^-1 was 2-5 x too narrow); s^2, the residual variance per degree of freedom, is
+kept as the check that the quantization explains the residual.
 """
 
 from __future__ import annotations
@@ -28,10 +30,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
 from drivers.control_table import RAD_PER_TICK, RAD_S_PER_P2_VEL
+from hil.identify.covariance import sandwich
 from hil.identify.experiments import BreakawayStep, Trace
 
 LSB = RAD_S_PER_P2_VEL
@@ -217,9 +221,10 @@ def simulate(
 @dataclass(frozen=True, slots=True, eq=False)
 class ModelFit:
     """The fitted joint model: every global parameter (fixed ones included, with zero variance), the
-    covariance of the free ones (`free` order), residual RMS per channel, the residual variance per
-    degree of freedom (1 = the quantization explains the residual), and the segments with their fitted
-    initial states (for the figures)."""
+    covariance of the free ones (`free` order; hil.identify.covariance), residual RMS per channel, the
+    residual variance per degree of freedom (1 = the quantization explains the residual), the segments
+    with their fitted initial states (for the figures), and the classic s^2 (J^T J)^-1 that `cov`
+    replaced (for tools/identify_coverage.py's before and after)."""
 
     params: dict[str, float]
     free: tuple[str, ...]
@@ -231,6 +236,7 @@ class ModelFit:
     segments: Segments
     th0: np.ndarray
     om0: np.ndarray
+    cov_iid: np.ndarray
 
     def sd(self, name: str) -> float:
         if name not in self.free:
@@ -274,17 +280,30 @@ def fit_model(
     res = least_squares(
         residuals, z0, jac_sparsity=sparsity, bounds=(lo, np.inf), x_scale="jac", method="trf"
     )
-    jac = res.jac.toarray() if hasattr(res.jac, "toarray") else np.asarray(res.jac)
     n_res = int(np.count_nonzero(seg.w_theta) + np.count_nonzero(seg.w_omega))
     dof = max(1, n_res - z0.size)
     s2 = float(2.0 * res.cost / dof)
-    cov = s2 * np.linalg.pinv(jac.T @ jac)[:n_g, :n_g]
+    cluster = np.tile(np.repeat(np.arange(n_s), n_l), 2)  # the residual rows' segments (both channels)
+    cov = sandwich(res.jac, res.fun, cluster, neighbours(seg), n_g)
+    jac = sparse.csr_matrix(res.jac)
+    cov_iid = s2 * np.linalg.pinv((jac.T @ jac).toarray())[:n_g, :n_g]
     p, th0, om0 = unpack(res.x)
     th, om = simulate(p, seg, th0, om0)
     m_th, m_om = seg.w_theta > 0, seg.w_omega > 0
     rms_th = float(np.sqrt(np.mean((th - seg.theta)[m_th] ** 2)))
     rms_om = float(np.sqrt(np.mean((om - seg.omega)[m_om] ** 2)))
-    return ModelFit(p, free, cov, rms_th, rms_om, s2, n_res, seg, th0.copy(), om0.copy())
+    return ModelFit(p, free, cov, rms_th, rms_om, s2, n_res, seg, th0.copy(), om0.copy(), cov_iid)
+
+
+def neighbours(seg: Segments) -> list[tuple[int, int]]:
+    """Pairs of segments that follow each other without a gap in one record (a window cut at its length)."""
+    n_fit = np.count_nonzero(seg.w_theta, axis=1)
+    out = []
+    for s in range(len(seg.origin) - 1):
+        (i, k), (j, k_next) = seg.origin[s], seg.origin[s + 1]
+        if i == j and k_next == k + int(n_fit[s]):
+            out.append((s, s + 1))
+    return out
 
 
 @dataclass(frozen=True, slots=True)
