@@ -253,7 +253,7 @@ def plot(results: dict[str, list[dict[str, Any]]], path: Path) -> None:
     ax.set_xticks(range(len(CHECKED)), [SHORT[k] for k in CHECKED])
     ax.set_ylabel("(estimate - truth) / 95 % half-width (clipped at +-6)")
     ax.set_ylim(-6.5, 6.5)
-    n_truths = len(results["model family"])
+    n_truths = " + ".join(str(len(results[study])) for study in dict.fromkeys(s[1] for s in series))
     ax.set_title(f"tbg-hil identify: do the 95 % intervals hold the truth? {n_truths} emulated truths")
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
@@ -268,10 +268,15 @@ def main() -> int:
     ap.add_argument("--mismatch", action="store_true", help="a second row: the plant with a Stribeck peak")
     ap.add_argument("--save", type=Path, help="write the per-truth results as JSON here")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "identify_coverage.png")
+    ap.add_argument("--merge", type=Path, nargs="+", help="no runs: tables and figure from --save files")
+    ap.add_argument("--no-family", action="store_true", help="only the --mismatch row")
     args = ap.parse_args()
     t0 = time.monotonic()
     results: dict[str, list[dict[str, Any]]] = {}
-    studies = [("model family", False)] + ([("mismatch", True)] if args.mismatch else [])
+    for path in args.merge or []:
+        results.update(json.loads(path.read_text()))
+    studies = [] if args.no_family or args.merge else [("model family", False)]
+    studies += [("mismatch", True)] if args.mismatch and not args.merge else []
     with tempfile.TemporaryDirectory() as tmp:
         for label, mismatch in studies:
             rows = []
@@ -283,8 +288,9 @@ def main() -> int:
                     flush=True,
                 )
             results[label] = rows
-    print_table(results["model family"], "model family, before: the classic s^2 (J^T J)^-1", "z_iid")
-    print_table(results["model family"], "model family, now: the segment sandwich")
+    if "model family" in results:
+        print_table(results["model family"], "model family, before: the classic s^2 (J^T J)^-1", "z_iid")
+        print_table(results["model family"], "model family, now: the segment sandwich")
     if "mismatch" in results:
         print_table(results["mismatch"], "Stribeck plant (outside the model), now")
     every = [r for rows in results.values() for r in rows if "error" not in r]
@@ -295,7 +301,8 @@ def main() -> int:
     print(f"torque-scaled values not labelled unobservable: {len(unlabelled)} of {n} {unlabelled or ''}")
     if args.save is not None:
         args.save.write_text(json.dumps(results, indent=1))
-    plot(results, args.figure)
+    if "model family" in results:
+        plot(results, args.figure)
     print(f"figure: {args.figure}\nwall time {time.monotonic() - t0:.0f} s")
     return 0
 
