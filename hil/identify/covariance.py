@@ -22,6 +22,11 @@ globals through (J^T J)^-1, as in the classic formula. Nothing is tuned: no fact
 samples. Chosen over a block bootstrap (a refit per replicate: minutes per identification) and over a
 scalar effective-sample-size inflation (one factor for all parameters, while the correlation differs by
 parameter: the gravity torque lives in the slow swings, k_e in the fast rotations).
+
+Measured (tools/identify_coverage.py, docs/identify_coverage.md): over 24 emulated truths 76 % of the
+intervals hold the truth, against 61 % before, and 2 of 144 lie 2 half-widths off, against 19. Not 95 %:
+a constant-duty rotation repeats its speed-quantization error every turn, a deterministic error over the
+whole leg that no covariance built from one run's residuals can see.
 """
 
 from __future__ import annotations
