@@ -1,6 +1,6 @@
 """Do identify's 95 % intervals cover the truth? (issue 24, item 3)
 
-    python tools/identify_coverage.py                 # 24 truths, the model's family; about 6 min
+    python tools/identify_coverage.py                 # 24 truths, the model's family; ~15 min idle
     python tools/identify_coverage.py --truths 6      # fewer
     python tools/identify_coverage.py --mismatch      # and a second row: the plant with Stribeck friction
 
@@ -240,9 +240,14 @@ def plot(results: dict[str, list[dict[str, Any]]], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(9.5, 4.8))
     series = [(label, *spec) for label, spec in SERIES.items() if spec[0] in results]
+    keys = [
+        k
+        for k in CHECKED
+        if any(r.get("z", {}).get(k) is not None for rows in results.values() for r in rows)
+    ]
     for j, (label, study, field, color, mark) in enumerate(series):
         rows = results[study]
-        for i, key in enumerate(CHECKED):
+        for i, key in enumerate(keys):
             zs = [r[field][key] for r in rows if field in r and r[field][key] is not None]
             offset = (j - (len(series) - 1) / 2) * 0.25
             x = i + offset + np.linspace(-0.07, 0.07, max(len(zs), 1))[: len(zs)]
@@ -250,7 +255,7 @@ def plot(results: dict[str, list[dict[str, Any]]], path: Path) -> None:
         a, n = coverage(rows, field)["all"]
         ax.scatter([], [], color=color, marker=mark, label=f"{label}: {a}/{n} inside ({100 * a / n:.0f} %)")
     ax.axhspan(-1, 1, color="tab:green", alpha=0.12, label="inside the reported 95 % interval")
-    ax.set_xticks(range(len(CHECKED)), [SHORT[k] for k in CHECKED])
+    ax.set_xticks(range(len(keys)), [SHORT[k] for k in keys])
     ax.set_ylabel("(estimate - truth) / 95 % half-width (clipped at +-6)")
     ax.set_ylim(-6.5, 6.5)
     n_truths = " + ".join(str(len(results[study])) for study in dict.fromkeys(s[1] for s in series))
