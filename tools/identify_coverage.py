@@ -1,6 +1,6 @@
 """Do identify's 95 % intervals cover the truth? (issue 24, item 3)
 
-    python tools/identify_coverage.py                 # 24 truths, the model's family; ~15 min idle
+    python tools/identify_coverage.py                 # 24 truths, the model's family; ~6 min idle
     python tools/identify_coverage.py --truths 6      # fewer
     python tools/identify_coverage.py --mismatch      # and a second row: the plant with Stribeck friction
 

@@ -120,8 +120,9 @@ def errors() -> list[tuple[int, str, float]]:
 
 
 def test_no_estimate_lies_two_half_widths_or_more_off_the_truth(errors: list[tuple[int, str, float]]) -> None:
-    """For a true 95 % interval that is a 4-sigma event (1 in 16 000 per interval). The old covariance
-    s^2 (J^T J)^-1 had truth 2's Coulomb friction 6.2 and its drag 4.5 half-widths off."""
+    """For a true 95 % interval that is a 3.9-sigma event (1 in 11 000 per interval). The old covariance
+    s^2 (J^T J)^-1 had truth 2's Coulomb friction 6.2 and its drag 4.5 half-widths off (now: 1.85 at
+    most). Not a guarantee for every truth: in the 24-truth study 2 of 144 lie just past 2 (2.12, 2.05)."""
     assert len(errors) == 6 * len(TRUTHS)  # one of friction_viscous / damping is estimated per truth
     worst = max(errors, key=lambda e: abs(e[2]))
     assert abs(worst[2]) < 2.0, worst
