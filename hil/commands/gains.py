@@ -21,6 +21,7 @@ from hil.config.app import AppConfig, load_config
 from hil.controllers.disturbance_bound import CORNER_NAMES, MotorNominal, SlopeBound, Uncertainty, slope_bound
 from hil.errors import UserError
 from hil.laws.gains import covered_bound, design_gains, levant_condition
+from hil.wiring.experiment import motor_model
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -87,8 +88,14 @@ def design_for(
 ) -> dict[str, Any]:
     """The bound M of the config's move and the gains for it (the command's JSON object)."""
     unc = unc if unc is not None else Uncertainty()
-    m = cfg.motor
-    motor = MotorNominal(m["k_t"], m["k_e"], m["R"], m["friction_coulomb"], m["friction_viscous"])
+    if cfg.arm:
+        raise UserError(
+            f"{cfg.source}: [arm] describes a multi-joint arm; `gains` bounds the single pendulum joint of "
+            "[model] only (use a pendulum config, e.g. configs/pendulum.toml)"
+        )
+    # The constants the run uses: the servo model's row under [motor]'s keys (a config may omit k_t).
+    m = motor_model(cfg)
+    motor = MotorNominal(m.k_t, m.k_e, m.R, m.friction_coulomb, m.friction_viscous)
     tau_s, theta_d = cfg.experiment.tau_s, cfg.experiment.theta_d
     tbg = cfg.tbg.build(2, tau_s, 0.0, cfg.source)
     bounds: list[tuple[SlopeBound, np.ndarray]] = [
