@@ -38,7 +38,9 @@ def _run(config: str, tmp_path: Path, *extra: str) -> dict:
 
 def test_current_mode_recording_carries_present_current_equal_to_tau_over_k_t(tmp_path: Path) -> None:
     rrd = tmp_path / "run.rrd"
-    _run("xm430.toml", tmp_path, "--rerun", f"save={rrd}")
+    # theta_d off upright, so that the hold carries gravity (m g l sin 2.5 = 0.13 N m, ~27 units): at pi the
+    # hold band's linear law holds the upright pendulum with ~0 current and the check there would be vacuous
+    _run("xm430.toml", tmp_path, "--rerun", f"save={rrd}", "experiment.theta_d=2.5")
     table = pq.read_table(tmp_path / "run.parquet")
     assert table.schema.field("current").metadata == {b"unit": b"A"}
     current, tau = table["current"].to_numpy(), table["tau"].to_numpy()
