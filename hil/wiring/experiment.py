@@ -361,6 +361,13 @@ def build_experiment(
         realtime = False
         notes.append("real-time hardening off: the port is a pty (an emulator on this machine)")
     arm_warnings = _watchdog_messages(exp.watchdog_s, notes)
+    if "controller" not in cfg.raw and not cfg.arm:
+        # the law's code defaults are the paper's Fig. 3 values, not gains designed for this plant (issue 24)
+        notes.append(
+            "no [controller] section: the law's defaults are the paper's (12) with Fig. 3's k1 = 5, k2 = 3 "
+            "and no hold band, not designed for this servo (with backlash they may miss the target): size "
+            "k1, k2 with `tbg-hil gains CONFIG` and copy configs/pendulum.toml's [controller]"
+        )
 
     spec = RunSpec(
         limits=cfg.limits,
