@@ -143,6 +143,15 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
+    # the bench tools: scan and doctor's checks
+    "scan": (
+        "drivers/scan.py",
+        ["tests/drivers/test_scan.py", "tests/drivers/test_scan_rates.py"],
+    ),
+    "doctor": (
+        "hil/commands/doctor.py",
+        ["tests/drivers/test_doctor_lines.py", "tests/drivers/test_first_hour_round2.py"],
+    ),
 }
 
 
