@@ -146,11 +146,19 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     # the bench tools: scan and doctor's checks
     "scan": (
         "drivers/scan.py",
-        ["tests/drivers/test_scan.py", "tests/drivers/test_scan_rates.py"],
+        [
+            "tests/drivers/test_scan.py",
+            "tests/drivers/test_scan_rates.py",
+            "tests/drivers/test_scan_helpers.py",
+        ],
     ),
     "doctor": (
         "hil/commands/doctor.py",
-        ["tests/drivers/test_doctor_lines.py", "tests/drivers/test_first_hour_round2.py"],
+        [
+            "tests/drivers/test_doctor_lines.py",
+            "tests/drivers/test_doctor_verdicts.py",
+            "tests/drivers/test_first_hour_round2.py",
+        ],
     ),
 }
 

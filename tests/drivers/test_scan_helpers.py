@@ -1,0 +1,205 @@
+"""drivers/scan.py beyond the scan itself: where a silent servo does answer (answers_at, not_found_here),
+two servos on one ID (id_conflict, ping_one), the scan's worst-case duration and its progress units.
+
+Each against the lock-step emulator (real dynamixel-sdk bytes) or a formula written here: the wire time of a
+byte is 10 bits / baud (8N1), a Protocol 2.0 PING status is 14 bytes and a 1.0 one 6 bytes (e-manual,
+Protocol 2.0 / 1.0, Ping), and the SDK's broadcastPing allows 3 ms per ID for the servos' turns."""
+
+from __future__ import annotations
+
+import pytest
+
+from drivers.dynamixel import Bus
+from drivers.errors import FirmwareUnsupported, ServoNotFound
+from drivers.scan import (
+    FACTORY_BAUD,
+    answers_at,
+    broadcast_ping,
+    count_steps,
+    id_conflict,
+    not_found_here,
+    ping_one,
+    require_here,
+    scan_duration_s,
+)
+from hil.clock import VirtualClock
+from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
+from sim_backend.physics import PhysicsParams, ServoPhysics
+from sim_backend.servo import EmulatedServo
+from sim_backend.transport import EmulatedBus
+
+
+def _bus_of(servos: list[tuple[int, int]], protocol: int = 2, duplicates: bool = False) -> EmulatedBus:
+    clock = VirtualClock()
+    emu = [
+        EmulatedServo(i, ServoPhysics(PhysicsParams()), clock, protocol=protocol, baud=b) for i, b in servos
+    ]
+    return EmulatedBus(emu, clock, allow_duplicate_ids=duplicates)
+
+
+def _open(emu: EmulatedBus, baud: int, protocol: int = 2) -> Bus:
+    return Bus.open(EmulatedPortHandler(emu), baud, protocol)
+
+
+# ---------------------------------------------------------------- where a silent servo answers
+
+
+def test_answers_at_finds_the_servos_rate_and_puts_the_bus_back() -> None:
+    emu = _bus_of([(1, 1_000_000)])
+    bus = _open(emu, 3_000_000)
+    assert answers_at(bus, 1) == 1_000_000
+    assert bus.baudrate == 3_000_000 and bus.ping(1) is None  # back at its own rate, where 1 is silent
+    assert answers_at(bus, 1, (115200, 57600)) is None  # not among the rates given
+    assert bus.baudrate == 3_000_000
+
+
+def test_answers_at_skips_the_bus_rate_and_an_absent_servo_is_none() -> None:
+    emu = _bus_of([(1, 57600)])
+    bus = _open(emu, 57600)
+    emu.counters.reset()
+    assert answers_at(bus, 1, (57600,)) is None  # its own rate is not "elsewhere"
+    assert emu.counters.received.get("PING", 0) == 0
+    assert answers_at(bus, 2, (1_000_000, 115200)) is None
+    assert bus.baudrate == 57600
+
+
+def test_not_found_here_names_the_factory_rate_and_the_setup_command() -> None:
+    bus = _open(_bus_of([(4, FACTORY_BAUD)]), 3_000_000)
+    err = not_found_here(bus, 4)
+    assert isinstance(err, ServoNotFound)
+    setup = f"`tbg-hil setup --port {bus.name} --id 4 --new-baud 3000000`"
+    assert str(err) == (
+        f"servo ID 4 not found on {bus.name} at 3 Mbps, protocol 2; it answers at 57600 bps (the factory "
+        f"rate): run {setup} once to set it to 3 Mbps"
+    )
+
+
+def test_not_found_here_at_another_set_rate_is_not_called_the_factory_rate() -> None:
+    bus = _open(_bus_of([(4, 1_000_000)]), 57600)
+    msg = str(require_raises(bus, 4))
+    assert "it answers at 1 Mbps: run `tbg-hil setup" in msg and "factory" not in msg
+    assert msg.endswith("once to set it to 57600 bps")
+
+
+def require_raises(bus: Bus, sid: int) -> ServoNotFound:
+    with pytest.raises(ServoNotFound) as info:
+        require_here(bus, sid)
+    return info.value
+
+
+def test_a_servo_answering_nowhere_is_told_the_factory_rate_power_and_scan() -> None:
+    bus = _open(_bus_of([(1, 57600)]), 1_000_000)
+    msg = str(not_found_here(bus, 7))
+    assert msg.startswith(
+        f"servo ID 7 not found on {bus.name} at 1 Mbps, protocol 2; the factory rate is 57600"
+    )
+    assert f"run `tbg-hil setup --port {bus.name} --id 7 --new-baud 1000000` for a new servo" in msg
+    assert f"`tbg-hil scan --port {bus.name}` finds ID and rate" in msg
+
+
+def test_a_protocol_1_firmware_at_the_factory_rate_is_named() -> None:
+    emu = build_bus(EmulatorConfig(ids=(2,), baud=57600, protocol=1), VirtualClock(), wire_timing=False)
+    bus = _open(emu, 3_000_000)
+    assert isinstance(not_found_here(bus, 2), FirmwareUnsupported)
+    assert bus.baudrate == 3_000_000
+
+
+def test_on_a_protocol_1_bus_no_other_rate_is_tried() -> None:
+    emu = build_bus(EmulatorConfig(ids=(2,), baud=1_000_000, protocol=1), VirtualClock(), wire_timing=False)
+    bus = _open(emu, 57600, protocol=1)
+    emu.counters.reset()
+    err = not_found_here(bus, 2)
+    assert isinstance(err, ServoNotFound) and "the factory rate is 57600" in str(err)
+    assert sum(emu.counters.received.values()) == 0
+
+
+# ---------------------------------------------------------------- two servos, one ID
+
+
+def test_two_servos_on_one_id_are_a_conflict_of_two_replies() -> None:
+    bus = _open(_bus_of([(1, 57600), (1, 57600), (2, 57600)], duplicates=True), 57600)
+    clash = id_conflict(bus, 1)
+    assert clash is not None and clash.two_replies and clash.servo_id == 1
+    assert clash.baudrate == 57600 and clash.protocol == 2
+    assert clash.detail == "2 status packets for one ID"
+    assert id_conflict(bus, 2) is None
+    assert ping_one(bus, 2) == (True, None)
+    assert ping_one(bus, 9) == (False, None)
+
+
+def test_a_corrupt_reply_once_is_noise_every_time_a_collision() -> None:
+    emu = build_bus(EmulatorConfig(ids=(1,), baud=57600), VirtualClock(), wire_timing=False)
+    bus = _open(emu, 57600)
+    emu.faults.corrupt_next(1)
+    assert id_conflict(bus, 1) is None  # one corrupt packet in three pings: line noise
+    emu.faults.corrupt_next(3)
+    clash = id_conflict(bus, 1)
+    assert clash is not None and not clash.two_replies and clash.detail == "a corrupt status packet"
+    emu.faults.corrupt_next(2)
+    assert id_conflict(bus, 1, tries=3) is None
+
+
+def test_ping_one_on_protocol_1_reads_the_1_0_status() -> None:
+    emu = build_bus(EmulatorConfig(ids=(3,), baud=57600, protocol=1), VirtualClock(), wire_timing=False)
+    bus = _open(emu, 57600, protocol=1)
+    assert ping_one(bus, 3) == (True, None)
+    assert ping_one(bus, 4) == (False, None)
+    emu.faults.corrupt_next(1)
+    answered, clash = ping_one(bus, 3)
+    assert not answered and clash is not None and clash.protocol == 1
+
+
+def test_the_broadcast_ping_reads_each_servos_model_and_firmware() -> None:
+    emu = build_bus(
+        EmulatorConfig(ids=(2, 6), baud=57600, models=("XM430-W350", "MX-64(2.0)")),
+        VirtualClock(),
+        wire_timing=False,
+    )
+    bus = _open(emu, 57600)
+    found, conflicts = broadcast_ping(bus, 10)
+    fw = emu.servo(2).register("Firmware Version")
+    assert found == {2: (1020, fw), 6: (311, emu.servo(6).register("Firmware Version"))}
+    assert conflicts == []
+
+
+# ---------------------------------------------------------------- duration and progress
+
+
+def _worst_case(bauds: list[int], p2: bool, p1: bool, n_ids: int, lat_ms: float, margin_ms: float) -> float:
+    total = 0.0
+    for b in bauds:
+        byte = 10 / b
+        slack = (2 * lat_ms + margin_ms) / 1000
+        if p2:
+            total += (10 + 14 * 253) * byte + slack + 253 * 0.003
+        if p1:
+            total += n_ids * ((6 + 12) * byte + slack)
+    return total
+
+
+@pytest.mark.parametrize(
+    ("bauds", "protocols", "n_ids", "lat", "margin"),
+    [
+        ([57600], [2], 253, 1.0, 1.5),
+        ([9600, 1_000_000], [1], 253, 16.0, 1.5),
+        ([57600, 3_000_000, 115200], [1, 2], 20, 2.0, 10.0),
+    ],
+)
+def test_the_worst_case_scan_duration(
+    bauds: list[int], protocols: list[int], n_ids: int, lat: float, margin: float
+) -> None:
+    got = scan_duration_s(bauds, protocols, n_ids, lat, margin)
+    assert got == pytest.approx(
+        _worst_case(bauds, 2 in protocols, 1 in protocols, n_ids, lat, margin), rel=1e-12
+    )
+
+
+def test_a_1_0_sweep_at_the_ftdi_default_latency_takes_minutes() -> None:
+    # 253 IDs x 8 rates x (2 x 16 ms + 1.5 ms): ~68 s of latency alone
+    assert scan_duration_s([57600] * 8, [1], 253, 16.0, 1.5) > 8 * 253 * 0.0335
+
+
+def test_progress_units_are_one_per_2_0_rate_and_one_per_1_0_rate_and_id() -> None:
+    assert count_steps([57600, 1_000_000], [2], range(253)) == 2
+    assert count_steps([57600, 1_000_000], [1], range(10)) == 20
+    assert count_steps([57600, 1_000_000, 3_000_000], [2, 1], range(5)) == 3 + 15
