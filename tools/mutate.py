@@ -99,6 +99,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_physics.py",
             "tests/sim_backend/test_physics_timing.py",
             "tests/sim_backend/test_backlash_contact.py",
+            "tests/sim_backend/test_physics_equations.py",
+            "tests/sim_backend/test_physics_steps.py",
         ],
     ),
     "stepper": (
