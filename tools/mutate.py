@@ -115,6 +115,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "sim_backend/coupled.py",
         [
             "tests/sim_backend/test_coupled_back_emf.py",
+            "tests/sim_backend/test_coupled_joints.py",
             "tests/hil/test_coupled_arm.py",
             "tests/sim_backend/test_physics_timing.py",
         ],
