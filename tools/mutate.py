@@ -127,6 +127,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_schedule_and_turns.py",
             "tests/hil/test_feasibility_own_supply.py",
             "tests/hil/test_pendulum.py",
+            "tests/hil/test_pendulum_controller.py",
         ],
     ),
     "arm": (
