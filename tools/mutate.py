@@ -136,6 +136,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_arm_computed_torque.py",
             "tests/hil/test_arm_feasibility.py",
             "tests/hil/test_feasibility_own_supply.py",
+            "tests/hil/test_arm_controller.py",
         ],
     ),
     "rigid_body": (
