@@ -143,6 +143,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "hil/models/rigid_body.py",
         [
             "tests/hil/test_rigid_body.py",
+            "tests/hil/test_rigid_body_checks.py",
             "tests/hil/test_arm_computed_torque.py",
             "tests/hil/test_coupled_arm.py::test_closed_form_matches_pinocchio_at_random_states",
         ],
