@@ -149,6 +149,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
+    "signals": (
+        "hil/runtime/signals.py",
+        ["tests/hil/test_signal_guard.py", "tests/hil/test_signal_requests.py"],
+    ),
     # the bench tools: scan and doctor's checks
     "scan": (
         "drivers/scan.py",
