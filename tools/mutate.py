@@ -149,6 +149,14 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
+    "faults": (
+        "sim_backend/faults.py",
+        [
+            "tests/sim_backend/test_fault_ranges.py",
+            "tests/sim_backend/test_faults.py",
+            "tests/sim_backend/test_host_faults.py",
+        ],
+    ),
     "signals": (
         "hil/runtime/signals.py",
         ["tests/hil/test_signal_guard.py", "tests/hil/test_signal_requests.py"],
