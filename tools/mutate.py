@@ -157,6 +157,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_host_faults.py",
         ],
     ),
+    "pacing": (
+        "hil/runtime/pacing.py",
+        ["tests/hil/test_loop_pacing.py", "tests/hil/test_pacing_stats.py"],
+    ),
     "signals": (
         "hil/runtime/signals.py",
         ["tests/hil/test_signal_guard.py", "tests/hil/test_signal_requests.py"],
