@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from sim_backend.physics import PhysicsState, ServoPhysics
+from sim_backend.physics import PhysicsState, ServoPhysics, clip_duty
 from sim_backend.plant import FrictionParams, InertiaLoad, MotorParams, PendulumLoad, PhysicsParams
 
 MOTOR = MotorParams(k_t=1.8, k_e=2.1, resistance=8.0, rotor_inertia=9e-8, gear_ratio=193.0)
@@ -126,3 +126,16 @@ def test_a_negative_or_infinite_supply_is_refused(v: float) -> None:
     with pytest.raises(ValueError, match=r"supply voltage .*: use a finite value >= 0"):
         plant.set_supply_voltage(v)
     assert plant.state.voltage == 12.0
+
+
+@pytest.mark.parametrize(
+    ("d", "applied"),
+    [(-1.5, -1.0), (1.5, 1.0), (-1.0, -1.0), (1.0, 1.0), (0.3, 0.3), (-1e9, -1.0), (None, None)],
+)
+def test_a_duty_beyond_full_scale_is_applied_as_full_scale(d: float | None, applied: float | None) -> None:
+    assert clip_duty(d) == applied
+
+
+def test_a_nan_duty_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"^duty is NaN$"):
+        clip_duty(math.nan)
