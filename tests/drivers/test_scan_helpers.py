@@ -13,13 +13,16 @@ from drivers.dynamixel import Bus
 from drivers.errors import FirmwareUnsupported, ServoNotFound
 from drivers.scan import (
     FACTORY_BAUD,
+    Conflict,
     answers_at,
     broadcast_ping,
     count_steps,
     id_conflict,
     not_found_here,
+    parse_status1,
     ping_one,
     require_here,
+    scan,
     scan_duration_s,
 )
 from hil.clock import VirtualClock
@@ -203,3 +206,83 @@ def test_progress_units_are_one_per_2_0_rate_and_one_per_1_0_rate_and_id() -> No
     assert count_steps([57600, 1_000_000], [2], range(253)) == 2
     assert count_steps([57600, 1_000_000], [1], range(10)) == 20
     assert count_steps([57600, 1_000_000, 3_000_000], [2, 1], range(5)) == 3 + 15
+
+
+# ---------------------------------------------------------------- Protocol 1.0 status packets
+
+
+def p1_status(sid: int, params: bytes = b"", error: int = 0) -> bytes:
+    """FF FF ID LEN ERR PARAM.. CHK with LEN = len(params) + 2 and CHK = ~(ID + LEN + ERR + PARAMS) & 0xFF
+    (Protocol 1.0 e-manual, Status Packet)."""
+    body = bytes([sid, len(params) + 2, error]) + params
+    return b"\xff\xff" + body + bytes([~sum(body) & 0xFF])
+
+
+def test_parse_status1_reads_packets_with_parameters_back_to_back_after_noise() -> None:
+    a, b = p1_status(3, b"\x1d\x00"), p1_status(250, b"")
+    frames = parse_status1(b"\x00\x17" + a + b)
+    assert frames.valid == [(3, b"\x1d\x00"), (250, b"")] and frames.corrupt == 0
+    assert parse_status1(a).valid == [(3, b"\x1d\x00")]  # a packet that ends the buffer exactly
+
+
+def test_parse_status1_counts_each_damaged_packet_and_still_finds_the_next() -> None:
+    good = p1_status(5, b"\x01\x02\x03")
+    bad_sum = bytearray(p1_status(4, b"\x10"))
+    bad_sum[-1] ^= 0x01
+    frames = parse_status1(bytes(bad_sum) + good)
+    assert frames.valid == [(5, b"\x01\x02\x03")] and frames.corrupt == 1
+    short_len = b"\xff\xff\x04\x01\x00"  # LEN 1 < 2 (no room for ERR and CHK)
+    frames = parse_status1(short_len + good)
+    assert frames.valid == [(5, b"\x01\x02\x03")] and frames.corrupt == 1
+    cut = p1_status(6, b"\x01\x02")[:-2]  # LEN says more than arrived
+    assert parse_status1(good + cut).valid == [(5, b"\x01\x02\x03")]
+    assert parse_status1(good + cut).corrupt == 1
+    assert parse_status1(good + b"\xff\xff\x07").corrupt == 1  # a header cut short at the end
+    assert parse_status1(b"\xff\xff\x07").valid == []
+
+
+def test_parse_status1_takes_a_third_ff_as_the_start_of_the_header() -> None:
+    """FF FF FF ID ...: an ID of 0xFF is no servo's (1.0 broadcast is 0xFE); the header is the last two."""
+    pkt = p1_status(8, b"\x2a")
+    assert parse_status1(b"\xff" + pkt).valid == [(8, b"\x2a")]
+    assert parse_status1(b"\xff\xff" + pkt).valid == [(8, b"\x2a")]
+    assert parse_status1(b"\xff").valid == [] and parse_status1(b"").corrupt == 0
+
+
+def test_the_broadcast_pings_conflict_names_the_broadcast() -> None:
+    msg = Conflict(None, 57600, 2, "2 corrupt status packet(s)").message()
+    assert msg == (
+        "warning: the broadcast ping at 57600 bps, protocol 2: 2 corrupt status packet(s): two servos may "
+        "share an ID; connect them one at a time and give each its own (`tbg-hil setup --new-id`)"
+    )
+
+
+def test_a_protocol_1_sweep_reports_a_shared_id_and_ticks_once_per_id() -> None:
+    clock = VirtualClock()
+    servos = [
+        EmulatedServo(i, ServoPhysics(PhysicsParams()), clock, protocol=1, baud=57600) for i in (2, 2, 4)
+    ]
+    emu = EmulatedBus(servos, clock, allow_duplicate_ids=True)
+    steps: list[int] = []
+    report = scan(
+        EmulatedPortHandler(emu), baudrates=(57600,), protocols=[1], ids=range(6), progress=steps.append
+    )
+    assert sorted({f.servo_id for f in report.found}) == [2, 4]
+    assert [c.servo_id for c in report.conflicts] == [2] and report.conflicts[0].protocol == 1
+    assert steps[:6] == [1] * 6 and sum(steps) == 6  # one per ID (then the rates left: none)
+
+
+def test_answers_at_goes_on_past_a_garbled_reply() -> None:
+    emu = _bus_of([(1, 1_000_000)])
+    bus = _open(emu, 57600)
+    emu.faults.corrupt_next(1)  # the first answer at 1 Mbps is garbled; the second PING there is clean
+    assert answers_at(bus, 1, (1_000_000, 1_000_000)) == 1_000_000
+    assert bus.baudrate == 57600
+
+
+def test_not_found_on_a_protocol_1_bus_probes_nothing_at_any_rate() -> None:
+    emu = build_bus(EmulatorConfig(ids=(2,), baud=1_000_000, protocol=1), VirtualClock(), wire_timing=False)
+    bus = _open(emu, 115200, protocol=1)
+    emu.counters.reset()
+    assert isinstance(not_found_here(bus, 2), ServoNotFound)
+    assert sum(emu.counters.received.values()) == 0 and emu.counters.unheard == 0
