@@ -179,7 +179,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         [
             "tests/drivers/test_doctor_lines.py",
             "tests/drivers/test_doctor_verdicts.py",
-            "tests/drivers/test_first_hour_round2.py",
+            "tests/drivers/test_first_hour_round2.py::test_doctor_reads_true_values_when_replies_come_late",
+            "tests/drivers/test_first_hour_round2.py::test_doctor_reads_its_registers_in_one_block",
         ],
     ),
 }
