@@ -149,6 +149,15 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
+    "emu_servo": (
+        "sim_backend/servo.py",
+        [
+            "tests/sim_backend/test_sdk_protocol2.py",
+            "tests/sim_backend/test_sdk_protocol1.py",
+            "tests/sim_backend/test_servo_boundaries.py",
+            "tests/sim_backend/test_emanual_round2.py",
+        ],
+    ),
     "faults": (
         "sim_backend/faults.py",
         [
