@@ -25,7 +25,7 @@ from drivers.scan import (
     scan,
     scan_duration_s,
 )
-from hil.clock import VirtualClock
+from hil.clock import RealClock, VirtualClock
 from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
 from sim_backend.physics import PhysicsParams, ServoPhysics
 from sim_backend.servo import EmulatedServo
@@ -286,3 +286,49 @@ def test_not_found_on_a_protocol_1_bus_probes_nothing_at_any_rate() -> None:
     emu.counters.reset()
     assert isinstance(not_found_here(bus, 2), ServoNotFound)
     assert sum(emu.counters.received.values()) == 0 and emu.counters.unheard == 0
+
+
+# ---------------------------------------------------------------- conflicts, filters, progress in a scan
+
+
+def test_the_broadcast_reports_each_kind_of_collision_at_its_rate_and_protocol() -> None:
+    bus = _open(_bus_of([(1, 115200), (1, 115200), (2, 115200)], duplicates=True), 115200)
+    found, conflicts = broadcast_ping(bus, 5)
+    assert sorted(found) == [1, 2]
+    assert conflicts == [Conflict(1, 115200, 2, "two status packets for one ID", True)]
+    emu = build_bus(EmulatorConfig(ids=(1, 2), baud=115200), VirtualClock(), wire_timing=False)
+    emu.faults.corrupt_next(1)
+    _found, conflicts = broadcast_ping(_open(emu, 115200), 5)
+    assert conflicts == [Conflict(None, 115200, 2, "1 corrupt status packet(s)")]
+
+
+def test_a_scan_keeps_the_conflicts_of_every_rate_and_lists_only_the_ids_asked_for() -> None:
+    emu = _bus_of([(1, 57600), (3, 1_000_000), (5, 1_000_000)])
+    emu.faults.corrupt_next(1)  # the 57600 servo's broadcast reply garbled
+    report = scan(EmulatedPortHandler(emu), baudrates=(57600, 1_000_000), protocols=[2], all_bauds=True)
+    assert [(c.servo_id, c.baudrate) for c in report.conflicts] == [(None, 57600)]
+    assert [(f.servo_id, f.baudrate) for f in report.found] == [(3, 1_000_000), (5, 1_000_000)]
+    only = scan(EmulatedPortHandler(_bus_of([(1, 57600), (5, 57600)])), baudrates=(57600,), ids=[5])
+    assert [f.servo_id for f in only.found] == [5]
+
+
+def test_a_protocol_1_scan_that_stops_early_counts_the_rest_as_done() -> None:
+    emu = build_bus(EmulatorConfig(ids=(2,), baud=57600, protocol=1), VirtualClock(), wire_timing=False)
+    steps: list[int] = []
+    rates = (57600, 1_000_000, 3_000_000)
+    report = scan(
+        EmulatedPortHandler(emu), baudrates=rates, protocols=[1], ids=range(4), progress=steps.append
+    )
+    assert [f.servo_id for f in report.found] == [2]
+    assert steps == [1, 1, 1, 1, 8]  # 4 IDs at 57600, then 2 rates x 4 IDs at once
+    assert sum(steps) == count_steps(rates, [1], range(4))
+
+
+@pytest.mark.parametrize("protocol", [2, 1])
+def test_ping_one_waits_the_whole_reply_window_at_9600_bps(protocol: int) -> None:
+    """With wire timing in real time (the emulator in this process): at 9600 bps a PING's reply lands
+    ~25 ms after the instruction starts (10 + 14 bytes of 1.04 ms, plus the 0.5 ms Return Delay); the
+    window of two replies must cover it."""
+    emu = build_bus(EmulatorConfig(ids=(7,), baud=9600, protocol=protocol), RealClock(), wire_timing=True)
+    bus = Bus.open(EmulatedPortHandler(emu), 9600, protocol, margin_ms=2.0)
+    assert ping_one(bus, 7) == (True, None)
