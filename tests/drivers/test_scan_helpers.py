@@ -332,3 +332,73 @@ def test_ping_one_waits_the_whole_reply_window_at_9600_bps(protocol: int) -> Non
     emu = build_bus(EmulatorConfig(ids=(7,), baud=9600, protocol=protocol), RealClock(), wire_timing=True)
     bus = Bus.open(EmulatedPortHandler(emu), 9600, protocol, margin_ms=2.0)
     assert ping_one(bus, 7) == (True, None)
+
+
+# ---------------------------------------------------------------- Protocol 2.0 parsing edges, a vanished adapter
+
+
+def p2_status(sid: int, params: bytes = b"", error: int = 0) -> bytes:
+    """FF FF FD 00 ID LEN_L LEN_H 0x55 ERR PARAM.. CRC_L CRC_H, LEN = len(params) + 4 (e-manual, Protocol 2.0
+    Status Packet), with the SDK's CRC-16 (as in tests/drivers/test_scan.py's e-manual packets)."""
+    import dynamixel_sdk as sdk
+
+    body = (
+        b"\xff\xff\xfd\x00"
+        + bytes([sid, (len(params) + 4) & 0xFF, (len(params) + 4) >> 8, 0x55, error])
+        + params
+    )
+    crc = sdk.PacketHandler(2.0).updateCRC(0, list(body), len(body))
+    return body + bytes([crc & 0xFF, crc >> 8])
+
+
+def test_parse_status2_edges_each_packet_counted_once() -> None:
+    import dynamixel_sdk as sdk
+
+    from drivers.scan import parse_status2
+
+    p2 = sdk.PacketHandler(2.0)
+    bare = p2_status(9)  # LEN 4: no parameters
+    assert parse_status2(bare, p2).valid == [(9, b"")]  # a packet that ends the buffer exactly
+    long = p2_status(4, bytes(range(256)) + b"\x01")  # LEN 261: the high length byte counts
+    assert parse_status2(long + bare, p2).valid == [(4, bytes(range(256)) + b"\x01"), (9, b"")]
+    short = b"\xff\xff\xfd\x00\x01\x03\x00\x55\x00\x00"  # LEN 3 < 4
+    frames = parse_status2(short + bare, p2)
+    assert frames.valid == [(9, b"")] and frames.corrupt == 1
+    two_bad = bytearray(bare + bare)
+    two_bad[9] ^= 1
+    two_bad[len(bare) + 9] ^= 1
+    assert parse_status2(bytes(two_bad) + bare, p2).corrupt == 2
+    assert parse_status2(bytes(two_bad) + bare, p2).valid == [(9, b"")]
+    head = bare[:6]  # FF FF FD 00 ID LEN_L: the header cut short at the end
+    frames = parse_status2(bare + head, p2)
+    assert frames.valid == [(9, b"")] and frames.corrupt == 1
+    assert parse_status2(bare + bare[:7], p2).corrupt == 1  # LEN present, the rest missing
+    assert parse_status2(b"\xff\xff\xfd", p2).corrupt == 0
+
+
+@pytest.mark.parametrize("when", ["before", "after"])
+def test_a_vanished_adapter_during_a_ping_is_a_port_error_and_frees_the_port(when: str) -> None:
+    from drivers.errors import PortError
+    from tests.drivers.wire import tapped
+
+    port = tapped(VirtualClock(), ids=(1,), baud=57600)
+    bus = Bus.open(port, 57600, 2)
+    getattr(port, f"unplug_{when}")(1)
+    with pytest.raises(PortError) as info:
+        ping_one(bus, 1)
+    assert str(info.value).startswith("port emu://bus0: ping failed (")
+    assert str(info.value).endswith("): check the adapter and cable")
+    assert bus.port.is_using is False
+
+
+def test_a_busy_port_is_refused_and_left_free() -> None:
+    from drivers.errors import PortError
+    from tests.drivers.wire import tapped
+
+    port = tapped(VirtualClock(), ids=(1,), baud=57600)
+    bus = Bus.open(port, 57600, 2)
+    bus.port.is_using = True
+    with pytest.raises(PortError, match=r"^port emu://bus0: the SDK reports the port busy"):
+        ping_one(bus, 1)
+    assert bus.port.is_using is False
+    assert port.written == []  # nothing went out
