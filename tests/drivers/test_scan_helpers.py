@@ -334,7 +334,7 @@ def test_ping_one_waits_the_whole_reply_window_at_9600_bps(protocol: int) -> Non
     assert ping_one(bus, 7) == (True, None)
 
 
-# ---------------------------------------------------------------- Protocol 2.0 parsing edges, a vanished adapter
+# -------------------------------------------------------- Protocol 2.0 parsing edges, a vanished adapter
 
 
 def p2_status(sid: int, params: bytes = b"", error: int = 0) -> bytes:
