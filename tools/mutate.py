@@ -186,8 +186,21 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "doctor": (
         "hil/commands/doctor.py",
         [
-            "tests/drivers/test_doctor_lines.py",
-            "tests/drivers/test_doctor_verdicts.py",
+            # lock step only: the two CLI tests on a pty of each file failed mutmut's clean run under load 15
+            "tests/drivers/test_doctor_lines.py::test_every_shipped_model_is_covered",
+            "tests/drivers/test_doctor_lines.py::test_each_doctor_line_shows_the_register_it_names",
+            "tests/drivers/test_doctor_verdicts.py::test_a_configured_servo_at_1_mbps_is_all_ok",
+            "tests/drivers/test_doctor_verdicts.py::test_below_1_mbps_the_fix_is_setup_at_3_mbps",
+            "tests/drivers/test_doctor_verdicts.py::test_return_delay_must_be_zero",
+            "tests/drivers/test_doctor_verdicts.py::test_status_return_level_1_or_2_answers_reads",
+            "tests/drivers/test_doctor_verdicts.py::test_the_operating_mode_note_names_what_configuring_sets",
+            "tests/drivers/test_doctor_verdicts.py::test_a_pwm_limit_of_zero_blocks_all_torque",
+            "tests/drivers/test_doctor_verdicts.py::test_a_tripped_watchdog_needs_configuring",
+            "tests/drivers/test_doctor_verdicts.py::test_a_homing_offset_or_the_reverse_bit_is_a_fix_by_setup",
+            "tests/drivers/test_doctor_verdicts.py::test_the_supply_must_be_inside_the_limits_and_at_least_11_v",
+            "tests/drivers/test_doctor_verdicts.py::test_the_temperature_must_be_10_degc_under_its_limit",
+            "tests/drivers/test_doctor_verdicts.py::test_a_latched_hardware_error_is_named_with_the_reboot_fix",
+            "tests/drivers/test_doctor_verdicts.py::test_a_model_this_tool_does_not_drive_is_one_fix_naming_the_models",
             "tests/drivers/test_first_hour_round2.py::test_doctor_reads_true_values_when_replies_come_late",
             "tests/drivers/test_first_hour_round2.py::test_doctor_reads_its_registers_in_one_block",
         ],
