@@ -126,6 +126,7 @@ def test_each_doctor_line_shows_the_register_it_names(model: str) -> None:
     assert got == want
 
 
+@pytest.mark.realtime  # a pty served by a thread in real time: a loaded host decides it
 @linux_only
 @pytest.mark.parametrize("model", ["MX-28(2.0)", "XM430-W350"])
 def test_the_printed_doctor_lines_show_the_registers_they_name(

@@ -165,6 +165,7 @@ def test_a_model_this_tool_does_not_drive_is_one_fix_naming_the_models() -> None
         _doctor_checks(bus, PingResult(1, 29, 40, 2, 1_000_000))  # the MX-28's Protocol 1.0 firmware
 
 
+@pytest.mark.realtime  # a pty served by a thread in real time: a loaded host decides it
 @linux_only
 def test_doctor_without_an_id_checks_the_first_servo_and_exits_0_when_all_is_ok(
     capsys: pytest.CaptureFixture[str],
@@ -184,6 +185,7 @@ def test_doctor_without_an_id_checks_the_first_servo_and_exits_0_when_all_is_ok(
     assert "  OK  latency timer        none (no adapter)  (a pseudo-terminal: no USB adapter)" in out
 
 
+@pytest.mark.realtime  # a pty served by a thread in real time: a loaded host decides it
 @linux_only
 def test_doctor_on_a_silent_bus_says_so(capsys: pytest.CaptureFixture[str]) -> None:
     emu = build_bus(EmulatorConfig(ids=(1,), baud=57600), RealClock(), wire_timing=True)

@@ -71,6 +71,7 @@ def test_without_all_bauds_the_scan_stops_at_the_first_rate_that_answers_and_cou
     assert sum(steps) == count_steps(SCAN_BAUDRATES, [2, 1], range(253)) - 253 * len(SCAN_BAUDRATES)
 
 
+@pytest.mark.realtime  # a pty served by a thread in real time: a loaded host decides it
 @linux_only
 def test_cli_scan_all_bauds_lists_both_rates_and_the_default_says_where_it_stopped(
     capsys: pytest.CaptureFixture[str],
