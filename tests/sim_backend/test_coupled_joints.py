@@ -176,3 +176,47 @@ def test_a_joints_supply_must_be_finite_and_not_negative(v: float) -> None:
         plant.set_supply_voltage(1, v)
     plant.set_supply_voltage(1, 0.0)
     assert plant.state(1).voltage == 0.0 and plant.state(0).voltage == 12.0
+
+
+def test_the_refusals_are_these_messages_exactly() -> None:
+    with pytest.raises(ValueError) as info:
+        CoupledArm(ARM, PhysicsParams(friction=FrictionParams(backlash=0.005)))
+    assert str(info.value) == "plant: backlash is not modelled in the coupled arm; set friction.backlash = 0"
+    with pytest.raises(ValueError) as info:
+        CoupledArm(ARM, PhysicsParams(friction=FrictionParams(load_motor=0.01)))
+    assert str(info.value) == (
+        "plant: the coupled arm's friction is Coulomb-viscous (coulomb, stiction, viscous); set the "
+        "load_*, quadratic_* terms to 0 and stribeck_exponent to 2, or use an M1 preset"
+    )
+
+
+def test_set_state_puts_that_joint_there_and_the_default_start_is_t_0() -> None:
+    plant = CoupledArm(ARM, _params())
+    assert plant.state(0).t == 0.0 and plant.state(1).theta == 0.0
+    plant.set_state(1, 0.9, -0.2)
+    plant.set_state(0, -0.3, 0.4)
+    assert (plant.state(0).theta, plant.state(0).omega) == (-0.3, 0.4)
+    assert (plant.state(1).theta, plant.state(1).omega) == (0.9, -0.2)
+
+
+def test_a_split_step_heats_each_winding_over_each_part_with_that_parts_current() -> None:
+    """A duty written at 1.5 steps: the rest of the step [1.5, 2] H at the new current, decay exp(-0.5 H /
+    tau_th), as sim_backend.physics does for one joint."""
+    h = 1e-4
+    plant = CoupledArm(ARM, _params(), 0.0, (0.5, -0.4))
+    plant.set_state(0, 0.5, 1.0)
+    plant.set_state(1, -0.4, -1.0)
+    for j in (0, 1):
+        plant.advance_to(1.0 * h, j, 0.8)
+    plant.advance_to(1.5 * h, 0, 0.8)
+    a = [plant.state(0), plant.state(1)]
+    plant.advance_to(1.5 * h, 0, -0.6)  # joint 1's write: nothing integrated yet
+    plant.advance_to(1.5 * h, 1, -0.6)
+    plant.advance_to(2.0 * h, 0, -0.6)
+    for j in (0, 1):
+        b = plant.state(j)
+        i = (-0.6 * MOTOR.supply_voltage - MOTOR.k_e * a[j].omega) / MOTOR.resistance
+        t_ss = T_AMB + R_TH * i * i * MOTOR.resistance
+        want = t_ss + (a[j].temperature - t_ss) * math.exp(-0.5 * h / TAU_TH)
+        assert b.temperature == pytest.approx(want, rel=1e-12), j
+        assert abs(b.temperature - a[j].temperature) > 1e-4
