@@ -10,6 +10,7 @@ doctor through real dynamixel-sdk bytes; the supply is the emulated plant's."""
 from __future__ import annotations
 
 import sys
+import tomllib
 
 import pytest
 
@@ -22,6 +23,7 @@ from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
 from sim_backend.physics import PhysicsParams
 from sim_backend.plant import MotorParams
 from tests.drivers.pty_thread import served
+from tests.drivers.test_doctor_lines import MODEL_FILES
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux ptys")
 CONFIGURED = {"Return Delay Time": 0, "Operating Mode": 16, "Drive Mode": 0, "Homing Offset": 0}
@@ -48,6 +50,10 @@ def test_a_configured_servo_at_1_mbps_is_all_ok() -> None:
     assert [n for n, c in checks.items() if not c.ok] == []
     assert all(c.status == "" for c in checks.values())
     assert checks["operating mode"].fix == ""  # already what the driver configures: nothing to say
+    # nothing to fix, nothing said (the angle frame's two lines always name `setup`, shown as a note)
+    frame = "`tbg-hil setup --port emu://bus0 --id 1` writes 0 and the normal direction; `run` refuses it"
+    assert {n: c.fix for n, c in checks.items() if c.fix} == {"homing offset": frame, "drive mode": frame}
+    assert checks["hardware errors"].value == "none" and checks["baud rate"].value == "1000000 bps"
 
 
 def test_below_1_mbps_the_fix_is_setup_at_3_mbps() -> None:
@@ -81,15 +87,27 @@ def test_status_return_level_1_or_2_answers_reads(srl: int) -> None:
         ("XM430-W350", 16, "the driver switches it to 0 (current) when it configures"),
         ("XM430-W350", 0, ""),
         ("XM430-W350", 7, "the driver switches it to 0 (current) when it configures"),
+        ("XM430-W350", 4, "the driver switches it to 0 (current) when it configures"),
+        ("XM430-W350", 5, "the driver switches it to 0 (current) when it configures"),
+        ("XM430-W350", 1, "the driver switches it to 0 (current) when it configures"),
     ],
 )
 def test_the_operating_mode_note_names_what_configuring_sets(model: str, mode: int, note: str) -> None:
+    """Mode names from the e-manual's Operating Mode (11) table."""
+    names = {
+        0: "current",
+        1: "velocity",
+        3: "position",
+        4: "extended position",
+        5: "current-based",
+        16: "PWM",
+    }
     c = _checks({"Operating Mode": mode}, model=model)["operating mode"]
     assert c.ok and c.fix == note
-    assert c.value.startswith(f"{mode} (") and (c.value.endswith("(?)") is (mode == 7))
+    assert c.value == f"{mode} ({names.get(mode, '?')})"
 
 
-@pytest.mark.parametrize(("pwm", "ok"), [(0, False), (1, True), (885, True)])
+@pytest.mark.parametrize(("pwm", "ok"), [(0, False), (1, True), (846, True), (885, True)])  # 846: 95.59 %
 def test_a_pwm_limit_of_zero_blocks_all_torque(pwm: int, ok: bool) -> None:
     c = _checks({"PWM Limit": pwm})["PWM limit"]
     assert c.ok is ok and c.fix == ("" if ok else "0 blocks all torque")
@@ -158,11 +176,13 @@ def test_a_model_this_tool_does_not_drive_is_one_fix_naming_the_models() -> None
     bus = Bus.open(EmulatedPortHandler(emu), 1_000_000, 2)
     emu.counters.reset()
     (c,) = _doctor_checks(bus, PingResult(1, 12, 1, 2, 1_000_000))  # model 12: an AX-12A
-    assert (c.name, c.ok) == ("model", False)
-    assert c.fix.startswith("this tool drives ") and "MX-28(2.0)" in c.fix and "XL330-M288" in c.fix
+    assert (c.name, c.value, c.ok) == ("model", "AX-12A", False)
+    shipped = sorted(tomllib.loads(p.read_text())["name"] for p in MODEL_FILES)
+    assert c.fix == "this tool drives " + ", ".join(shipped)
     assert sum(emu.counters.received.values()) == 0  # nothing read from a servo it does not know
-    with pytest.raises(FirmwareUnsupported):
+    with pytest.raises(FirmwareUnsupported) as info:
         _doctor_checks(bus, PingResult(1, 29, 40, 2, 1_000_000))  # the MX-28's Protocol 1.0 firmware
+    assert info.value.servo_id == 1 and str(info.value).startswith("servo ID 1 runs the MX-28 Protocol 1.0")
 
 
 @pytest.mark.realtime  # a pty served by a thread in real time: a loaded host decides it
