@@ -278,3 +278,33 @@ def test_a_model_per_joint_is_required() -> None:
             _choice("r", 2.0),
             tbg_poly,
         )
+
+
+def test_each_law_gets_the_sampling_only_with_a_tbg_and_its_entrys_prepared_value() -> None:
+    sampling = object()
+    tbg_law = LawChoice(_choice("probe_s", 2.0).entry, ProbeParams(2.0), prepared="tuned")
+    free = LawChoice(_choice("probe_f", 2.0, uses_tbg=False, reference=False).entry, ProbeParams(2.0), "w")
+    reach = Segment((0.4,), 1.0, 0.5, move_phase=Phase.REACH, hold_phase=Phase.REACH)
+    ctl = _controller((reach, Segment((1.0,), 2.0, 0.5)), move=tbg_law, reach=free, sampling=sampling)
+    ctl.on_activate(_states(0.0, [0.3, -1.1], [0.0, 0.0]))
+    ctl.update(0.0, _states(0.0, [0.3, -1.1], [0.0, 0.0]))  # the reach segment: the free law
+    ctl.update(1.5, _states(1.5, [0.7, -0.7], [0.0, 0.0]))  # the move: the TBG law
+    (r0, r1, m0, m1) = Probe.built
+    assert r0.ctx.tbg is None and r0.ctx.sampling is None and r0.ctx.prepared == "w"
+    assert m0.ctx.tbg is not None and m0.ctx.sampling is sampling and m0.ctx.prepared == "tuned"
+    assert m1.ctx.sampling is sampling and r1.ctx.sampling is None
+
+
+def test_activation_checks_a_reach_segment_with_the_reach_law() -> None:
+    """A reach law without a TBG (nothing to plan) is not checked; the move law's segment is."""
+    calls: list[float] = []
+
+    def check(j: int, seg: Segment, target: float, e_i: np.ndarray, volts: float) -> Feasibility:
+        calls.append(target)
+        return Feasibility(seg.tau_s, 0.1, 0.1, 2.5, volts, 0.8, True, None)
+
+    free = _choice("probe_f", 2.0, uses_tbg=False, reference=False)
+    reach = Segment((0.4,), 1.0, 0.5, move_phase=Phase.REACH, hold_phase=Phase.REACH)
+    ctl = _controller((reach, Segment((1.2,), 2.0, 0.5)), reach=free, feasibility=check)
+    ctl.on_activate(_states(0.0, [0.3, -1.1], [0.0, 0.0]))
+    assert calls == [1.2, 1.2]  # per joint, the move only
