@@ -20,6 +20,7 @@ from drivers.state import JointStates
 from hil.config.app import load_config, loads_config, with_overrides
 from hil.controllers.arm import ArmController, build_arm_controller, check_coupled, coupled_demand
 from hil.controllers.feasibility import Feasibility
+from hil.controllers.pendulum import LawChoice
 from hil.controllers.schedule import Segment
 from hil.errors import ConfigError
 from hil.laws.tbg import tbg_poly
@@ -238,3 +239,44 @@ def test_the_shipped_arm_config_builds_with_its_armature_and_mounts() -> None:
     assert ctl.sampling is not None  # sampling = "zoh"
     plan = ctl.on_activate(_states(0.0, [0.0, 0.0], [0.0, 0.0]))
     assert [c["joint"] for c in plan.checks] == ["shoulder", "elbow"] and plan.feasible
+
+
+def test_the_turn_is_chosen_from_the_angle_past_the_mount_and_the_done_command_holds_the_state() -> None:
+    mount = np.array([3.0, -2.5])
+    Probe.built = []
+    ctl = ArmController(
+        ("shoulder", "elbow"), _model(), (Segment((1.0, 0.7), 1.0, 0.5),), _choice("probe_arm", 2.0),
+        lambda ts: tbg_poly(2, ts), mount,
+    )  # fmt: skip
+    ctl.on_activate(_states(0.0, mount + np.array([0.1, 0.2]), [0.0, 0.0]))
+    assert ctl.turn.tolist() == [0.0, 0.0]  # q = 0.1, 0.2: within pi of the targets, no turn
+    cmd = ctl.update(0.0, _states(0.0, mount + np.array([0.1, 0.2]), [0.3, -0.4]))
+    assert cmd.q.tolist() == pytest.approx([0.1, 0.2]) and cmd.dq.tolist() == [0.3, -0.4]
+    assert cmd.telemetry["e2"].tolist() == [0.3, -0.4]
+    assert ctl.segment_log[0]["index"] == 0
+    done = ctl.update(1.5, _states(1.5, mount + np.array([1.0, 0.7]), [0.01, -0.02]))
+    assert done.done and done.phase is Phase.HOLD
+    assert done.q.tolist() == pytest.approx([1.0, 0.7]) and done.dq.tolist() == [0.01, -0.02]
+
+
+def test_each_joints_law_gets_n_2_the_sampling_and_the_prepared_value() -> None:
+    sampling = object()
+    law = LawChoice(_choice("probe_arm", 2.0).entry, _choice("probe_arm", 2.0).params, prepared="tuned")
+    ctl = _arm((Segment((1.0, 0.7), 1.0, 0.5),), law=law, sampling=sampling)
+    ctl.on_activate(_states(0.0, MOUNT, [0.0, 0.0]))
+    ctl.update(0.0, _states(0.0, MOUNT, [0.0, 0.0]))
+    assert [(p.ctx.n, p.ctx.sampling, p.ctx.prepared) for p in Probe.built] == [(2, sampling, "tuned")] * 2
+
+
+def test_a_law_without_a_tbg_has_no_tracking_and_an_infeasible_plan_without_a_tau_s_says_so() -> None:
+    free = _choice("probe_free", 2.0, uses_tbg=False, reference=False)
+    ctl = _arm((Segment((1.0, 0.7), 1.0, 0.5),), law=free)
+    ctl.on_activate(_states(0.0, MOUNT, [0.0, 0.0]))
+    assert ctl.update(0.0, _states(0.0, MOUNT, [0.0, 0.0])).tracking is None
+
+    def never(seg: Segment, e_i: np.ndarray, q_d: np.ndarray, volts: np.ndarray) -> list[Feasibility]:
+        return [Feasibility(seg.tau_s, 3.0, 1.4, 2.5, float(v), 0.8, False, None) for v in volts]
+
+    plan = _arm((Segment((1.0, 0.7), 1.0, 0.5),), feasibility=never).on_activate(_states(0.0, MOUNT, [0, 0]))
+    assert len(plan.problems) == 2
+    assert all(p.endswith("smallest feasible tau_s: none (check [arm] and the start)") for p in plan.problems)
