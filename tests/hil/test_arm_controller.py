@@ -280,3 +280,46 @@ def test_a_law_without_a_tbg_has_no_tracking_and_an_infeasible_plan_without_a_ta
     plan = _arm((Segment((1.0, 0.7), 1.0, 0.5),), feasibility=never).on_activate(_states(0.0, MOUNT, [0, 0]))
     assert len(plan.problems) == 2
     assert all(p.endswith("smallest feasible tau_s: none (check [arm] and the start)") for p in plan.problems)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "value", "fix"),
+    [
+        ("mount = [0.0, 0.0]", "mount = [0.0, 0.0]\nq_d = [0.0, 0.0]", "arm.q_d", [0.0, 0.0],
+         "an [arm] with q_i and q_d is a `tbg-hil simulate` config (Fig. 2): simulate it, or give "
+         "`tbg-hil run` [[joint]] tables with theta_d"),
+        ("armature = [3.24e-3, 3.24e-3]", "armature = [3.24e-3, -1e-3]", "arm.armature", [3.24e-3, -1e-3],
+         "rotor inertias are >= 0 [kg m^2]"),
+        ("mount = [0.0, 0.0]", "mount = [0.0]", "arm.mount", [0.0], "give 2 values, one per [[joint]]"),
+        ("theta_d = 0.7854 ", "theta_d = 2.61 ", "joint[1].theta_d", 2.61,
+         "arm2.urdf joint elbow allows [-2.600, 2.600] rad"),
+        ("[controller]", "[sequence]\nstarts = [0.0]\n\n[controller]", "sequence", "...",
+         "the arm runs one move and hold: drop [sequence]"),
+    ],
+)  # fmt: skip
+def test_each_refusal_names_the_file_the_key_the_value_and_the_fix(
+    old: str, new: str, key: str, value: object, fix: str
+) -> None:
+    err = _refused(BASE.replace(old, new, 1))
+    assert (err.where, err.key, err.value, err.fix) == (str(ROOT / "configs" / "arm2.toml"), key, value, fix)
+
+
+def test_the_defaults_the_limits_inclusive_and_the_wiring_of_the_shipped_arm() -> None:
+    text = BASE.replace("armature = [3.24e-3, 3.24e-3]", "").replace("mount = [0.0, 0.0]", "")
+    text = text.replace("theta_d = 0.7854 ", "theta_d = 2.6 ")  # the URDF's upper limit exactly: allowed
+    cfg = loads_config(text, str(ROOT / "configs" / "arm2.toml"))
+    fr = FrictionCompensation(coulomb=0.03, viscous=0.005)
+    ctl = build_arm_controller(cfg, MotorModel(), TBGCache(cfg), segments_for(cfg), fr)
+    assert ctl.model.model.armature.tolist() == [3.24e-3, 3.24e-3]  # the MX-28's reflected rotor
+    assert ctl.mount.tolist() == [0.0, 0.0] and ctl.mount.dtype == np.float64
+    assert ctl.friction is fr and ctl.law.entry.name == "super_twisting"
+    assert ctl.sampling is not None and (ctl.sampling.dt, ctl.sampling.plant) == (1e-3, "zoh")
+    plan = ctl.on_activate(_states(0.0, [0.0, 0.0], [0.0, 0.0]))
+    with_fr = [c["peak_torque"] for c in plan.checks]
+    bare = build_arm_controller(cfg, MotorModel(), TBGCache(cfg), segments_for(cfg), None)
+    without = [c["peak_torque"] for c in bare.on_activate(_states(0.0, [0.0, 0.0], [0.0, 0.0])).checks]
+    assert all(a > b for a, b in zip(with_fr, without, strict=True))  # the feed-forward is in the plan
+    off = loads_config(
+        text.replace('sampling = "zoh"', 'sampling = "none"'), str(ROOT / "configs" / "arm2.toml")
+    )
+    assert build_arm_controller(off, MotorModel(), TBGCache(off), segments_for(off), None).sampling is None
