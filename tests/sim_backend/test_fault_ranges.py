@@ -185,3 +185,33 @@ def test_a_fault_on_an_unknown_servo_names_the_ids() -> None:
     assert not inj.port_closed
     inj.close_port()
     assert inj.port_closed
+
+
+def test_bulk_addresses_and_lengths_above_255_and_a_write_of_no_data() -> None:
+    bulk_read = f2(0x92, [1, *le(0x1234), *le(0x0201), 2, *le(300), *le(4)])
+    assert touched_ranges(bulk_read) == [(0x1234, 0x0201), (300, 4)]
+    assert touched_ranges(f2(0x03, le(116))) == [(116, 0)]  # address, no data: touches nothing, no error
+    assert touched_ranges(f2(0x03, [116])) == []
+
+
+def test_one_shot_counts_add_up_and_each_kind_takes_its_address_filter() -> None:
+    data = bytes(range(1, 15))
+    inj = FaultInjector()
+    inj.drop_next()  # k defaults to one packet, and the counts add up
+    inj.drop_next()
+    assert [inj.on_reply(1, data)[0] for _ in range(3)] == [None, None, data]
+    inj.corrupt_next()
+    inj.corrupt_next()
+    assert [inj.on_reply(1, data)[0] != data for _ in range(3)] == [True, True, False]
+    inj.delay_next(seconds=0.002)
+    assert [inj.on_reply(1, data)[1] for _ in range(2)] == [0.002, 0.0]
+    assert inj.injected["corrupt"] == 2
+    inj.corrupt_instructions(address=300)
+    inj.delay_instructions(seconds=0.0, address=300)  # a delay of 0 s is allowed
+    assert inj.pending_instruction_faults() == 2  # k defaults to one packet each
+    assert inj.on_instruction(WRITE_PWM) is None  # address 100: neither rule
+    assert inj.on_instruction(f2(0x03, [*le(300), 1])) == ("corrupt", 0.0)
+    assert inj.on_instruction(f2(0x03, [*le(300), 1])) == ("delay", 0.0)
+    assert inj.on_instruction(f2(0x03, [*le(300), 1])) is None
+    inj.drop_instructions()
+    assert inj.on_instruction(WRITE_PWM) == ("drop", 0.0) and inj.on_instruction(WRITE_PWM) is None
