@@ -160,3 +160,14 @@ def test_ignoring_is_only_after_a_stop_began() -> None:
     install_process_handlers()
     ignore_after_stop()
     assert signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN
+
+
+@pytest.mark.parametrize(("name", "code"), [("SIGINT", 130), ("SIGTERM", 143)])
+def test_after_a_stop_began_the_first_signal_still_sets_its_own_exit_code(name: str, code: int) -> None:
+    install_process_handlers()
+    guard = SignalGuard()
+    with guard.installed(), guard.deferred_section():
+        pass  # a run's safe stop began (no signal yet)
+    PROCESS.begin()  # the next command of the process
+    os.kill(os.getpid(), getattr(signal, name))  # latched, not raised
+    assert PROCESS.signal_name == name and PROCESS.exit_code(0) == code
