@@ -147,3 +147,32 @@ def test_named_frames_are_resolved_in_order_and_an_unknown_one_lists_the_known(t
     assert model.frame_names == ("arm", "universe")
     with pytest.raises(UserError, match=r"no frame 'hand'; known frames: universe, .*shoulder.*arm"):
         RigidBodyModel(_write(tmp_path), frames=("universe", "hand"))
+
+
+@pytest.mark.parametrize("key", ["upper", "effort", "velocity"])
+def test_every_limit_attribute_is_checked(tmp_path: Path, key: str) -> None:
+    path = _write(tmp_path)
+    text = path.read_text()
+    old = {"upper": 'upper="1.5"', "effort": 'effort="4.5"', "velocity": 'velocity="5.8"'}[key]
+    path.write_text(text.replace(old, f'{key}="fast"'))
+    with pytest.raises(UserError) as info:
+        RigidBodyModel(path)
+    assert f"joint 'shoulder' <limit> {key}='fast': give 1 finite numbers" in str(info.value)
+
+
+def test_a_missing_inertia_moment_is_named(tmp_path: Path) -> None:
+    path = _write(tmp_path)
+    path.write_text(path.read_text().replace(' iyz="0"', ""))
+    with pytest.raises(UserError, match=r"link 'arm' <inertia iyz=None>: give a finite number \[kg m\^2\]"):
+        RigidBodyModel(path)
+
+
+def test_a_urdf_pinocchio_cannot_build_is_refused_with_its_first_line(tmp_path: Path) -> None:
+    path = _write(tmp_path)
+    path.write_text(path.read_text().replace('<child link="arm"/>', '<child link="hand"/>'))
+    with pytest.raises(UserError) as info:
+        RigidBodyModel(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: not a loadable URDF (") and msg.endswith("); check the file")
+    assert "\n" not in msg and msg != f"{path}: not a loadable URDF (); check the file"
+    assert RigidBodyModel(_write(tmp_path)).urdf == tmp_path / "one.urdf"
