@@ -172,7 +172,8 @@ def test_a_urdf_pinocchio_cannot_build_is_refused_with_its_first_line(tmp_path: 
     path.write_text(path.read_text().replace('<child link="arm"/>', '<child link="hand"/>'))
     with pytest.raises(UserError) as info:
         RigidBodyModel(path)
-    msg = str(info.value)
-    assert msg.startswith(f"{path}: not a loadable URDF (") and msg.endswith("); check the file")
-    assert "\n" not in msg and msg != f"{path}: not a loadable URDF (); check the file"
+    # pinocchio's own first line (urdfdom prints the missing link on stderr)
+    assert str(info.value) == (
+        f"{path}: not a loadable URDF (The XML stream does not contain a valid URDF model.); check the file"
+    )
     assert RigidBodyModel(_write(tmp_path)).urdf == tmp_path / "one.urdf"
