@@ -143,8 +143,10 @@ def test_every_cycle_is_the_computed_torque_of_the_laws_output_per_joint() -> No
         [1.0, -0.5],
         "probe_move",
     )
-    done = ctl.update(t_i + 3.0, _states(t_i + 3.0, theta0, [0.0, 0.0]))
+    done = ctl.update(t_i + 3.0, _states(t_i + 3.0, theta0, [0.05, -0.07]))
     assert done.done and done.tau.tolist() == [0.0, 0.0] and done.phase is Phase.HOLD
+    q_end = theta0 - np.array([0.3, -1.1]) - np.array([2 * math.pi, 0.0])
+    assert done.q.tolist() == pytest.approx(q_end.tolist(), abs=1e-12) and done.dq.tolist() == [0.05, -0.07]
 
 
 def test_a_reach_segment_uses_the_reach_law_and_the_next_segment_restarts_from_its_own_e_i() -> None:
@@ -308,3 +310,16 @@ def test_activation_checks_a_reach_segment_with_the_reach_law() -> None:
     ctl = _controller((reach, Segment((1.2,), 2.0, 0.5)), reach=free, feasibility=check)
     ctl.on_activate(_states(0.0, [0.3, -1.1], [0.0, 0.0]))
     assert calls == [1.2, 1.2]  # per joint, the move only
+
+
+def test_the_friction_feed_forward_sees_the_angle_error_not_the_speed() -> None:
+    """At the target (e_1 = 0, inside the deadband) while moving at 0.3 rad/s in regulation: no
+    compensation (FrictionCompensation.torque's deadband is on e_1)."""
+    fr = FrictionCompensation(coulomb=0.03, viscous=0.005, deadband=0.003)
+    ctl = _controller((Segment((1.0,), 2.0, 1.0),), friction=(fr, None))
+    ctl.on_activate(_states(0.0, [0.3, -1.1], [0.0, 0.0]))
+    ctl.update(0.0, _states(0.0, [0.3, -1.1], [0.0, 0.0]))
+    cmd = ctl.update(0.4, _states(0.4, [1.3, -0.1], [0.3, 0.3]))  # both joints at q = 1.0
+    v = _v(2.0, 0.4, 0.0, np.array([0.0, 0.3]))
+    assert fr.torque(0.0, 0.0, 0.3, v) == 0.0
+    assert cmd.tau[0] == pytest.approx(_tau(MODELS[0], 1.0, 0.3, v), rel=1e-12)
