@@ -99,6 +99,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_physics.py",
             "tests/sim_backend/test_physics_timing.py",
             "tests/sim_backend/test_backlash_contact.py",
+            "tests/sim_backend/test_physics_equations.py",
+            "tests/sim_backend/test_physics_steps.py",
         ],
     ),
     "stepper": (
@@ -113,6 +115,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "sim_backend/coupled.py",
         [
             "tests/sim_backend/test_coupled_back_emf.py",
+            "tests/sim_backend/test_coupled_joints.py",
             "tests/hil/test_coupled_arm.py",
             "tests/sim_backend/test_physics_timing.py",
         ],
@@ -124,6 +127,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_schedule_and_turns.py",
             "tests/hil/test_feasibility_own_supply.py",
             "tests/hil/test_pendulum.py",
+            "tests/hil/test_pendulum_controller.py",
         ],
     ),
     "arm": (
@@ -132,17 +136,75 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_arm_computed_torque.py",
             "tests/hil/test_arm_feasibility.py",
             "tests/hil/test_feasibility_own_supply.py",
+            "tests/hil/test_arm_controller.py",
         ],
     ),
     "rigid_body": (
         "hil/models/rigid_body.py",
         [
             "tests/hil/test_rigid_body.py",
+            "tests/hil/test_rigid_body_checks.py",
             "tests/hil/test_arm_computed_torque.py",
             "tests/hil/test_coupled_arm.py::test_closed_form_matches_pinocchio_at_random_states",
         ],
     ),
     "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
+    "emu_servo": (
+        "sim_backend/servo.py",
+        [
+            "tests/sim_backend/test_sdk_protocol2.py",
+            "tests/sim_backend/test_sdk_protocol1.py",
+            "tests/sim_backend/test_servo_boundaries.py",
+            "tests/sim_backend/test_emanual_round2.py",
+        ],
+    ),
+    "faults": (
+        "sim_backend/faults.py",
+        [
+            "tests/sim_backend/test_fault_ranges.py",
+            "tests/sim_backend/test_faults.py",
+            "tests/sim_backend/test_host_faults.py",
+        ],
+    ),
+    "pacing": (
+        "hil/runtime/pacing.py",
+        ["tests/hil/test_loop_pacing.py", "tests/hil/test_pacing_stats.py"],
+    ),
+    "signals": (
+        "hil/runtime/signals.py",
+        ["tests/hil/test_signal_guard.py", "tests/hil/test_signal_requests.py"],
+    ),
+    # the bench tools: scan and doctor's checks
+    "scan": (
+        "drivers/scan.py",
+        [
+            "tests/drivers/test_scan.py",
+            "tests/drivers/test_scan_rates.py",
+            "tests/drivers/test_scan_helpers.py",
+        ],
+    ),
+    "doctor": (
+        "hil/commands/doctor.py",
+        [
+            # lock step only: the two CLI tests on a pty of each file failed mutmut's clean run under load 15
+            "tests/drivers/test_doctor_lines.py::test_every_shipped_model_is_covered",
+            "tests/drivers/test_doctor_lines.py::test_each_doctor_line_shows_the_register_it_names",
+            "tests/drivers/test_doctor_verdicts.py::test_a_configured_servo_at_1_mbps_is_all_ok",
+            "tests/drivers/test_doctor_verdicts.py::test_below_1_mbps_the_fix_is_setup_at_3_mbps",
+            "tests/drivers/test_doctor_verdicts.py::test_return_delay_must_be_zero",
+            "tests/drivers/test_doctor_verdicts.py::test_status_return_level_1_or_2_answers_reads",
+            "tests/drivers/test_doctor_verdicts.py::test_the_operating_mode_note_names_what_configuring_sets",
+            "tests/drivers/test_doctor_verdicts.py::test_a_pwm_limit_of_zero_blocks_all_torque",
+            "tests/drivers/test_doctor_verdicts.py::test_a_tripped_watchdog_needs_configuring",
+            "tests/drivers/test_doctor_verdicts.py::test_a_homing_offset_or_the_reverse_bit_is_a_fix_by_setup",
+            "tests/drivers/test_doctor_verdicts.py::test_the_supply_must_be_inside_the_limits_and_at_least_11_v",
+            "tests/drivers/test_doctor_verdicts.py::test_the_temperature_must_be_10_degc_under_its_limit",
+            "tests/drivers/test_doctor_verdicts.py::test_a_latched_hardware_error_is_named_with_the_reboot_fix",
+            "tests/drivers/test_doctor_verdicts.py::test_a_model_this_tool_does_not_drive_is_one_fix_naming_the_models",
+            "tests/drivers/test_first_hour_round2.py::test_doctor_reads_true_values_when_replies_come_late",
+            "tests/drivers/test_first_hour_round2.py::test_doctor_reads_its_registers_in_one_block",
+        ],
+    ),
 }
 
 
