@@ -11,7 +11,7 @@ from drivers.control_table import MX28_P1
 from drivers.dynamixel import Bus, PingResult
 from drivers.errors import FirmwareUnsupported, decode_hardware_error
 from drivers.latency import ensure_low_latency
-from drivers.models import MODELS, model_names
+from drivers.models import MODELS, ServoModel, model_names
 from hil.commands.hardware import (
     RECOMMENDED_MIN_BAUD,
     common_options,
@@ -125,7 +125,7 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
             "" if wd != -1 else "the host went silent with torque on; configuring clears it (writes 0)",
         )
     )
-    return checks + _frame_checks(bus, sid, values) + _health_checks(bus, sid, values)
+    return checks + _frame_checks(bus, sid, values) + _health_checks(bus, sid, model, values)
 
 
 def _frame_checks(bus: Bus, sid: int, values: dict[str, int]) -> list[Check]:
@@ -146,8 +146,10 @@ def _frame_checks(bus: Bus, sid: int, values: dict[str, int]) -> list[Check]:
     ]
 
 
-def _health_checks(bus: Bus, sid: int, values: dict[str, int]) -> list[Check]:
-    """Supply voltage, temperature and latched hardware errors (MX-28(2.0) e-manual, addr 144, 146, 70)."""
+def _health_checks(bus: Bus, sid: int, model: ServoModel, values: dict[str, int]) -> list[Check]:
+    """Supply voltage, temperature and latched hardware errors (each model's e-manual, addr 144, 146, 70).
+    The supply is judged against the model's own rated range (its row's `supply_range`), not the MX-28's:
+    an XL330 at its rated 5 V is healthy."""
     checks: list[Check] = []
 
     def reg(name: str) -> int:
@@ -155,7 +157,8 @@ def _health_checks(bus: Bus, sid: int, values: dict[str, int]) -> list[Check]:
 
     v = reg("present_input_voltage") * 0.1
     vmin, vmax = reg("min_voltage_limit") * 0.1, reg("max_voltage_limit") * 0.1
-    v_ok = vmin <= v <= vmax and v >= 11.0
+    lo, hi = model.supply_range
+    v_ok = vmin <= v <= vmax and lo <= v <= hi
     checks.append(
         Check(
             "voltage",
@@ -163,7 +166,8 @@ def _health_checks(bus: Bus, sid: int, values: dict[str, int]) -> list[Check]:
             v_ok,
             ""
             if v_ok
-            else f"supply 11.1-14.8 V (limits {vmin:.1f}-{vmax:.1f} V); the motor model expects ~12 V",
+            else f"supply {lo:g}-{hi:g} V for the {model.name} (limits {vmin:.1f}-{vmax:.1f} V); "
+            f"its motor constants are rated at {model.stall.voltage:g} V",
         )
     )
     temp = reg("present_temperature")

@@ -3,9 +3,9 @@
 The thresholds a user relies on, written here: 1 kHz needs >= 1 Mbps; Return Delay Time 0; Status Return
 Level 1 or 2 (0 answers pings only); a PWM Limit of 0 blocks all torque; Bus Watchdog -1 is tripped;
 Homing Offset 0 and Drive Mode's Reverse bit (bit 0) clear (`run` refuses anything else); the supply
-inside the Min/Max Voltage Limit and >= 11.0 V (the motor model's ~12 V); the temperature at least 10 degC
-under its limit; no latched hardware error. The registers are set on the lock-step emulator and read by
-doctor through real dynamixel-sdk bytes; the supply is the emulated plant's."""
+inside the Min/Max Voltage Limit and the model's rated range (its e-manual); the temperature 10 degC
+under its limit or more; no latched hardware error. The registers are set on the lock-step emulator
+and read by doctor through real dynamixel-sdk bytes; the supply is the emulated plant's."""
 
 from __future__ import annotations
 
@@ -138,20 +138,38 @@ def test_a_homing_offset_or_the_reverse_bit_is_a_fix_by_setup() -> None:
     ("supply", "vmin", "vmax", "ok"),
     [
         (12.0, 95, 160, True),
-        (11.0, 95, 160, True),  # the lowest the motor model accepts
-        (10.9, 95, 160, False),
+        (10.0, 95, 160, True),  # the MX-28's rated 10.0-14.8 V (e-manual, Specifications)
+        (9.9, 95, 160, False),
         (12.0, 125, 160, False),  # under Min Voltage Limit
         (12.0, 95, 115, False),  # over Max Voltage Limit
         (12.0, 120, 120, True),  # both limits inclusive
     ],
 )
-def test_the_supply_must_be_inside_the_limits_and_at_least_11_v(
+def test_the_supply_must_be_inside_the_limits_and_the_rated_range(
     supply: float, vmin: int, vmax: int, ok: bool
 ) -> None:
     c = _checks({"Min Voltage Limit": vmin, "Max Voltage Limit": vmax}, supply=supply)["voltage"]
     assert c.value == f"{supply:.1f} V" and c.ok is ok
-    want = f"supply 11.1-14.8 V (limits {vmin / 10:.1f}-{vmax / 10:.1f} V); the motor model expects ~12 V"
+    want = (
+        f"supply 10-14.8 V for the MX-28(2.0) (limits {vmin / 10:.1f}-{vmax / 10:.1f} V); "
+        "its motor constants are rated at 12 V"
+    )
     assert c.fix == ("" if ok else want)
+
+
+# each model's rated supply (e-manual Specifications: "Operating Voltage" / "Input Voltage")
+RATED = {"XL330-M288": (3.7, 6.0), "XL430-W250": (6.5, 12.0), "XM430-W350": (10.0, 14.8)}
+
+
+@pytest.mark.parametrize("model", sorted(RATED))
+def test_the_supply_is_judged_by_the_models_own_rated_range(model: str) -> None:
+    lo, hi = RATED[model]
+    limits = {"Min Voltage Limit": round(lo * 10) - 5, "Max Voltage Limit": round(hi * 10) + 5}
+    for supply, ok in [(lo, True), (hi, True), (round(lo - 0.2, 1), False), (round(hi + 0.2, 1), False)]:
+        c = _checks(limits, supply=supply, model=model)["voltage"]
+        assert c.ok is ok, (model, supply, c.fix)
+        if not ok:
+            assert f"supply {lo:g}-{hi:g} V for the {model}" in c.fix
 
 
 @pytest.mark.parametrize(
