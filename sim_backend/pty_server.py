@@ -19,6 +19,12 @@ the baud rate, Return Delay Time, adapter latency). The reader thread answers a 
 while idle) and likewise sleeps only until `SPIN_S` before a deadline, then spins, so no timer overshoot
 delays a reply. A lock serialises every use of the bus between the two threads.
 
+Falling behind: on a `sim_backend.catchup.LaggingClock` (what `tbg-hil emulate` builds) a packet's or an
+idle tick's catch-up is bounded, so a plant costlier than real time drops behind the clock (`clock.lag`)
+instead of making every reply wait on the backlog; a client's torque-off packet is then answered within
+about two budgets (an idle tick's holding the lock, then its own). `on_bytes` keeps a chunk's arrival stamp
+consistent with a lag that grew while the chunk waited for the lock.
+
 Baud detection: a pty carries no bit timing, but the client's `tcsetattr` lands in the slave's termios,
 which the server reads on every chunk it receives. The server keeps its own slave descriptor open (so the
 master never sees EIO between clients) and asks the kernel with `TCGETS2`, which also reports non-standard
@@ -136,10 +142,7 @@ class PtyServer:
             t_rx = clock.now()  # the bytes' arrival: wire time is counted from here, not from the lock
             if self._stopping or not data:
                 return
-            baud = tty_baud(self._slave)
-            with self._lock:
-                self.bus.receive(data, baud, t_rx)
-                nxt = self.bus.next_ready_time()
+            nxt = self.on_bytes(data, tty_baud(self._slave), t_rx)
             if nxt is None:
                 continue
             if nxt - clock.now() <= SPIN_S:
@@ -149,6 +152,19 @@ class PtyServer:
                     nxt = self.bus.next_ready_time()
             if nxt is not None:  # later replies are the serving loop's (not woken needlessly: CPU is scarce)
                 self._wake.set()
+
+    def on_bytes(self, data: bytes, baud: int, t_rx: float) -> float | None:
+        """The bus hears `data`, stamped `t_rx` when `read()` returned; when its next reply is due.
+
+        The stamp is taken before the lock: if the serving loop's idle tick cut a catch-up short meanwhile
+        (sim_backend.catchup), the emulated time fell back by the dropped backlog and the stamp lies in the
+        emulated future. Taken as it is, the packet would be caught up to again (and the excess counted as
+        lag twice), its reply due only when the clock reached it: as late as the backlog was long. The
+        bytes have arrived by now, so they arrive no later than now; a server that keeps up never clamps
+        (its stamp is always earlier)."""
+        with self._lock:
+            self.bus.receive(data, baud, min(t_rx, self.bus.clock.now()))
+            return self.bus.next_ready_time()
 
     def _deliver(self) -> None:
         """Write every reply that is due (under the lock, so that replies leave in order)."""

@@ -92,6 +92,39 @@ def log_torque_enable(bus: Any, path: str) -> Any:
     return out
 
 
+LAG_REPORT_S = 1.0  # [s] at most one lag line a second on stderr while the emulator is behind
+
+
+class LagReport:
+    """Lines for stderr when the emulator falls behind real time (its clock a
+    `sim_backend.catchup.LaggingClock`): one when a catch-up was cut short since the last line, at most
+    every `LAG_REPORT_S`, and a total at exit. A user reading a run's timing figures must know that the
+    emulated servos ran slower than the clock; the client cannot see that on the wire."""
+
+    def __init__(self, clock: Any, now: Any) -> None:
+        self.clock, self.now = clock, now
+        self._said = (0, -LAG_REPORT_S)  # (cut_short at the last line, host time of it)
+
+    def _line(self, what: str) -> str:
+        c = self.clock
+        return (
+            f"tbg-hil emulate: {what} {c.lag:.3f} s behind real time ({c.cut_short} catch-ups cut short at "
+            f"{c.budget * 1e3:g} ms; {c.armed_lag:.3f} s of it with torque on): the physics cannot keep up "
+            "on this machine, so the emulated servos run slower than the clock"
+        )
+
+    def poll(self) -> str | None:
+        """A line if the lag grew and the last line is `LAG_REPORT_S` old, else None."""
+        t = self.now()
+        if self.clock.cut_short == self._said[0] or t - self._said[1] < LAG_REPORT_S:
+            return None
+        self._said = (self.clock.cut_short, t)
+        return self._line("now")
+
+    def final(self) -> str | None:
+        return self._line("fell") if self.clock.cut_short else None
+
+
 def load_config(args: argparse.Namespace) -> Any:
     from hil.config.emulator import emulator_config
 
@@ -154,6 +187,7 @@ def check_link(link: str | None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hil.telemetry.offline import open_rerun, rerun_spec
+    from sim_backend.catchup import LaggingClock
     from sim_backend.transport import build_bus
 
     PtyServer = _pty_server()
@@ -161,7 +195,11 @@ def run(args: argparse.Namespace) -> int:
     config = load_config(args)
     spec = rerun_spec(args.rerun)
     check_link(args.link)
-    bus = build_bus(config, RealClock())
+    # a packet's catch-up is bounded: a plant costlier than real time drops behind (and says so) instead
+    # of making every reply, a torque-off among them, wait on a growing backlog (sim_backend.catchup)
+    host = RealClock()
+    bus = build_bus(config, LaggingClock(host))
+    lag = LagReport(bus.clock, host.now)
     if args.torque_log:
         try:
             log_torque_enable(bus, args.torque_log)
@@ -186,6 +224,9 @@ def run(args: argparse.Namespace) -> int:
         # only every 20 ms and leaves the sending to its own thread, so no packet waits for Rerun.
         if monitor is not None:
             monitor.poll()
+        line = lag.poll()
+        if line is not None:
+            print(line, file=sys.stderr, flush=True)
         return stopping["flag"]
 
     old_term = signal.signal(signal.SIGTERM, _stop)
@@ -201,6 +242,9 @@ def run(args: argparse.Namespace) -> int:
         server.serve(should_stop)
     finally:
         server.close()
+        line = lag.final()
+        if line is not None:
+            print(line, file=sys.stderr, flush=True)
         # The servo is gone from the bus now; the plots' last samples and the flush may take a while.
         if monitor is not None:
             monitor.close()
