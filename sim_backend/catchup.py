@@ -12,7 +12,9 @@ in chunks of `chunk` [s of emulated time] and, once a catch-up has taken `budget
 where it is: the rest of the gap is added to `lag` (the emulated world ran slower than the clock there)
 and counted in `cut_short`. A bus call then costs at most about `budget` plus one chunk's integration,
 whatever the backlog. A catch-up shorter than one chunk is never cut, so a bus that keeps up is exactly
-the unbounded one.
+the unbounded one. `packet_budget` (default `budget`) bounds the catch-up of a received packet apart from
+an idle tick's (`EmulatedBus.tick`): over a pty the client's reply timeout (a few ms) runs while its packet
+is caught up to, so a packet there integrates one chunk at most and the idle ticks do the rest.
 """
 
 from __future__ import annotations
@@ -29,13 +31,21 @@ class LaggingClock:
     """The emulator's clock: `host.now() - lag` (module docstring)."""
 
     def __init__(
-        self, host: Clock, budget: float = CATCH_UP_BUDGET_S, chunk: float = CATCH_UP_CHUNK_S
+        self,
+        host: Clock,
+        budget: float = CATCH_UP_BUDGET_S,
+        chunk: float = CATCH_UP_CHUNK_S,
+        packet_budget: float | None = None,
     ) -> None:
         if not (budget > 0.0 and chunk > 0.0):
             raise ValueError(f"budget and chunk must be > 0, got {budget!r}, {chunk!r}")
+        if packet_budget is not None and not packet_budget >= 0.0:
+            raise ValueError(f"packet_budget must be >= 0 (or None: budget), got {packet_budget!r}")
         self.host = host
         self.budget = float(budget)
         self.chunk = float(chunk)
+        # a packet's catch-up (None: `budget`); a client's reply timeout runs meanwhile, an idle tick's not
+        self.packet_budget = self.budget if packet_budget is None else float(packet_budget)
         self.lag = 0.0  # [s] how far the emulated time is behind the host's
         self.cut_short = 0  # catch-ups stopped at the budget
         self.armed_lag = 0.0  # [s] the part of `lag` dropped while a servo had torque on

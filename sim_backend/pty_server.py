@@ -22,8 +22,8 @@ delays a reply. A lock serialises every use of the bus between the two threads.
 Falling behind: on a `sim_backend.catchup.LaggingClock` (what `tbg-hil emulate` builds) a packet's or an
 idle tick's catch-up is bounded, so a plant costlier than real time drops behind the clock (`clock.lag`)
 instead of making every reply wait on the backlog; a client's torque-off packet is then answered within
-about two budgets (an idle tick's holding the lock, then its own). `on_bytes` keeps a chunk's arrival stamp
-consistent with a lag that grew while the chunk waited for the lock.
+an idle tick's budget and two chunks (`CATCH_UP_*`, sized for a pty client's reply timeout). `on_bytes`
+keeps a chunk's arrival stamp consistent with a lag that grew while the chunk waited for the lock.
 
 Baud detection: a pty carries no bit timing, but the client's `tcsetattr` lands in the slave's termios,
 which the server reads on every chunk it receives. The server keeps its own slave descriptor open (so the
@@ -54,6 +54,17 @@ _TCGETS2 = 0x802C542A  # _IOR('T', 0x2A, struct termios2), Linux
 _BOTHER = 0o010000
 _CBAUD = 0o010017
 IDLE_TICK_S = 0.001  # physics catch-up period while no reply is pending
+# The bounded catch-up on a pty (a LaggingClock's budgets [s of host time] and chunk [s of emulated time]).
+# The client times a reply out a few ms after its packet (wire time + 2 x 1 ms latency + 1.5 ms margin for
+# the driver on a pty), so a packet may wait for one idle tick's catch-up (CATCH_UP_BUDGET_S plus a chunk)
+# and then spend CATCH_UP_PACKET_BUDGET_S plus a chunk on its own, and is answered at the time reached. A
+# chunk is 0.25 ms emulated: 0.13 ms of CPU for the armed 4-joint OMX chain (0.5 ms per emulated ms), 0.4
+# ms on a plant slowed threefold, so no chunk holds a packet for long. A server that keeps up integrates an
+# idle period (1 ms) in less than the packet's budget and is never cut. In process, where no timeout runs
+# during the catch-up, sim_backend.catchup's 20 ms / 5 ms apply.
+CATCH_UP_BUDGET_S = 0.001
+CATCH_UP_CHUNK_S = 0.00025
+CATCH_UP_PACKET_BUDGET_S = 0.0005
 # CPython hands the GIL over only every switch interval (5 ms by default): far too late for a reader that
 # must take bytes within tens of microseconds while the other thread integrates physics.
 SWITCH_INTERVAL_S = 50e-6

@@ -147,20 +147,22 @@ class EmulatedBus:
                 self._power(s, t)
             s.update(t)
 
-    def _catch_up(self, now: float) -> float:
-        """On a LaggingClock: every servo brought towards `now` in chunks until the host's time budget is
-        spent; the time reached (now, or earlier with the rest dropped into the clock's lag). Otherwise
+    def _catch_up(self, now: float, packet: bool = False) -> float:
+        """On a LaggingClock: every servo brought towards `now` in chunks until the host's time budget (a
+        received `packet`'s, or an idle tick's) is spent; the time reached (now, or earlier with the rest
+        dropped into the clock's lag). Otherwise
         `now`, the servos left to integrate it themselves."""
         clock = self.clock
         # _t_caught moves only when every servo is brought (a servo at another baud hears no packet)
         if not isinstance(clock, LaggingClock) or now - self._t_caught <= clock.chunk:
             return now
         start = clock.host.now()
+        budget = clock.packet_budget if packet else clock.budget
         t = self._t_caught
         while t < now:
             t = min(t + clock.chunk, now)
             self._bring(t)
-            if t < now and clock.host.now() - start > clock.budget:
+            if t < now and clock.host.now() - start > budget:
                 clock.drop(now - t, armed=any(s.mem_get("Torque Enable") for s in self.servos))
                 now = t
         self._t_caught = now
@@ -169,7 +171,7 @@ class EmulatedBus:
     # ---- host -> servos ----------------------------------------------------------------------------------
     def receive(self, data: bytes, baud: int, t: float | None = None) -> None:
         """Bytes from the host, written at `baud`, finishing their write at `t` (default: now)."""
-        now = self._catch_up(self.clock.now() if t is None else t)
+        now = self._catch_up(self.clock.now() if t is None else t, packet=True)
         self._run_delayed(now)
         self._out.request(now)  # a late reply held for the next request lands in this transaction
         if baud != self._rx_baud or (self.wire_timing and now - self._last_rx > INTER_BYTE_TIMEOUT):

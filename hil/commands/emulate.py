@@ -191,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
     from sim_backend.transport import build_bus
 
     PtyServer = _pty_server()
+    from sim_backend.pty_server import CATCH_UP_BUDGET_S, CATCH_UP_CHUNK_S, CATCH_UP_PACKET_BUDGET_S
 
     config = load_config(args)
     spec = rerun_spec(args.rerun)
@@ -198,7 +199,8 @@ def run(args: argparse.Namespace) -> int:
     # a packet's catch-up is bounded: a plant costlier than real time drops behind (and says so) instead
     # of making every reply, a torque-off among them, wait on a growing backlog (sim_backend.catchup)
     host = RealClock()
-    bus = build_bus(config, LaggingClock(host))
+    clock = LaggingClock(host, CATCH_UP_BUDGET_S, CATCH_UP_CHUNK_S, CATCH_UP_PACKET_BUDGET_S)
+    bus = build_bus(config, clock)
     lag = LagReport(bus.clock, host.now)
     if args.torque_log:
         try:

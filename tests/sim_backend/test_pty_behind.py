@@ -24,6 +24,9 @@ from sim_backend.protocol import encode2, split_status2
 from sim_backend.transport import EmulatorConfig, build_bus
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux ptys")
+pty_server = pytest.importorskip("sim_backend.pty_server")  # termios, fcntl: POSIX only
+CHUNK = pty_server.CATCH_UP_CHUNK_S
+PTY_CATCH_UP = (pty_server.CATCH_UP_BUDGET_S, CHUNK, pty_server.CATCH_UP_PACKET_BUDGET_S)
 
 BAUD = 3_000_000
 READ, WRITE = 0x02, 0x03
@@ -56,10 +59,8 @@ SETUP = (_write(OPERATING_MODE, 16, 1), _write(TORQUE_ENABLE, 1, 1), _write(GOAL
 
 
 def _server(clock):
-    from sim_backend.pty_server import PtyServer
-
     bus = build_bus(EmulatorConfig(ids=(1,), baud=BAUD, theta0=0.3), clock)  # wire timing on
-    return bus, PtyServer(bus)
+    return bus, pty_server.PtyServer(bus)
 
 
 def _exchange(bus, server, data: bytes, t_rx: float) -> tuple[float, bytes]:
@@ -70,12 +71,13 @@ def _exchange(bus, server, data: bytes, t_rx: float) -> tuple[float, bytes]:
 
 
 def test_a_chunk_stamped_before_a_cut_short_tick_is_answered_at_once_and_lagged_once() -> None:
-    host = CostlyClock(1e-3)
-    clock = LaggingClock(host, budget=0.02, chunk=0.005)
+    host = CostlyClock(1e-4)
+    clock = LaggingClock(host, *PTY_CATCH_UP)
     bus, server = _server(clock)
     try:
         for pkt in SETUP:
             _exchange(bus, server, pkt, clock.now())
+        assert clock.cut_short == 0
         host.advance(10.0)  # a 10 s backlog: the plant cost more than real time for a while
         t_rx = clock.now()  # the reader's stamp
         bus.tick(clock.now())  # the serving loop's idle tick takes the lock first: cut short
@@ -93,9 +95,35 @@ def test_a_chunk_stamped_before_a_cut_short_tick_is_answered_at_once_and_lagged_
         server.close()
 
 
+def test_a_packet_behind_has_its_own_short_budget_and_the_idle_ticks_a_longer_one() -> None:
+    host = CostlyClock(1e-4)
+    clock = LaggingClock(host, *PTY_CATCH_UP)
+    bus, server = _server(clock)
+    physics = bus.servo(1).physics
+    try:
+        for pkt in SETUP:
+            _exchange(bus, server, pkt, clock.now())
+        assert clock.cut_short == 0
+        host.advance(0.5)  # the emulator process was descheduled, or its plant is slow
+        t0 = physics.state.t
+        nxt, _ = _exchange(bus, server, READ_POS, clock.now())
+        # one clock reading per chunk: the budget is spent after budget / cost chunks, then one more
+        chunks = pty_server.CATCH_UP_PACKET_BUDGET_S / host.cost + 1
+        assert physics.state.t - t0 == pytest.approx(chunks * CHUNK, abs=1.5 * CHUNK)  # not 0.5 s
+        assert nxt - clock.now() <= READ_WIRE_S + 0.001  # answered from there, at its wire time
+        assert clock.cut_short == 1 and clock.lag > 0.49
+        t1 = physics.state.t
+        host.advance(0.5)
+        bus.tick(clock.now())  # an idle tick (no reply timeout runs) has the longer budget
+        chunks = pty_server.CATCH_UP_BUDGET_S / host.cost + 1
+        assert physics.state.t - t1 == pytest.approx(chunks * CHUNK, abs=1.5 * CHUNK)
+    finally:
+        server.close()
+
+
 def test_a_server_that_keeps_up_is_the_server_before() -> None:
     plain, lagging = VirtualClock(), VirtualClock()
-    clock = LaggingClock(lagging, budget=0.02, chunk=0.005)
+    clock = LaggingClock(lagging, *PTY_CATCH_UP)
     bus_a = build_bus(EmulatorConfig(ids=(1,), baud=BAUD, theta0=0.3), plain)
     bus_b, server = _server(clock)
     try:
