@@ -202,8 +202,9 @@ class PtyServer:
                 if nxt is None or nxt - clock.now() > IDLE_TICK_S:
                     if self._wake.wait(IDLE_TICK_S):
                         continue  # something arrived: plan again
-                    with self._lock:
-                        self.bus.tick(clock.now())
+                    if nxt is None:  # a tick cut short would postpone a pending reply by what it drops
+                        with self._lock:
+                            self.bus.tick(clock.now())
                     continue
                 if wait_until(nxt, clock.now, self._wake):
                     self._deliver()
