@@ -163,8 +163,12 @@ class EmulatedBus:
             t = min(t + clock.chunk, now)
             self._bring(t)
             if t < now and clock.host.now() - start > budget:
-                clock.drop(now - t, armed=any(s.mem_get("Torque Enable") for s in self.servos))
-                now = t
+                # never back behind a servo already brought further by a reader outside the bus (the
+                # emulator's Rerun monitor samples `true_state()`): the emulated time must not repeat
+                t = max(t, *(s._t for s in self.servos))
+                if t < now:
+                    clock.drop(now - t, armed=any(s.mem_get("Torque Enable") for s in self.servos))
+                    now = t
         self._t_caught = now
         return now
 

@@ -49,9 +49,11 @@ def _read(bus: Bus, dxl: int, name: str) -> int:
 
 @pytest.mark.xfail(
     reason="issue 27: the 3.151 rad angle-limit trip is fixed (the arm fell before it was armed; "
-    "tests/sim_backend/test_chain_rest.py); not yet seen passing: at load 10-13 on the shared 2-core VM the "
-    "pty round trips (p99 50-80 ms) and seconds-long arming make the 200 Hz run lose comm or sag joint 3 "
-    "past its limit; to be judged alone on a quiet machine",
+    "tests/sim_backend/test_chain_rest.py); not yet seen passing: at load 10-13 on the shared 2-core VM a "
+    "READ round trip to `emulate --config configs/omx.toml` measured p50 7-11 ms at rest and 11-20 ms armed "
+    "(p99 28-60 ms) against the driver's ~13 ms reply timeout on a pty, so the set-up of four servos loses "
+    "comm (also at experiment.rate_hz=125), and the emulator falls behind real time (it says so on stderr); "
+    "to be judged alone on a quiet machine",
     strict=False,
 )
 def test_omx_on_a_pty_completes_and_ends_with_torque_off(tmp_path: Path) -> None:
