@@ -19,6 +19,12 @@ the baud rate, Return Delay Time, adapter latency). The reader thread answers a 
 while idle) and likewise sleeps only until `SPIN_S` before a deadline, then spins, so no timer overshoot
 delays a reply. A lock serialises every use of the bus between the two threads.
 
+Falling behind: on a `sim_backend.catchup.LaggingClock` (what `tbg-hil emulate` builds) a packet's or an
+idle tick's catch-up is bounded, so a plant costlier than real time drops behind the clock (`clock.lag`)
+instead of making every reply wait on the backlog; a client's torque-off packet is then answered within
+an idle tick's budget and two chunks (`CATCH_UP_*`, sized for a pty client's reply timeout). `on_bytes`
+keeps a chunk's arrival stamp consistent with a lag that grew while the chunk waited for the lock.
+
 Baud detection: a pty carries no bit timing, but the client's `tcsetattr` lands in the slave's termios,
 which the server reads on every chunk it receives. The server keeps its own slave descriptor open (so the
 master never sees EIO between clients) and asks the kernel with `TCGETS2`, which also reports non-standard
@@ -48,6 +54,17 @@ _TCGETS2 = 0x802C542A  # _IOR('T', 0x2A, struct termios2), Linux
 _BOTHER = 0o010000
 _CBAUD = 0o010017
 IDLE_TICK_S = 0.001  # physics catch-up period while no reply is pending
+# The bounded catch-up on a pty (a LaggingClock's budgets [s of host time] and chunk [s of emulated time]).
+# The client times a reply out a few ms after its packet (wire time + 2 x 1 ms latency + 1.5 ms margin for
+# the driver on a pty), so a packet may wait for one idle tick's catch-up (CATCH_UP_BUDGET_S plus a chunk)
+# and then spend CATCH_UP_PACKET_BUDGET_S plus a chunk on its own, and is answered at the time reached. A
+# chunk is 0.25 ms emulated: 0.13 ms of CPU for the armed 4-joint OMX chain (0.5 ms per emulated ms), 0.4
+# ms on a plant slowed threefold, so no chunk holds a packet for long. A server that keeps up integrates an
+# idle period (1 ms) in less than the packet's budget and is never cut. In process, where no timeout runs
+# during the catch-up, sim_backend.catchup's 20 ms / 5 ms apply.
+CATCH_UP_BUDGET_S = 0.001
+CATCH_UP_CHUNK_S = 0.00025
+CATCH_UP_PACKET_BUDGET_S = 0.0005
 # CPython hands the GIL over only every switch interval (5 ms by default): far too late for a reader that
 # must take bytes within tens of microseconds while the other thread integrates physics.
 SWITCH_INTERVAL_S = 50e-6
@@ -136,10 +153,7 @@ class PtyServer:
             t_rx = clock.now()  # the bytes' arrival: wire time is counted from here, not from the lock
             if self._stopping or not data:
                 return
-            baud = tty_baud(self._slave)
-            with self._lock:
-                self.bus.receive(data, baud, t_rx)
-                nxt = self.bus.next_ready_time()
+            nxt = self.on_bytes(data, tty_baud(self._slave), t_rx)
             if nxt is None:
                 continue
             if nxt - clock.now() <= SPIN_S:
@@ -149,6 +163,19 @@ class PtyServer:
                     nxt = self.bus.next_ready_time()
             if nxt is not None:  # later replies are the serving loop's (not woken needlessly: CPU is scarce)
                 self._wake.set()
+
+    def on_bytes(self, data: bytes, baud: int, t_rx: float) -> float | None:
+        """The bus hears `data`, stamped `t_rx` when `read()` returned; when its next reply is due.
+
+        The stamp is taken before the lock: if the serving loop's idle tick cut a catch-up short meanwhile
+        (sim_backend.catchup), the emulated time fell back by the dropped backlog and the stamp lies in the
+        emulated future. Taken as it is, the packet would be caught up to again (and the excess counted as
+        lag twice), its reply due only when the clock reached it: as late as the backlog was long. The
+        bytes have arrived by now, so they arrive no later than now; a server that keeps up never clamps
+        (its stamp is always earlier)."""
+        with self._lock:
+            self.bus.receive(data, baud, min(t_rx, self.bus.clock.now()))
+            return self.bus.next_ready_time()
 
     def _deliver(self) -> None:
         """Write every reply that is due (under the lock, so that replies leave in order)."""
@@ -175,8 +202,9 @@ class PtyServer:
                 if nxt is None or nxt - clock.now() > IDLE_TICK_S:
                     if self._wake.wait(IDLE_TICK_S):
                         continue  # something arrived: plan again
-                    with self._lock:
-                        self.bus.tick(clock.now())
+                    if nxt is None:  # a tick cut short would postpone a pending reply by what it drops
+                        with self._lock:
+                            self.bus.tick(clock.now())
                     continue
                 if wait_until(nxt, clock.now, self._wake):
                     self._deliver()
