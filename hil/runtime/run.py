@@ -300,8 +300,8 @@ class Run:
             )
         else:
             why = (
-                f"{io_s * 1e3:.0f} ms of it inside one bus read or write: a stalled USB adapter, or the "
-                "process was stalled during it"
+                f"{io_s * 1e3:.0f} ms of it inside one bus read or write: a stalled USB adapter (or the "
+                "in-process emulator's catch-up), or the process was stalled during it"
             )
         text = f"{head}: {why}"
         self._note(text)

@@ -154,6 +154,9 @@ def test_a_stall_inside_a_bus_read_is_said_to_be_either(
     monkeypatch.setattr(TorqueServo, "read", read)
     res = build_experiment(cfg, RunOptions(virtual_time=True), clock=clock).execute()
     assert res.reason is ExitReason.WATCHDOG, res.detail
-    assert "inside one bus read or write: a stalled USB adapter, or the process was stalled" in res.detail
+    assert (
+        "inside one bus read or write: a stalled USB adapter (or the in-process emulator's catch-up), or "
+        "the process was stalled" in res.detail
+    )
     assert "not the bus" not in res.detail
     assert res.summary["loop"]["stall_max_ms"] >= block_s * 1e3 - 1e-6
