@@ -136,6 +136,10 @@ class EmulatedServo:
         return self._c
 
     @property
+    def brought_to(self) -> float:  # [s] the emulated time this servo's physics has been brought to
+        return self._t
+
+    @property
     def current_unit(self) -> float:
         """[A] per LSB of Goal/Present Current (the model's); 0.0 without current sensing (or on 1.0)."""
         return self._current_unit

@@ -165,7 +165,7 @@ class EmulatedBus:
             if t < now and clock.host.now() - start > budget:
                 # never back behind a servo already brought further by a reader outside the bus (the
                 # emulator's Rerun monitor samples `true_state()`): the emulated time must not repeat
-                t = max(t, *(s._t for s in self.servos))
+                t = max(t, *(s.brought_to for s in self.servos))
                 if t < now:
                     clock.drop(now - t, armed=any(s.mem_get("Torque Enable") for s in self.servos))
                     now = t

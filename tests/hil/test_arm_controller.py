@@ -101,7 +101,7 @@ def test_each_cycle_is_b_v_plus_c_dq_plus_g_of_the_laws_output() -> None:
 def test_a_law_without_a_reference_tracks_the_target_and_friction_is_added_per_joint() -> None:
     fr = FrictionCompensation(coulomb=0.03, viscous=0.005, deadband=0.003)
     ctl = _arm(
-        (Segment((1.0, 0.7), 2.0, 0.5),), law=_choice("probe_noref", 3.0, reference=False), friction=fr
+        (Segment((1.0, 0.7), 2.0, 0.5),), law=_choice("probe_noref", 3.0, reference=False), friction=(fr, fr)
     )
     ctl.on_activate(_states(0.0, MOUNT, [0.0, 0.0]))
     q, dq = np.array([0.4, 0.2]), np.array([0.6, -0.4])
@@ -157,9 +157,11 @@ def test_the_friction_feed_forward_is_part_of_the_coupled_demand() -> None:
     model, motor = _model(), MotorModel()
     q_d, e_i = np.array([1.0, 0.8]), np.array([[-1.0, 0.0], [-0.8, 0.0]])
     fr = FrictionCompensation(coulomb=0.05, viscous=0.02)
-    plain = check_coupled(model, lambda ts: tbg_poly(2, ts), 1.5, e_i, q_d, motor, np.full(2, 12.0), 0.8)
+    plain = check_coupled(
+        model, lambda ts: tbg_poly(2, ts), 1.5, e_i, q_d, (motor, motor), np.full(2, 12.0), 0.8
+    )
     with_fr = check_coupled(
-        model, lambda ts: tbg_poly(2, ts), 1.5, e_i, q_d, motor, np.full(2, 12.0), 0.8, fr
+        model, lambda ts: tbg_poly(2, ts), 1.5, e_i, q_d, (motor, motor), np.full(2, 12.0), 0.8, (fr, fr)
     )
     tau, dq, _ = coupled_demand(model, tbg_poly(2, 1.5), e_i, q_d)
     tau = tau + 0.05 * np.sign(dq) + 0.02 * dq
@@ -178,7 +180,7 @@ def test_the_friction_feed_forward_is_part_of_the_coupled_demand() -> None:
 def _refused(text: str) -> ConfigError:
     cfg = loads_config(text, str(ROOT / "configs" / "arm2.toml"))
     with pytest.raises(ConfigError) as info:
-        build_arm_controller(cfg, MotorModel(), TBGCache(cfg), segments_for(cfg), None)
+        build_arm_controller(cfg, (MotorModel(),) * 2, TBGCache(cfg), segments_for(cfg), None)
     return info.value
 
 
@@ -233,7 +235,7 @@ def test_a_law_without_a_tbg_is_refused_for_the_arm() -> None:
 def test_the_shipped_arm_config_builds_with_its_armature_and_mounts() -> None:
     cfg = load_config(ROOT / "configs" / "arm2.toml")
     cfg = with_overrides(cfg, controller={"friction_compensation": "off"})
-    ctl = build_arm_controller(cfg, MotorModel(), TBGCache(cfg), segments_for(cfg), None)
+    ctl = build_arm_controller(cfg, (MotorModel(),) * 2, TBGCache(cfg), segments_for(cfg), None)
     assert ctl.model.model.armature.tolist() == [3.24e-3, 3.24e-3]
     assert ctl.mount.tolist() == [0.0, 0.0] and ctl.joint_names == ("shoulder", "elbow")
     assert ctl.sampling is not None  # sampling = "zoh"
@@ -309,17 +311,20 @@ def test_the_defaults_the_limits_inclusive_and_the_wiring_of_the_shipped_arm() -
     text = text.replace("theta_d = 0.7854 ", "theta_d = 2.6 ")  # the URDF's upper limit exactly: allowed
     cfg = loads_config(text, str(ROOT / "configs" / "arm2.toml"))
     fr = FrictionCompensation(coulomb=0.03, viscous=0.005)
-    ctl = build_arm_controller(cfg, MotorModel(), TBGCache(cfg), segments_for(cfg), fr)
+    ctl = build_arm_controller(cfg, (MotorModel(),) * 2, TBGCache(cfg), segments_for(cfg), (fr, fr))
     assert ctl.model.model.armature.tolist() == [3.24e-3, 3.24e-3]  # the MX-28's reflected rotor
     assert ctl.mount.tolist() == [0.0, 0.0] and ctl.mount.dtype == np.float64
-    assert ctl.friction is fr and ctl.law.entry.name == "super_twisting"
+    assert ctl.friction == (fr, fr) and ctl.law.entry.name == "super_twisting"
     assert ctl.sampling is not None and (ctl.sampling.dt, ctl.sampling.plant) == (1e-3, "zoh")
     plan = ctl.on_activate(_states(0.0, [0.0, 0.0], [0.0, 0.0]))
     with_fr = [c["peak_torque"] for c in plan.checks]
-    bare = build_arm_controller(cfg, MotorModel(), TBGCache(cfg), segments_for(cfg), None)
+    bare = build_arm_controller(cfg, (MotorModel(),) * 2, TBGCache(cfg), segments_for(cfg), None)
     without = [c["peak_torque"] for c in bare.on_activate(_states(0.0, [0.0, 0.0], [0.0, 0.0])).checks]
     assert all(a > b for a, b in zip(with_fr, without, strict=True))  # the feed-forward is in the plan
     off = loads_config(
         text.replace('sampling = "zoh"', 'sampling = "none"'), str(ROOT / "configs" / "arm2.toml")
     )
-    assert build_arm_controller(off, MotorModel(), TBGCache(off), segments_for(off), None).sampling is None
+    assert (
+        build_arm_controller(off, (MotorModel(),) * 2, TBGCache(off), segments_for(off), None).sampling
+        is None
+    )

@@ -9,6 +9,7 @@ import gc
 import itertools
 import math
 
+import numpy as np
 import pytest
 
 from hil.clock import VirtualClock
@@ -94,8 +95,14 @@ def test_the_stats_are_each_columns_own_percentiles() -> None:
     assert set(d) == {
         "cycles", "overruns", "period_p50_us", "period_p99_us", "period_max_us", "period_err_p99_us",
         "drift_s", "read_p99_us", "compute_p99_us", "write_p99_us", "log_p99_us",
+        "stall_max_ms", "stall_at_s",
     }  # fmt: skip
     assert d["period_max_us"] == s.period_max_us
+    # the longest gap between cycle starts on the clock, and where it began (0.002 -> 0.0041 s)
+    k = int(np.argmax(per))
+    assert s.stall_max_ms == pytest.approx(per[k] / 1e3, rel=1e-9) and s.stall_at_s == pytest.approx(
+        starts[k]
+    )
 
 
 def test_an_empty_log_has_zero_stats_and_a_late_start_drifts_negative() -> None:
