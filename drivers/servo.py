@@ -56,15 +56,12 @@ from drivers.errors import (
     ModelMismatch,
     ProtocolTypeOne,
     ServoNotFound,
-    ServoReset,
-    WatchdogTripped,
 )
-from drivers.freshness import stale_watchdog
 from drivers.models import ServoModel, model_by_name, model_by_number
 from drivers.operating_mode import restore_modes
 from drivers.safe_stop import stop_servo
 from drivers.scan import require_here
-from drivers.servo_slot import NARROW_LEN, NARROW_START, P1_LEN, WIDE_LEN, WIDE_START, p1_state
+from drivers.servo_slot import NARROW_LEN, NARROW_START, WIDE_LEN, WIDE_START, read_p1_states
 from drivers.servo_slot import Slot as _Slot
 from drivers.settings import DriverSettings, ServoSettings, watchdog_register
 from drivers.state import (
@@ -372,15 +369,14 @@ class TorqueServo:
                     self._alert(s.id)
                 return self._failed(CorruptReply(s.id, "READ state", f"instruction error {err & 0x7F}"))
             data = reply.data
-            if wide:  # a trip or reset first (a reset restarts the tick), confirmed by a fresh read
-                watchdog = struct.unpack_from("<b", data, 98 - WIDE_START)[0]  # Bus Watchdog, signed
-                if self._enabled and (watchdog == -1 or (watchdog == 0 and self._watchdog_raw > 0)):
-                    stale = stale_watchdog(bus, s.table, s.id, watchdog)
-                    if stale is not None:
-                        return self._failed(stale)
-                    if watchdog == -1:
-                        self._fatal(WatchdogTripped(s.id, self.clock.now() - prev, self.settings.watchdog_s))
-                    self._fatal(ServoReset(s.id))  # RAM back to defaults
+            if wide and self._enabled:  # a trip or reset first (a reset restarts the tick)
+                stale, fatal = s.watchdog_fault(
+                    bus, data, self._watchdog_raw, self.clock.now() - prev, self.settings.watchdog_s
+                )
+                if stale is not None:
+                    return self._failed(stale)
+                if fatal is not None:
+                    self._fatal(fatal)
             tick, pwm, load, vel, pos = _NARROW.unpack_from(data, NARROW_START - start)
             if not s.ticks.fresh(tick):  # a late reply to an earlier read; look wide next: a reset?
                 self._next_wide = float("-inf")
@@ -415,20 +411,15 @@ class TorqueServo:
             self._fatal(faults[0])  # after the safe stop; a read that failed says nothing
 
     def _read_p1(self, t: float) -> tuple[ServoState, ...]:
-        """Protocol 1.0 (1.0 firmware): one READ per servo (no SYNC READ in 1.0); reads only, no torque."""
-        out = []
-        for s in self._slots:
-            try:
-                reply = self.bus.transact_read(s.p1_pkt, s.id, P1_LEN, "READ state")
-            except (CommTimeout, CorruptReply) as exc:
-                return self._failed(exc)
-            if reply.error & 0x25:
-                self._fatal(HardwareError(s.id, reply.error, protocol=1))
-            st = p1_state(t, reply.data, reply.error)
-            s.voltage, s.temperature, s.state = st.voltage, st.temperature, st
-            out.append(st)
+        """Protocol 1.0 (1.0 firmware): drivers.servo_slot.read_p1_states; reads only, no torque."""
+        try:
+            out = read_p1_states(self.bus, self._slots, t)
+        except (CommTimeout, CorruptReply) as exc:
+            return self._failed(exc)
+        except HardwareError as exc:
+            self._fatal(exc)
         self._failures = 0
-        return tuple(out)
+        return out
 
     def write(self, tau: np.ndarray | Sequence[float]) -> JointCommand:
         """Joint torques [N m], shape (m,) in `ids` order -> each servo's goal through its actuation

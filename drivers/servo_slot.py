@@ -5,13 +5,21 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Sequence
 
 from drivers import actuation as actuations
 from drivers.actuation import Actuation
 from drivers.control_table import MX28_P1, MX28_P2, RAD_PER_TICK, RAD_S_PER_P1_SPEED, ControlTable
 from drivers.dynamixel import Bus
-from drivers.errors import CommError, DriverError, HardwareError, TorqueSwitchedOff
-from drivers.freshness import TickCheck
+from drivers.errors import (
+    CommError,
+    DriverError,
+    HardwareError,
+    ServoReset,
+    TorqueSwitchedOff,
+    WatchdogTripped,
+)
+from drivers.freshness import TickCheck, stale_watchdog
 from drivers.models import ServoModel
 from drivers.settings import ServoSettings
 from drivers.state import ServoState
@@ -31,6 +39,20 @@ def p1_state(t: float, data: bytes, error: int) -> ServoState:
     return ServoState(
         t, pos * RAD_PER_TICK, speed_rad, 0.0, load_frac, volt * 0.1, float(temp), hardware_error=error
     )
+
+
+def read_p1_states(bus: Bus, slots: Sequence[Slot], t: float) -> tuple[ServoState, ...]:
+    """Protocol 1.0 (1.0 firmware): one READ per servo (no SYNC READ in 1.0), each slot's state updated.
+    Raises CommTimeout / CorruptReply on a failed read, HardwareError on an alarm (the caller stops)."""
+    out = []
+    for s in slots:
+        reply = bus.transact_read(s.p1_pkt, s.id, P1_LEN, "READ state")
+        if reply.error & 0x25:
+            raise HardwareError(s.id, reply.error, protocol=1)
+        st = p1_state(t, reply.data, reply.error)
+        s.voltage, s.temperature, s.state = st.voltage, st.temperature, st
+        out.append(st)
+    return tuple(out)
 
 
 def armed_fault(servo_id: int, hardware_error: int, torque_enable: int) -> DriverError | None:
@@ -94,6 +116,22 @@ class Slot:
     def wide_fault(self, data: bytes) -> DriverError | None:
         """`armed_fault` of a widened read's reply (WIDE_START..)."""
         return armed_fault(self.id, data[70 - WIDE_START], data[64 - WIDE_START])
+
+    def watchdog_fault(
+        self, bus: Bus, data: bytes, armed_raw: int, silence: float, watchdog_s: float
+    ) -> tuple[DriverError | None, DriverError | None]:
+        """(stale, fatal) of a widened read's Bus Watchdog (98, signed) on an armed servo: -1 is a trip, 0
+        while we armed it non-zero a reset (RAM back to defaults); either is confirmed by a fresh read first
+        (drivers.freshness.stale_watchdog: a late reply is `stale`, a comm failure, not a fault)."""
+        watchdog = struct.unpack_from("<b", data, 98 - WIDE_START)[0]
+        if not (watchdog == -1 or (watchdog == 0 and armed_raw > 0)):
+            return None, None
+        stale = stale_watchdog(bus, self.table, self.id, watchdog)
+        if stale is not None:
+            return stale, None
+        if watchdog == -1:
+            return None, WatchdogTripped(self.id, silence, watchdog_s)
+        return None, ServoReset(self.id)
 
     def torque_fault(self, bus: Bus) -> DriverError | None:
         """`armed_fault` of Hardware Error Status and Torque Enable read now; None when a read fails."""

@@ -165,7 +165,7 @@ class EmulatedServo:
         else:
             self._set("Torque Limit", self._get("Max Torque"))
         self._refresh_cache()
-        self._refresh_present(self.physics.state)
+        refresh_present(self, self.physics.state)
         goal = self.table["Goal Position"]
         self._set(goal.name, min(max(self._get("Present Position"), goal.lo), goal.hi))
         self._refresh_cache()
@@ -179,7 +179,7 @@ class EmulatedServo:
     def clear_multi_turn(self) -> None:
         """CLEAR: the multi-turn count back into 0..4095."""
         self._rebase_turns()
-        self._refresh_present(self.physics.state)
+        refresh_present(self, self.physics.state)
         self.loop.reset(self._present_loop_pos(self.physics.state.theta))
 
     # ---- register access ---------------------------------------------------------------------------------
@@ -336,9 +336,6 @@ class EmulatedServo:
             self._t = t
         else:
             s = self.physics.state
-        self._refresh_present(s)
-
-    def _refresh_present(self, s: PhysicsState) -> None:
         refresh_present(self, s)
 
     def true_state(self) -> ServoTrueState:
