@@ -15,6 +15,16 @@ whatever the backlog. A catch-up shorter than one chunk is never cut, so a bus t
 the unbounded one. `packet_budget` (default `budget`) bounds the catch-up of a received packet apart from
 an idle tick's (`EmulatedBus.tick`): over a pty the client's reply timeout (a few ms) runs while its packet
 is caught up to, so a packet there integrates one chunk at most and the idle ticks do the rest.
+
+An idle tick also pays the lag back (`EmulatedBus.tick(recover=True)`): within the same budget it
+integrates past its own time towards the host's, and what it reaches is taken off `lag` (`recover`), the
+emulated time jumping forward by it. The servos then have run through the skipped stretch with the
+commands they held, as real ones would have; what the lag cost the client is replies from up to `lag`
+earlier while it lasted, not a world that stays behind. Without that, a cheap plant (one MX-28: 0.14 ms
+of CPU per emulated ms) on a quiet VM whose scheduler held the emulator for a few ms now and then
+dropped 0.1-0.3 s in a 2.5 s run, and the pendulum lagged the TBG reference its client was tracking
+by as much (a 2 s move then settled at 2.26 s). A plant costlier than real time has no budget left
+over and drops behind as before.
 """
 
 from __future__ import annotations
@@ -50,6 +60,9 @@ class LaggingClock:
         self.cut_short = 0  # catch-ups stopped at the budget
         self.armed_lag = 0.0  # [s] the part of `lag` dropped while a servo had torque on
         self.armed_cut_short = 0
+        self.dropped = 0.0  # [s] every catch-up's drop, before any recovery (`lag` is what is left)
+        self.recovered = 0.0  # [s] paid back by idle ticks
+        self.peak_lag = 0.0  # [s] the largest `lag` yet
         self._mark = (0.0, 0)
 
     def mark(self) -> None:
@@ -69,7 +82,15 @@ class LaggingClock:
         """The emulated world skips `dt` of the host's time (a catch-up cut short); `armed`: while a servo
         had torque on."""
         self.lag += dt
+        self.dropped += dt
+        self.peak_lag = max(self.peak_lag, self.lag)
         self.cut_short += 1
         if armed:
             self.armed_lag += dt
             self.armed_cut_short += 1
+
+    def recover(self, dt: float) -> None:
+        """The emulated world has been brought `dt` past `now()` (at most `lag`): the lag shrinks by it."""
+        dt = min(max(dt, 0.0), self.lag)
+        self.lag -= dt
+        self.recovered += dt

@@ -136,8 +136,9 @@ class EmulatedBus:
 
     def tick(self, now: float | None = None) -> None:
         """Bring every servo's physics up to `now` (the pty server calls this while idle, so that a packet
-        never waits for a long catch-up integration)."""
-        now = self._catch_up(self.clock.now() if now is None else now)
+        never waits for a long catch-up integration), and on a LaggingClock on towards the host's time
+        within the same budget, paying the lag back (sim_backend.catchup)."""
+        now = self._catch_up(self.clock.now() if now is None else now, recover=True)
         self._run_delayed(now)
         self._bring(now)
 
@@ -147,30 +148,37 @@ class EmulatedBus:
                 self._power(s, t)
             s.update(t)
 
-    def _catch_up(self, now: float, packet: bool = False) -> float:
+    def _catch_up(self, now: float, packet: bool = False, recover: bool = False) -> float:
         """On a LaggingClock: every servo brought towards `now` in chunks until the host's time budget (a
-        received `packet`'s, or an idle tick's) is spent; the time reached (now, or earlier with the rest
-        dropped into the clock's lag). Otherwise
+        received `packet`'s, or an idle tick's) is spent; with `recover`, on past `now` towards the host's
+        time (now + lag) while budget remains, the part reached taken off the lag. The time reached: now,
+        later by what was recovered, or earlier with the rest dropped into the clock's lag. Otherwise
         `now`, the servos left to integrate it themselves."""
         clock = self.clock
-        # _t_caught moves only when every servo is brought (a servo at another baud hears no packet)
-        if not isinstance(clock, LaggingClock) or now - self._t_caught <= clock.chunk:
+        if not isinstance(clock, LaggingClock):
             return now
+        goal = now + clock.lag if recover else now
+        # _t_caught moves only when every servo is brought (a servo at another baud hears no packet)
+        if goal - self._t_caught <= clock.chunk:
+            clock.recover(goal - now)
+            return goal
         start = clock.host.now()
         budget = clock.packet_budget if packet else clock.budget
         t = self._t_caught
-        while t < now:
-            t = min(t + clock.chunk, now)
+        while t < goal:
+            t = min(t + clock.chunk, goal)
             self._bring(t)
-            if t < now and clock.host.now() - start > budget:
+            if t < goal and clock.host.now() - start > budget:
                 # never back behind a servo already brought further by a reader outside the bus (the
                 # emulator's Rerun monitor samples `true_state()`): the emulated time must not repeat
                 t = max(t, *(s.brought_to for s in self.servos))
-                if t < now:
-                    clock.drop(now - t, armed=any(s.mem_get("Torque Enable") for s in self.servos))
-                    now = t
-        self._t_caught = now
-        return now
+                break
+        if t < now:
+            clock.drop(now - t, armed=any(s.mem_get("Torque Enable") for s in self.servos))
+        else:
+            clock.recover(t - now)
+        self._t_caught = t
+        return t
 
     # ---- host -> servos ----------------------------------------------------------------------------------
     def receive(self, data: bytes, baud: int, t: float | None = None) -> None:

@@ -15,7 +15,11 @@ from typing import Any
 from hil.clock import RealClock
 from hil.config.schema import read_toml
 from hil.errors import ConfigError, UserError
+from hil.runtime.pacing import fifo_priority
 from hil.telemetry.offline import add_rerun_option
+
+# above the run loop's SCHED_FIFO 50 (hil.runtime.pacing): a reply due to a real-time client comes first
+EMULATOR_PRIORITY = 60
 
 
 def _ids(text: str) -> tuple[int, ...]:
@@ -61,6 +65,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--link", default=None, help="also create this symlink to the device, e.g. /tmp/ttyDXL")
     p.add_argument("--latency-ms", type=float, default=None, help="USB adapter latency (default 1 ms)")
     p.add_argument("--no-wire-timing", action="store_true", help="reply at once, no byte/return-delay time")
+    p.add_argument(
+        "--no-realtime",
+        action="store_true",
+        help=f"serve at normal priority (default: SCHED_FIFO {EMULATOR_PRIORITY} where permitted, as a "
+        "servo's own microcontroller does not share the host's CPU)",
+    )
     p.add_argument(
         "--torque-log",
         metavar="FILE",
@@ -108,9 +118,10 @@ class LagReport:
     def _line(self, what: str) -> str:
         c = self.clock
         return (
-            f"tbg-hil emulate: {what} {c.lag:.3f} s behind real time ({c.cut_short} catch-ups cut short at "
-            f"{c.budget * 1e3:g} ms; {c.armed_lag:.3f} s of it with torque on): the physics cannot keep up "
-            "on this machine, so the emulated servos run slower than the clock"
+            f"tbg-hil emulate: {what} {c.dropped:.3f} s behind real time ({c.cut_short} catch-ups cut short "
+            f"at {c.budget * 1e3:g} ms; {c.armed_lag:.3f} s of it with torque on; at most {c.peak_lag:.3f} s "
+            f"behind at once, {c.lag:.3f} s now, the rest paid back while idle): the physics could not keep "
+            "up with the clock there, so the emulated servos ran slower than it and replied late"
         )
 
     def poll(self) -> str | None:
@@ -119,7 +130,7 @@ class LagReport:
         if self.clock.cut_short == self._said[0] or t - self._said[1] < LAG_REPORT_S:
             return None
         self._said = (self.clock.cut_short, t)
-        return self._line("now")
+        return self._line("has fallen")
 
     def final(self) -> str | None:
         return self._line("fell") if self.clock.cut_short else None
@@ -207,6 +218,19 @@ def run(args: argparse.Namespace) -> int:
             log_torque_enable(bus, args.torque_log)
         except OSError as exc:
             raise UserError(f"--torque-log {args.torque_log}: cannot open it ({exc})") from None
+    if not args.no_realtime:
+        # The emulator stands in for servos, whose firmware has a CPU of its own: on a busy host at normal
+        # priority its physics fell 0.25 s behind the clock with torque on during a 2 s move, and the
+        # pendulum then lagged the TBG reference it was tracking. Set before the server starts its reader
+        # thread, which inherits the policy.
+        _old, note = fifo_priority(EMULATOR_PRIORITY)
+        if note:
+            print(
+                f"tbg-hil emulate: {note}: on a busy machine the emulated servos may fall behind real time "
+                "(run as root or grant an rtprio limit)",
+                file=sys.stderr,
+                flush=True,
+            )
     try:
         server = PtyServer(bus, args.link)
     except OSError as exc:

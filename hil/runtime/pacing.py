@@ -182,6 +182,21 @@ class TimingLog:
         return float(gaps[k]), float(marks[k]), float(table[k, 1] + table[k, 3])
 
 
+def fifo_priority(priority: int) -> tuple[tuple[int, os.sched_param] | None, str | None]:
+    """SCHED_FIFO at `priority` for the calling thread (and the threads it starts afterwards).
+
+    Returns the policy it replaced (None if unchanged) and a one-line note when it could not be applied
+    (SCHED_FIFO needs CAP_SYS_NICE or an rtprio limit)."""
+    if not hasattr(os, "sched_setscheduler"):
+        return None, "SCHED_FIFO not available on this platform"
+    try:
+        old = (os.sched_getscheduler(0), os.sched_getparam(0))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        return None, f"SCHED_FIFO not permitted ({exc.strerror or exc}); running at normal priority"
+    return old, None
+
+
 @contextlib.contextmanager
 def realtime_hardening(enable: bool = True, cpu: int = -1, priority: int = 50) -> Iterator[list[str]]:
     """SCHED_FIFO, CPU affinity and a frozen, disabled garbage collector for the duration.
@@ -193,17 +208,10 @@ def realtime_hardening(enable: bool = True, cpu: int = -1, priority: int = 50) -
     if not enable:
         yield notes
         return
-    old_policy: tuple[int, os.sched_param] | None = None
+    old_policy, note = fifo_priority(priority)
+    if note:
+        notes.append(note)
     old_affinity: set[int] | None = None
-    if hasattr(os, "sched_setscheduler"):
-        try:
-            old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (PermissionError, OSError) as exc:
-            old_policy = None
-            notes.append(f"SCHED_FIFO not permitted ({exc.strerror or exc}); running at normal priority")
-    else:
-        notes.append("SCHED_FIFO not available on this platform")
     if hasattr(os, "sched_setaffinity"):
         try:
             cpus = sorted(os.sched_getaffinity(0))

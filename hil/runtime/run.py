@@ -339,4 +339,5 @@ class Run:
             feasibility=tuple(self.feasibility),
             notes=tuple(self.notes),
             events=tuple(self.events),
+            lost_link_reads=self.spec.limits.max_missed_reads,
         )

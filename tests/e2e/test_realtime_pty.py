@@ -157,3 +157,38 @@ def test_sigkill_mid_run_the_bus_watchdog_stops_the_servo(pty: str, tmp_path: Pa
     regs = servo_registers(pty, "bus_watchdog", "present_pwm")
     assert regs["bus_watchdog"] in (255, -1)  # tripped: reads -1
     assert regs["present_pwm"] == 0
+
+
+def _fifo_permitted() -> bool:
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+@pytest.mark.parametrize("extra", [(), ("--no-realtime",)])
+def test_the_emulator_serves_at_real_time_priority_unless_told_not_to(tmp_path: Path, extra: tuple) -> None:
+    """The emulated servos' firmware has no CPU of its own: on a busy host at normal priority its physics
+    fell 0.25 s behind the clock in a 2 s move, and a run against it missed its target. Every thread of
+    `tbg-hil emulate` (the pty reader too) is SCHED_FIFO 60, above the run loop's 50."""
+    if not _fifo_permitted():
+        pytest.skip("SCHED_FIFO is not permitted to this user")
+    emu = subprocess.Popen(
+        [*TBG_HIL, "emulate", "--baud", str(BAUD), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
+    try:
+        assert emu.stdout is not None
+        path = emu.stdout.readline().strip()
+        assert path.startswith("/dev/")
+        servo_registers(path, "model_number")  # served: the reader thread is up
+        tids = [int(t) for t in os.listdir(f"/proc/{emu.pid}/task")]
+        fifo = {t for t in tids if os.sched_getscheduler(t) == os.SCHED_FIFO}
+        assert all(os.sched_getparam(t).sched_priority == 60 for t in fifo)
+        # the serving loop (the main thread) and the pty reader; the libraries' idle pool threads, started
+        # at import, keep the normal policy
+        assert fifo == (set() if extra else fifo | {emu.pid}) and len(fifo) == (0 if extra else 2)
+    finally:
+        emu.send_signal(signal.SIGTERM)
+        emu.wait(10)

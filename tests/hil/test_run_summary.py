@@ -61,6 +61,23 @@ def test_a_nan_tail_is_never_settled() -> None:
     assert out == {"settling_time": 0.0, "settled_within_tau_s": True}
 
 
+def test_a_tail_shorter_than_a_lost_link_is_judged_on_the_reads_before_it() -> None:
+    """The last read of a completed run timed out (a pty under load): the link was alive by the run's
+    own count (fewer than `lost_link_reads` in a row failed), so the valid reads before it decide."""
+    t = np.arange(0, 5, 1e-3)
+    q, dq = np.full_like(t, math.pi), np.zeros_like(t)
+    q[:1000] = 0.0  # arrives at t = 1 s
+    q[-4:], dq[-4:] = np.nan, np.nan
+    out = settling(_rows(t, q, dq), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, lost_link_reads=5)
+    assert out == {"settling_time": 1.0, "settled_within_tau_s": True}
+    q[-5], dq[-5] = np.nan, np.nan  # five in a row: the supervisor's lost link, no evidence of the end
+    out = settling(_rows(t, q, dq), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, lost_link_reads=5)
+    assert out == {"settling_time": None, "settled_within_tau_s": False}
+    q[-20] = 0.0  # an excursion before the short tail still counts
+    out = settling(_rows(t[:-1], q[:-1], dq[:-1]), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, lost_link_reads=5)
+    assert out["settling_time"] == pytest.approx(t[-19]) and not out["settled_within_tau_s"]
+
+
 def test_a_nan_speed_alone_is_a_missed_read() -> None:
     t = np.arange(0, 2, 1e-3)
     q, dq = np.full_like(t, math.pi), np.zeros_like(t)

@@ -127,6 +127,24 @@ def test_a_completed_run_reports_its_reason_and_the_settling_of_its_rows(one) ->
     assert "joints" not in s and "name" not in s
 
 
+def test_a_run_whose_last_replies_are_lost_is_judged_on_the_reads_before_them(one) -> None:
+    """The final two replies are dropped (fewer than max_missed_reads = 5: the link is alive): the run
+    still completed and settled, as the valid reads before the tail show; five dropped is a lost link."""
+    _exp, res = one
+    n = res.rows.shape[0]
+    exp = _experiment(_cfg(), DropAt(n - 2, 2))
+    res2 = exp.execute()
+    q2 = _col(res2, "theta")
+    assert np.isnan(q2[-1]) and np.isnan(q2[-2]) and not np.isnan(q2[-3])  # the tail is the dropped replies
+    s = res2.summary  # what --json prints
+    t, dq = _col(res2, "t"), _col(res2, "dtheta")
+    seg = exp.run.controller.segment_log[0]
+    start = int(np.searchsorted(t, seg["t_i"]))
+    expected = _settling(t[start:], q2[start:], dq[start:], seg["t_i"], 0.3)
+    assert expected is not None and s["settling_time"] == pytest.approx(expected, abs=1e-12)
+    assert s["settled_within_tau_s"] is True and s["exit_reason"] == "completed"
+
+
 def test_the_reason_given_is_the_reason_reported(one) -> None:
     exp, _res = one
     s = run_summary(exp.run.record(), ExitReason.INTERRUPTED, "received SIGINT")

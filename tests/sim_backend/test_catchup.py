@@ -9,6 +9,7 @@ the catch-up looks at it once per chunk, so the budget is spent after a number o
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -104,3 +105,48 @@ def test_a_backlog_with_every_torque_off_is_lag_but_not_a_run_s_lag() -> None:
 def test_lagging_clock_refuses_a_budget_or_chunk_of_zero() -> None:
     with pytest.raises(ValueError, match="budget and chunk"):
         LaggingClock(VirtualClock(), budget=0.0)
+
+
+def test_idle_ticks_pay_the_lag_back_and_the_servo_is_where_an_unbounded_one_would_be() -> None:
+    """A packet's catch-up was cut short (0.5 s dropped); the idle ticks that follow have budget to spare
+    and integrate on towards the host's time: the lag goes to 0, and the pendulum, which held its Goal PWM
+    all along, stands where a bus that never fell behind has it at the same host time."""
+    plain, host = VirtualClock(), CostlyClock(0.0)
+    clock = LaggingClock(host, budget=0.02, chunk=0.005, packet_budget=0.0005)
+    (bus_a, port_a, ph_a), (bus_b, port_b, ph_b) = _bus(plain), _bus(clock)  # commands at the same times
+    host.cost = 1e-4  # from here integrating is slow enough for a packet's budget to be spent
+    host.advance(0.5)
+    plain.advance(0.5)
+    assert ph_b.read4ByteTxRx(port_b, 1, PRESENT_POSITION)[1] == 0
+    assert clock.cut_short == 1 and clock.lag > 0.45  # the packet's own budget: a few chunks
+    dropped = clock.lag
+    for _ in range(20):  # the pty server's idle ticks, 1 ms apart
+        host.advance(1e-3)
+        bus_b.tick(clock.now())
+    assert clock.lag == pytest.approx(0.0, abs=1e-12) and clock.recovered == pytest.approx(dropped)
+    assert clock.dropped == pytest.approx(dropped) and clock.peak_lag == pytest.approx(dropped)
+    sb = bus_b.servo(1).physics.state
+    plain.sleep_until(sb.t)  # the unbounded bus read at the time the lagging one reached
+    assert ph_a.read4ByteTxRx(port_a, 1, PRESENT_POSITION)[1] == 0
+    sa = bus_a.servo(1).physics.state
+    assert sb.t == pytest.approx(host.t, abs=2e-3)  # caught up with the host's clock
+    assert (sb.t, sb.theta, sb.omega) == pytest.approx((sa.t, sa.theta, sa.omega), abs=1e-9)
+    assert abs(sa.theta - 0.3) > 0.1  # it moved meanwhile
+
+
+def test_a_plant_costlier_than_real_time_stays_behind_and_its_time_never_repeats() -> None:
+    """Integrating 5 ms costs 10 ms of host time: no idle tick has budget left to pay anything back."""
+    host = CostlyClock(0.01)
+    clock = LaggingClock(host, budget=0.02, chunk=0.005)
+    bus, _port, _ph = _bus(clock)
+    servo = bus.servo(1)
+    host.advance(1.0)
+    lags, times = [], []
+    for _ in range(10):
+        host.advance(1e-3)
+        bus.tick(clock.now())
+        lags.append(clock.lag)
+        times.append(servo.physics.state.t)
+    assert all(b >= a for a, b in itertools.pairwise(lags)) and lags[0] > 0.9
+    assert all(b >= a for a, b in itertools.pairwise(times))
+    assert clock.recovered == 0.0
