@@ -118,6 +118,7 @@ class Run:
         self.stop_notes: list[Callable[[], str | None]] = []  # asked after the stop: a warning, or None
         self.feasibility: list[dict[str, Any]] = []
         self.outcome: Outcome | None = None
+        self.end_reason: ExitReason | None = None  # the reason the run stopped with (None: not yet)
 
     def _event(self, text: str, level: str = "info") -> None:
         t = self.clock.now()
@@ -209,6 +210,7 @@ class Run:
 
     # -- the end --------------------------------------------------------------------------------------
     def _stop(self, reason: ExitReason, detail: str) -> tuple[ExitReason, str, dict[str, Any]]:
+        self.end_reason = reason
         self.outcome = self.supervisor.stop(self.group, reason, detail)
         stop = self.outcome.stop
         if stop is not None and not stop.confirmed:
@@ -339,5 +341,5 @@ class Run:
             feasibility=tuple(self.feasibility),
             notes=tuple(self.notes),
             events=tuple(self.events),
-            lost_link_reads=self.spec.limits.max_missed_reads,
+            link_lost=self.end_reason in (None, ExitReason.COMM_LOST),
         )

@@ -23,25 +23,24 @@ def settling(
     speed_tol: float,
     period: float,
     cols: tuple[int, int, int] | None = None,
-    lost_link_reads: int = 1,
+    link_lost: bool = True,
 ) -> dict[str, Any]:
     """Settling time: from t_i until |q - target| < angle_tol and |dq| < speed_tol for the rest of `rows`.
 
     A cycle whose read failed (NaN state) inside the hold says nothing about the pendulum and does not
-    count against settling; the valid reads around it do. But a run whose reads stop (a NaN tail of
-    `lost_link_reads` or more cycles: the run's own count for a lost link, comms lost before the hold
-    ended) or never start (all NaN) has no evidence of the end state and is never settled: settling_time
-    None, settled_within_tau_s False. A shorter NaN tail is a live link's missed reads, as inside the hold
-    (on a pty under load the last of 500 reads sometimes times out). "Within tau_s" allows one and a half
-    periods for the sample grid."""
+    count against settling; the valid reads around it do. But a run whose reads stop (a NaN tail with
+    `link_lost`: the run ended because its reads failed, before the hold ended) or never start (all NaN)
+    has no evidence of the end state and is never settled: settling_time None, settled_within_tau_s False.
+    Without `link_lost` (the run ended for another reason, its link alive by the supervisor's count) a NaN
+    tail is missed reads as inside the hold: on a pty under load the last of 500 reads sometimes timed
+    out. "Within tau_s" allows one and a half periods for the sample grid."""
     i_t, i_q, i_dq = cols or (COLUMN_INDEX["t"], COLUMN_INDEX["theta"], COLUMN_INDEX["dtheta"])
     never = {"settling_time": None, "settled_within_tau_s": False}
     if rows.shape[0] == 0:
         return never
     q, dq = rows[:, i_q], rows[:, i_dq]
     valid = ~(np.isnan(q) | np.isnan(dq))
-    tail = rows.shape[0] if not valid.any() else rows.shape[0] - 1 - int(np.flatnonzero(valid)[-1])
-    if tail >= max(lost_link_reads, 1):
+    if not valid.any() or (link_lost and not valid[-1]):
         return never  # the last cycles have no read: comms were lost (or never established)
     ok = ~valid | ((np.abs(q - target) < angle_tol) & (np.abs(dq) < speed_tol))
     bad = np.flatnonzero(~ok)
@@ -62,12 +61,12 @@ def segment_reports(
     period: float,
     cols: tuple[int, int, int] | None = None,
     joint: int = 0,
-    lost_link_reads: int = 1,
+    link_lost: bool = True,
 ) -> list[dict[str, Any]]:
     """Each logged segment with its settling, over the rows from its start to the next one's; a segment
     starts at the first row at or after its t_i (or at its logged `row_start`). `cols` are the t, theta and
     dtheta columns of the joint reported on (default: the single-joint layout), `joint` its index into a
-    segment's `targets`; `lost_link_reads` as in `settling`."""
+    segment's `targets`; `link_lost` as in `settling`."""
     i_t = cols[0] if cols else COLUMN_INDEX["t"]
     starts = [
         int(info["row_start"]) if "row_start" in info else int(np.searchsorted(rows[:, i_t], info["t_i"]))
@@ -79,7 +78,7 @@ def segment_reports(
         seg_rows = rows[starts[k] : end]
         target = info["targets"][joint] if "targets" in info else info["target"]
         report = settling(
-            seg_rows, info["t_i"], target, info["tau_s"], angle_tol, speed_tol, period, cols, lost_link_reads
+            seg_rows, info["t_i"], target, info["tau_s"], angle_tol, speed_tol, period, cols, link_lost
         )
         out.append({**info, "row_start": starts[k], "target": target, **report})
     return out

@@ -43,7 +43,7 @@ class RunRecord:
     feasibility: tuple[dict[str, Any], ...] = ()
     notes: tuple[str, ...] = ()
     events: tuple[tuple[float, str, str], ...] = ()
-    lost_link_reads: int = 1  # failed reads in a row that the supervisor calls a lost link (settling's tail)
+    link_lost: bool = True  # the run ended because its reads failed (a NaN tail is then no evidence)
 
 
 def joint_reports(record: RunRecord) -> list[dict[str, Any]]:
@@ -64,7 +64,7 @@ def _joint_report(record: RunRecord, j: int) -> dict[str, Any]:
         record.period,
         cols=(i_t, i_q, i_dq),
         joint=j,
-        lost_link_reads=record.lost_link_reads,
+        link_lost=record.link_lost,
     )
     main = reports.main_segment(segments)
     target = main["target"] if main else math.nan

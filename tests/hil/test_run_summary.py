@@ -61,21 +61,23 @@ def test_a_nan_tail_is_never_settled() -> None:
     assert out == {"settling_time": 0.0, "settled_within_tau_s": True}
 
 
-def test_a_tail_shorter_than_a_lost_link_is_judged_on_the_reads_before_it() -> None:
-    """The last read of a completed run timed out (a pty under load): the link was alive by the run's
-    own count (fewer than `lost_link_reads` in a row failed), so the valid reads before it decide."""
+def test_a_nan_tail_of_a_live_link_is_judged_on_the_reads_before_it() -> None:
+    """The last reads of a completed run timed out (a pty under load) but the link was alive (the run
+    did not end on lost comms): the valid reads before the tail decide, as for a miss inside the hold."""
     t = np.arange(0, 5, 1e-3)
     q, dq = np.full_like(t, math.pi), np.zeros_like(t)
     q[:1000] = 0.0  # arrives at t = 1 s
     q[-4:], dq[-4:] = np.nan, np.nan
-    out = settling(_rows(t, q, dq), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, lost_link_reads=5)
+    out = settling(_rows(t, q, dq), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, link_lost=False)
     assert out == {"settling_time": 1.0, "settled_within_tau_s": True}
-    q[-5], dq[-5] = np.nan, np.nan  # five in a row: the supervisor's lost link, no evidence of the end
-    out = settling(_rows(t, q, dq), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, lost_link_reads=5)
+    out = settling(_rows(t, q, dq), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3)  # the same rows, link lost
     assert out == {"settling_time": None, "settled_within_tau_s": False}
-    q[-20] = 0.0  # an excursion before the short tail still counts
-    out = settling(_rows(t[:-1], q[:-1], dq[:-1]), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, lost_link_reads=5)
+    q[-20] = 0.0  # an excursion before the tail still counts
+    out = settling(_rows(t, q, dq), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, link_lost=False)
     assert out["settling_time"] == pytest.approx(t[-19]) and not out["settled_within_tau_s"]
+    nan = np.full_like(t, np.nan)  # and no read at all is never evidence
+    out = settling(_rows(t, nan, nan), 0.0, math.pi, 3.0, 0.01, 0.05, 1e-3, link_lost=False)
+    assert out == {"settling_time": None, "settled_within_tau_s": False}
 
 
 def test_a_nan_speed_alone_is_a_missed_read() -> None:

@@ -129,7 +129,8 @@ def test_a_completed_run_reports_its_reason_and_the_settling_of_its_rows(one) ->
 
 def test_a_run_whose_last_replies_are_lost_is_judged_on_the_reads_before_them(one) -> None:
     """The final two replies are dropped (fewer than max_missed_reads = 5: the link is alive): the run
-    still completed and settled, as the valid reads before the tail show; five dropped is a lost link."""
+    still completed and settled, as the valid reads before the tail show (tests/e2e/test_exit_paths.py:
+    a muted servo, the link lost, is never settled)."""
     _exp, res = one
     n = res.rows.shape[0]
     exp = _experiment(_cfg(), DropAt(n - 2, 2))
