@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from drivers.angle_frame import AngleFrame
 from drivers.control_table import MX28_P1
 from drivers.dynamixel import Bus, PingResult
-from drivers.errors import FirmwareUnsupported, decode_hardware_error
+from drivers.errors import CommTimeout, FirmwareUnsupported, decode_hardware_error
 from drivers.latency import ensure_low_latency
 from drivers.models import MODELS, ServoModel, model_names
 from hil.commands.hardware import (
@@ -17,6 +17,7 @@ from hil.commands.hardware import (
     common_options,
     guard,
     locate,
+    ping_only,
     read_block,
     refuse_shared_id,
     scan_servos,
@@ -62,7 +63,10 @@ def _doctor_checks(bus: Bus, info: PingResult) -> list[Check]:
         checks.append(Check("model", info.model_name, False, f"this tool drives {names}"))
         return checks
     checks.append(Check("firmware", f"{model.name} v{info.firmware}", True))
-    values = read_block(bus, sid, DOCTOR_REGISTERS)
+    try:
+        values = read_block(bus, sid, DOCTOR_REGISTERS)
+    except CommTimeout:  # it answered the PING that found it: a servo at Status Return Level 0
+        raise ping_only(bus, sid) from None
 
     def reg(name: str) -> int:
         return values[name]

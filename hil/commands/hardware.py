@@ -172,6 +172,33 @@ def _read(bus: Bus, sid: int, name: str) -> int:
     raise AssertionError("unreachable")
 
 
+def ping_only(bus: Bus, sid: int) -> UserError:
+    """What to say when a servo that answered PING answers no READ: its Status Return Level is 0 (PING
+    only), as another program may leave it; "check power and cabling" would send the user the wrong way."""
+    return UserError(
+        f"servo ID {sid} on {bus.name} answers PING but not READ: its Status Return Level is 0 (PING only; "
+        f"another program may have set it). `tbg-hil setup --port {bus.name} --id {sid}` sets it back to 2 "
+        "(`tbg-hil run` restores it when it configures the servo)"
+    )
+
+
+def restore_replies(bus: Bus, sid: int) -> list[str]:
+    """Status Return Level 2 on a servo that answers PING but no READ (level 0), verified by reading it
+    back; what was changed, in words (nothing when it already answers reads)."""
+    try:
+        _read(bus, sid, "status_return_level")
+        return []
+    except CommTimeout:
+        pass
+    bus.write_register(sid, "status_return_level", 2, ack=False)
+    _settle(bus)
+    try:
+        _verify(bus, sid, "status_return_level", 2)
+    except CommTimeout:
+        raise ping_only(bus, sid) from None
+    return ["status return level 0 (PING only) -> 2"]
+
+
 def _settle(bus: Bus) -> None:
     """Let an unwanted acknowledgement arrive, then drop it, so the next read gets its own reply."""
     time.sleep(bus.reply_timeout_ms(12) / 1000.0)
@@ -247,11 +274,13 @@ def cmd_setup(args: argparse.Namespace) -> int:
             raise UserError(f"ID {new_id} is already taken on {args.port}: choose another --new-id")
         # Every write goes out unacknowledged and is verified by reading back: that works whatever the
         # Status Return Level, and for the ID and baud-rate writes, whose reply comes from the new ID or at
-        # the new rate.
+        # the new rate. Reading back needs level 1 or 2: a servo left at 0 answers PING only.
+        bus.write_register(sid, "torque_enable", 0, ack=False)  # first of all: nothing moves meanwhile
+        replies = restore_replies(bus, sid)  # Status Return Level is RAM (68) on Protocol 2.0
         _write(bus, sid, "torque_enable", 0)  # EEPROM is locked while torque is on
         if _read(bus, sid, "return_delay_time") != 0:
             _write(bus, sid, "return_delay_time", 0)
-        changes = _factory_frame(bus, sid)
+        changes = replies + _factory_frame(bus, sid)
         if new_id != sid:
             _write(bus, sid, "id", new_id, verify_id=new_id)
         if new_baud != info.baudrate:

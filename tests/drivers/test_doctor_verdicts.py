@@ -19,6 +19,7 @@ from drivers.errors import FirmwareUnsupported
 from hil.cli import main
 from hil.clock import RealClock, VirtualClock
 from hil.commands.doctor import Check, _doctor_checks
+from hil.errors import UserError
 from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
 from sim_backend.physics import PhysicsParams
 from sim_backend.plant import MotorParams
@@ -73,10 +74,41 @@ def test_return_delay_must_be_zero(rd: int, ok: bool) -> None:
 
 @pytest.mark.parametrize("srl", [1, 2])
 def test_status_return_level_1_or_2_answers_reads(srl: int) -> None:
-    """(Level 0 answers PING only, so doctor's block READ gets no reply at all: its FIX line cannot show;
-    docs/mutation/doctor.md.)"""
+    """(Level 0 answers PING only, so doctor's block READ gets no reply at all: the next test.)"""
     c = _checks({"Status Return Level": srl})["status return level"]
     assert c.ok and c.value == str(srl) and c.fix == ""
+
+
+def test_a_servo_at_status_return_level_0_is_named_with_setup_as_the_fix() -> None:
+    """It answered the PING that found it but answers no READ: the message names the level and the fix,
+    not "check power and cabling" (the servo is powered and cabled: it just answered)."""
+    with pytest.raises(UserError) as info:
+        _checks({"Status Return Level": 0})
+    assert str(info.value) == (
+        "servo ID 1 on emu://bus0 answers PING but not READ: its Status Return Level is 0 (PING only; "
+        "another program may have set it). `tbg-hil setup --port emu://bus0 --id 1` sets it back to 2 "
+        "(`tbg-hil run` restores it when it configures the servo)"
+    )
+
+
+@pytest.mark.realtime  # a pty served by a thread in real time: a loaded host decides it
+@linux_only
+def test_setup_restores_status_return_level_2_and_then_doctor_reads_the_servo(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    emu = build_bus(EmulatorConfig(ids=(1,), baud=57600), RealClock(), wire_timing=True)
+    emu.servo(1).poke("Status Return Level", 0)
+    emu.servo(1).poke("Torque Enable", 1)
+    margin = ["--reply-margin-ms", "50"]
+    with served(emu) as path:
+        assert main(["setup", "--port", path, "--id", "1", "--baud", "57600", *margin]) == 0
+        out = capsys.readouterr().out
+        assert "status return level 0 (PING only) -> 2: verified" in out
+        assert emu.servo(1).register("Status Return Level") == 2
+        assert emu.servo(1).register("Torque Enable") == 0
+        assert main(["doctor", "--port", path, "--baud", "57600", "--id", "1", *margin]) == 1  # the baud FIX
+    lines = capsys.readouterr().out.splitlines()
+    assert "  OK  status return level  2" in lines
 
 
 @pytest.mark.parametrize(
