@@ -113,6 +113,9 @@ class Supervisor:
         try:
             states = group.read()
         except PortError as exc:  # the adapter is gone (EIO/ENXIO): no retry brings it back
+            # a signal that came during the read is the user's stop, and likely the link's end too (a
+            # Ctrl-C that reached `tbg-hil emulate` as well): the reason agrees with the exit code
+            self.signals.check()
             raise StopRun(ExitReason.COMM_LOST, str(exc)) from exc
         except CommError as exc:
             return self._missed(str(exc))
@@ -135,6 +138,7 @@ class Supervisor:
         self.missed_reads += 1
         self._consecutive_missed += 1
         if self._consecutive_missed >= self.limits.max_missed_reads:
+            self.signals.check()  # a stop requested meanwhile comes first, as for a lost adapter
             raise StopRun(
                 ExitReason.COMM_LOST, f"{self._consecutive_missed} consecutive reads failed; last: {why}"
             )

@@ -74,6 +74,42 @@ def test_signals(base_cfg: AppConfig, tmp_path: Path, sig: int, reason: ExitReas
     assert res.rows.shape[0] in (MID, MID + 1)  # stopped within one cycle of the signal
 
 
+@pytest.mark.parametrize("fault", ["close_port", "mute"])
+def test_a_signal_during_the_read_that_loses_the_link_is_the_reason(
+    base_cfg: AppConfig, tmp_path: Path, fault: str
+) -> None:
+    """Ctrl-C in a shell that runs `tbg-hil emulate` and `tbg-hil run --port` together reaches both: the
+    emulator goes, and the run's read in flight fails (the pty closed, or no reply). The signal arrived
+    first and the exit code is the signal's, so the reason is the signal's too, not comm_lost."""
+    reads = {"n": 0}
+    # closed port: the read in flight fails at once; muted: the signal comes during the read that makes
+    # max_missed_reads in a row (the first four only counted)
+    at = 1 if fault == "close_port" else base_cfg.limits.max_missed_reads
+
+    def arm(e: Experiment) -> None:
+        receive = e.emulator.receive
+        if fault == "mute":
+            e.emulator.faults.mute(1)
+
+        def signalled(data: bytes, baud: int, t: float | None = None) -> None:
+            if len(data) > 7 and data[7] in (0x02, 0x82, 0x8A):  # READ, SYNC READ, FAST SYNC READ
+                reads["n"] += 1
+                if reads["n"] == at:
+                    os.kill(os.getpid(), signal.SIGTERM)
+                    if fault == "close_port":
+                        e.emulator.faults.close_port()
+            receive(data, baud, t)
+
+        e.emulator.receive = signalled  # type: ignore[method-assign]
+
+    _exp, res, record = run_with(base_cfg, tmp_path, arm)
+    assert res.reason is ExitReason.TERMINATED and res.detail == "received SIGTERM"
+    # the link is gone, so the servo's torque off cannot be read back: exit 4 (README), not 143
+    assert not res.stop_confirmed and res.exit_code == 4
+    summary = json.loads(record.with_suffix(".json").read_text())
+    assert summary["exit_reason"] == "terminated"
+
+
 class Exploding:
     """The real law, failing once t passes t_fail (a bug in the control code)."""
 
