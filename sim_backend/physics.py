@@ -134,9 +134,12 @@ def velocity_units(omega: float) -> int:
 @dataclass(frozen=True, slots=True)
 class PhysicsState:
     """The plant at time t. theta [rad] is the servo's own angle (before Homing Offset and Drive Mode),
-    omega [rad/s]; current [A] and torque_motor = k_t * current [N m at the joint, before friction] follow
-    the duty in force at t (0 with the bridge open); voltage is the supply [V]; temperature the winding
-    [deg C]."""
+    omega [rad/s] the output shaft's (what the encoder on it reads: Present Position and Velocity);
+    current [A] and torque_motor = k_t * current [N m at the joint, before friction] follow the duty in force
+    at t (0 with the bridge open); voltage is the supply [V]; temperature the winding [deg C]; motor_speed
+    [rad/s] the gear side's speed referred to the joint, the speed the winding turns at and so the one its
+    back-EMF k_e * motor_speed follows: omega itself for a rigid gear train, the gear speed with backlash
+    (inside the play the gear moves while the load may stand still)."""
 
     t: float
     theta: float
@@ -145,16 +148,20 @@ class PhysicsState:
     torque_motor: float
     voltage: float
     temperature: float
+    motor_speed: float
 
 
-_SET_T, _SET_THETA, _SET_OMEGA, _SET_I, _SET_TAU, _SET_V, _SET_TEMP = (
+_SET_T, _SET_THETA, _SET_OMEGA, _SET_I, _SET_TAU, _SET_V, _SET_TEMP, _SET_WM = (
     PhysicsState.__dict__[name].__set__ for name in PhysicsState.__slots__
 )
 
 
-def new_state(t: float, th: float, om: float, i: float, tau: float, v: float, temp: float) -> PhysicsState:
+def new_state(
+    t: float, th: float, om: float, i: float, tau: float, v: float, temp: float, wm: float | None = None
+) -> PhysicsState:
     """PhysicsState(...) at half the cost: the frozen __init__ pays object.__setattr__ per field, and a duty
-    callback needs one state per 0.1 ms step. Writes the slots directly; the result is identical."""
+    callback needs one state per 0.1 ms step. Writes the slots directly; the result is identical. wm, the
+    motor (gear-side) speed, defaults to om: a rigid gear train."""
     obj = object.__new__(PhysicsState)
     _SET_T(obj, t)
     _SET_THETA(obj, th)
@@ -163,6 +170,7 @@ def new_state(t: float, th: float, om: float, i: float, tau: float, v: float, te
     _SET_TAU(obj, tau)
     _SET_V(obj, v)
     _SET_TEMP(obj, temp)
+    _SET_WM(obj, om if wm is None else wm)
     return obj
 
 
@@ -356,7 +364,7 @@ class ServoPhysics:
         c = self._c
         motor_speed = x[4] if self._backlash else x[1]
         i = 0.0 if d is None else (d * self._voltage - c.ke * motor_speed) * c.inv_r
-        return new_state(t, x[0], x[1], i, c.kt * i, self._voltage, x[2])
+        return new_state(t, x[0], x[1], i, c.kt * i, self._voltage, x[2], motor_speed)
 
     def _run_rigid(
         self, x: tuple[float, ...], n: int, h: float, decay: float, d: float | None
