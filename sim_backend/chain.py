@@ -22,7 +22,13 @@ plant's test oracle on arm2.
 `ChainParams.mass_scale` scales each moving link's mass and inertia (same geometry and centre of mass: a
 denser or lighter part), so that a run can put the true plant off the controller's URDF (the robustness
 check of Theorem 3.3). The encoder and velocity quantization, the control table and the servo ID are each
-servo's own (sim_backend.servo). Backlash is not modelled here (a ValueError).
+servo's own (sim_backend.servo).
+
+Backlash: a joint whose play (`ChainParams.backlash`, else its `friction.backlash`) is > 0 is two bodies, as
+the single joint: the gear side its reflected rotor J_m (moved out of the link's mass matrix), driven by the
+motor and the gear friction, the link side the URDF body, driven across the play by the contact torque
+(sim_backend.chain_backlash). Its Present Position and Velocity are the link's; its current and back-EMF
+follow the gear side's speed. With no play anywhere the plant is the rigid one above, on its own code path.
 
 `ChainParams.rest_until_armed`: each joint rests in its power-up pose, held still (a real arm sits on its
 stand, or in the user's hand, when it is switched on), until its own bridge first drives (its servo took
@@ -44,7 +50,8 @@ from typing import Any
 
 import numpy as np
 
-from sim_backend.grid_plant import GridPlant
+from sim_backend.chain_backlash import contact_substeps, run_backlash
+from sim_backend.grid_plant import GridPlant, PlantJoint
 from sim_backend.physics import PhysicsParams, PhysicsState, new_state
 from sim_backend.stepper import Coefficients
 
@@ -60,7 +67,9 @@ class ChainParams:
     (mass and rotational inertia; () = all 1); theta0: each joint's angle at power-up [rad] (() = the
     `[emulator] theta0` for every joint); mount: each servo's angle at the URDF's q = 0 [rad] (() = 0; a
     real OMX reads 2048 ticks = pi there): the servo reports q + mount; rest_until_armed: each joint is
-    held in its power-up pose until its own servo first drives (module docstring)."""
+    held in its power-up pose until its own servo first drives (module docstring); backlash: each joint's
+    gear play [rad] (() = each joint's `friction.backlash`; 0 = rigid), the two-inertia joint of
+    sim_backend.chain_backlash."""
 
     urdf: str
     gravity: float = field(default=9.80665, metadata={"lo": 0.0, "unit": "m/s^2"})
@@ -68,8 +77,11 @@ class ChainParams:
     theta0: tuple[float, ...] = ()
     mount: tuple[float, ...] = ()
     rest_until_armed: bool = False
+    backlash: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
+        if any(not (math.isfinite(b) and b >= 0.0) for b in self.backlash):
+            raise ValueError(f"backlash: give each joint's play >= 0 [rad], got {list(self.backlash)}")
         if any(not (math.isfinite(s) and s > 0.0) for s in self.mass_scale):
             raise ValueError(f"mass_scale: give factors > 0, got {list(self.mass_scale)}")
 
@@ -111,30 +123,51 @@ class ChainPlant(GridPlant):
                 f"ids: {Path(chain.urdf).name} has {n} joints: give {n} servo IDs, one per joint"
             )
         for p in params:
-            if p.friction.backlash > 0.0:
-                raise ValueError("plant: backlash is not modelled in a URDF chain; set friction.backlash = 0")
             if not p.friction.coulomb_viscous_only:
                 raise ValueError(
                     "plant: a URDF chain's friction is Coulomb-viscous (coulomb, stiction, viscous); set the "
                     "load_*, quadratic_* terms to 0 and stribeck_exponent to 2"
                 )
         self.params = tuple(params)
-        self.model.armature = np.array([p.motor.reflected_inertia for p in params], dtype=float)
+        play = self._play = self._plays(chain, params)
+        self.play_joints = [j for j in range(n) if play[j] > 0.0]
+        # a joint with play carries its rotor on its gear side, not in the link's mass matrix
+        jm = [0.0 if b > 0.0 else p.motor.reflected_inertia for p, b in zip(params, play, strict=True)]
+        self.model.armature = np.array(jm, dtype=float)
         self.data = self.model.createData()
         self._setup_coefficients()
+        self.substeps = contact_substeps(self.model, [b > 0.0 for b in play], self._coef, self._h)
         self._mount = np.array(chain.mount if chain.mount else [0.0] * n, dtype=float)
         theta = np.array(chain.theta0 if chain.theta0 else [theta0] * n, dtype=float)
         if theta.shape != (n,) or self._mount.shape != (n,):
             raise ValueError(f"theta0: give {n} angles (and mount {n}), one per joint")
         q0 = theta - self._mount
         self._init_grid(n, self._h, self._decay)
+        self.joints = tuple(ChainJoint(self, k) for k in range(n))
         temps = np.array([p.ambient_temperature for p in params])
         self.held = [bool(chain.rest_until_armed)] * n  # joint j still on its rest (until it drives)
         self._reduced_models: dict[tuple[int, ...], tuple[Any, Any]] = {}
-        self._anchor(float(t0), (q0, np.zeros(n), temps))
+        x0 = (q0, np.zeros(n), temps)
+        self._anchor(float(t0), (*x0, q0.copy(), np.zeros(n)) if self.play_joints else x0)
+
+    @staticmethod
+    def _plays(chain: ChainParams, params: Sequence[PhysicsParams]) -> list[float]:
+        """Each joint's gear play: `chain.backlash`, else its friction's; a play needs a rotor to act on."""
+        if chain.backlash and len(chain.backlash) != len(params):
+            raise ValueError(f"backlash: give {len(params)} plays, one per joint [rad]")
+        play = list(chain.backlash) if chain.backlash else [p.friction.backlash for p in params]
+        for k, (p, b) in enumerate(zip(params, play, strict=True)):
+            if b > 0.0 and p.motor.reflected_inertia <= 0.0:
+                raise ValueError(
+                    f"backlash: joint {k + 1} has play {b} rad but no rotor on its gear side: give "
+                    "motor.rotor_inertia > 0, or a play of 0"
+                )
+        return [float(b) for b in play]
 
     def _setup_coefficients(self) -> None:
-        cs = [Coefficients(p) for p in self.params]
+        cs = self._coef = [Coefficients(p) for p in self.params]
+        for c, b in zip(cs, self._play, strict=True):
+            c.hb = 0.5 * b  # the play of ChainParams.backlash where given (contact_torque's half gap)
 
         def arr(name: str) -> np.ndarray:
             return np.array([getattr(c, name) for c in cs], dtype=float)
@@ -149,7 +182,7 @@ class ChainPlant(GridPlant):
         self._decay = np.exp(-self._h / self._tau_th)
         self._t_amb = np.array([p.ambient_temperature for p in self.params])
         self._r_th = np.array([p.thermal_resistance for p in self.params])
-        floor = max(float(self.model.armature.min()), 1e-12)
+        floor = max(min(p.motor.reflected_inertia for p in self.params), 1e-12)  # the gear sides
         peak = np.array([p.friction.peak / p.friction.smoothing_velocity for p in self.params])
         slope = self._kb + self._visc + peak
         if self._h * float(slope.max()) / floor > _MAX_STEP_STIFFNESS:
@@ -166,10 +199,13 @@ class ChainPlant(GridPlant):
         return np.exp(-dt / self._tau_th)
 
     def _run(self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None]) -> tuple:
-        """n RK4 steps of (q, q') with the duties d held, each with the exact thermal update.
+        """n RK4 steps of (q, q') with the duties d held, each with the exact thermal update (with play on
+        some joint: sim_backend.chain_backlash).
 
         The per-joint arithmetic is on Python floats (a 4-vector costs numpy ~1 us per operation, more
         than the arithmetic): only pinocchio's ABA sees arrays."""
+        if self.play_joints:
+            return run_backlash(self, x, n, h, decay, d)
         rng = range(self.n)
         q, w, temp = x[0].tolist(), x[1].tolist(), x[2].tolist()
         drv = [dj is not None for dj in d]
@@ -247,9 +283,10 @@ class ChainPlant(GridPlant):
 
     # -- state ------------------------------------------------------------------------------------------
     def _joint_state(self, j: int, t: float, x: tuple, d: list[float | None]) -> PhysicsState:
-        q, w, temp = x
+        q, w, temp = x[:3]
         dj, om = d[j], float(w[j])
-        i = 0.0 if dj is None else (dj * self._v[j] - self._ke[j] * om) * self._inv_r[j]
+        motor = float(x[4][j]) if self._play[j] > 0.0 else om  # the back-EMF follows the motor side
+        i = 0.0 if dj is None else (dj * self._v[j] - self._ke[j] * motor) * self._inv_r[j]
         return new_state(
             t,
             float(q[j] + self._mount[j]),
@@ -264,11 +301,21 @@ class ChainPlant(GridPlant):
         """(q, q') of every joint in URDF coordinates at the last time advanced to (copies)."""
         return self._x_last[0].copy(), self._x_last[1].copy()
 
+    def gears(self) -> tuple[np.ndarray, np.ndarray]:
+        """(gear angle, gear speed) of every joint in URDF coordinates at the last time advanced to: the
+        gear side of a joint with play, the link itself (q, q') of a rigid one (copies)."""
+        if not self.play_joints:
+            return self.positions()
+        return self._x_last[3].copy(), self._x_last[4].copy()
+
     def set_state(self, j: int, theta: float, omega: float) -> None:
-        q, w, temp = (a.copy() for a in self._x_last)
-        q[j], w[j] = float(theta) - self._mount[j], float(omega)
+        """Joint j's link at (theta, omega), its gear with it (the play centred): ServoPhysics.set_state."""
+        x = [a.copy() for a in self._x_last]
+        x[0][j], x[1][j] = float(theta) - self._mount[j], float(omega)
+        if self.play_joints:
+            x[3][j], x[4][j] = x[0][j], x[1][j]
         self._reduced_models = {}  # a held joint may have moved
-        self._anchor(self._t_last, (q, w, temp))
+        self._anchor(self._t_last, tuple(x))
 
     def set_supply_voltage(self, j: int, v: float) -> None:
         if not (math.isfinite(v) and v >= 0.0):
@@ -276,3 +323,12 @@ class ChainPlant(GridPlant):
         self._v = self._v.copy()
         self._v[j] = float(v)
         self._anchor(self._t_last, self._x_last)
+
+
+class ChainJoint(PlantJoint):
+    """Joint k of a ChainPlant: the PlantJoint with its gear side's angle (servo frame, mount added)."""
+
+    @property
+    def gear_angle(self) -> float:
+        plant: ChainPlant = self.plant  # type: ignore[assignment]
+        return float(plant.gears()[0][self.k] + plant._mount[self.k])
