@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from sim_backend.chain_backlash import contact_substeps, run_backlash
+from sim_backend.chain_backlash import BacklashRun, contact_substeps
 from sim_backend.grid_plant import GridPlant, PlantJoint
 from sim_backend.physics import PhysicsParams, PhysicsState, new_state
 from sim_backend.stepper import Coefficients
@@ -97,6 +97,8 @@ def load_chain_model(p: ChainParams) -> Any:
     if model.nq != model.nv or model.nq == 0:
         raise ValueError(f"urdf: {path.name} has nq = {model.nq}, nv = {model.nv}: single-DoF joints only")
     model.gravity.linear = np.array([0.0, 0.0, -float(p.gravity)])
+    if p.backlash and len(p.backlash) != model.nq:
+        raise ValueError(f"backlash: give {model.nq} plays [rad], one per joint of {path.name}")
     if p.mass_scale:
         if len(p.mass_scale) != model.nq:
             raise ValueError(f"mass_scale: give {model.nq} factors, one per joint of {path.name}")
@@ -106,7 +108,7 @@ def load_chain_model(p: ChainParams) -> Any:
     return model
 
 
-class ChainPlant(GridPlant):
+class ChainPlant(GridPlant, BacklashRun):
     """The N-joint plant (module docstring); `joint(k)` is servo k's physics (the ServoPhysics API)."""
 
     def __init__(
@@ -205,7 +207,7 @@ class ChainPlant(GridPlant):
         The per-joint arithmetic is on Python floats (a 4-vector costs numpy ~1 us per operation, more
         than the arithmetic): only pinocchio's ABA sees arrays."""
         if self.play_joints:
-            return run_backlash(self, x, n, h, decay, d)
+            return self._run_backlash(x, n, h, decay, d)
         rng = range(self.n)
         q, w, temp = x[0].tolist(), x[1].tolist(), x[2].tolist()
         drv = [dj is not None for dj in d]

@@ -28,16 +28,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from sim_backend.stepper import Coefficients, contact_torque
 
-if TYPE_CHECKING:
-    from sim_backend.chain import ChainPlant
-
-__all__ = ["contact_substeps", "run_backlash"]
+__all__ = ["BacklashRun", "contact_substeps"]
 
 _MAX_STEP_STIFFNESS = 1.4  # as sim_backend.plant: half RK4's real-axis stability limit
 _POSES = 256  # poses sampled for the link side's largest inverse inertia
@@ -66,86 +63,121 @@ def contact_substeps(model: Any, play: Sequence[bool], coefs: Sequence[Coefficie
     return max(1, math.ceil(bound / _MAX_STEP_STIFFNESS))
 
 
-def run_backlash(
-    pl: ChainPlant, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None]
-) -> tuple:
-    """n grid steps of (q, q', temperature, gear, gear') with the duties d held (ChainPlant._run's, with
-    the joints with play split in two, module docstring); each grid step's thermal update is exact at the
-    step's starting current, which follows the motor side's speed."""
-    rng = range(pl.n)
-    q, w, temp, tg, wg = (a.tolist() for a in x)
-    drv = [dj is not None for dj in d]
-    held = pl.held = [hj and not dr for hj, dr in zip(pl.held, drv, strict=True)]  # a duty frees it
-    dec = decay.tolist()
-    t_amb = pl._t_amb.tolist()
-    if all(held):  # still on its stand: no motion, every winding cold (bridges open)
+class BacklashRun:
+    """ChainPlant's dynamics with play on some joint (module docstring), on the plant's own coefficients."""
+
+    n: int
+    held: list[bool]
+    model: Any
+    data: Any
+    play_joints: list[int]
+    substeps: int
+    _pin: Any
+    _coef: list[Coefficients]
+    _kt: np.ndarray
+    _ke: np.ndarray
+    _inv_r: np.ndarray
+    _r: np.ndarray
+    _kb: np.ndarray
+    _visc: np.ndarray
+    _fc: np.ndarray
+    _fs: np.ndarray
+    _inv_eps: np.ndarray
+    _inv_vs: np.ndarray
+    _v: np.ndarray
+    _t_amb: np.ndarray
+    _r_th: np.ndarray
+
+    def _reduced(self, free: list[int], q: list[float]) -> tuple[Any, Any]:
+        """The model with the held joints locked: ChainPlant's."""
+        raise NotImplementedError
+
+    def _run_backlash(self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None]) -> tuple:
+        """n grid steps of (q, q', temperature, gear, gear') with the duties d held (ChainPlant._run's, with
+        the joints with play split in two, module docstring); each grid step's thermal update is exact at the
+        step's starting current, which follows the motor side's speed."""
+        rng = range(self.n)
+        q, w, temp, tg, wg = (a.tolist() for a in x)
+        drv = [dj is not None for dj in d]
+        held = self.held = [hj and not dr for hj, dr in zip(self.held, drv, strict=True)]  # a duty frees it
+        dec = decay.tolist()
+        t_amb = self._t_amb.tolist()
+        if all(held):  # still on its stand: no motion, every winding cold (bridges open)
+            for _ in range(n):
+                temp = [temp[j] * dec[j] + (1.0 - dec[j]) * t_amb[j] for j in rng]
+            return x[0], np.zeros(self.n), np.array(temp), x[3], np.zeros(self.n)
+        dv = [0.0 if dj is None else dj * v for dj, v in zip(d, self._v.tolist(), strict=True)]
+        kt, inv_r, ke = self._kt.tolist(), self._inv_r.tolist(), self._ke.tolist()
+        u = [kt[j] * inv_r[j] * dv[j] for j in rng]
+        b = [(self._kb[j] if drv[j] else 0.0) + self._visc[j] for j in rng]
+        fc, fs, inv_eps, inv_vs = (a.tolist() for a in (self._fc, self._fs, self._inv_eps, self._inv_vs))
+        stribeck = any(fs)
+        play = self.play_joints  # the joints with play
+        gear = [j in play for j in rng]
+        moving = [j for j in play if not held[j]]  # their gear sides that turn (a held joint's stays still)
+        rigid = [j for j in rng if not gear[j]]
+        coefs = self._coef
+        inv_jm = [c.inv_jm for c in coefs]
+        aba, array, tanh, exp, contact = self._pin.aba, np.array, math.tanh, math.exp, contact_torque
+        free = None if not any(held) else [j for j in rng if not held[j]]
+        model, data = (self.model, self.data) if free is None else self._reduced(free, q)
+        c0 = [(1.0 - dec[j]) * t_amb[j] for j in rng]
+        c1 = [(1.0 - dec[j]) * self._r_th[j] * self._r[j] for j in rng]
+
+        def friction(j: int, v: float) -> float:
+            level = fc[j] + fs[j] * exp(-((v * inv_vs[j]) ** 2)) if stribeck else fc[j]
+            return b[j] * v + level * tanh(v * inv_eps[j])
+
+        def acc(q: list[float], w: list[float], tg: list[float], wg: list[float]) -> tuple[list, list]:
+            tau = [0.0] * self.n
+            ag = [0.0] * self.n
+            for j in rigid:
+                tau[j] = u[j] - friction(j, w[j])
+            for j in moving:
+                tau[j] = tc = contact(coefs[j], tg[j] - q[j], wg[j] - w[j])
+                ag[j] = (u[j] - friction(j, wg[j]) - tc) * inv_jm[j]
+            if free is None:
+                return aba(model, data, array(q), array(w), array(tau)).tolist(), ag
+            a = [0.0] * self.n  # the held joints: q' = q'' = 0
+            af = aba(model, data, array([q[j] for j in free]), array([w[j] for j in free]),
+                     array([tau[j] for j in free]))  # fmt: skip
+            for j, aj in zip(free, af.tolist(), strict=True):
+                a[j] = aj
+            return a, ag
+
+        sub = self.substeps
+        hs = h / sub
         for _ in range(n):
-            temp = [temp[j] * dec[j] + (1.0 - dec[j]) * t_amb[j] for j in rng]
-        return x[0], np.zeros(pl.n), np.array(temp), x[3], np.zeros(pl.n)
-    dv = [0.0 if dj is None else dj * v for dj, v in zip(d, pl._v.tolist(), strict=True)]
-    kt, inv_r, ke = pl._kt.tolist(), pl._inv_r.tolist(), pl._ke.tolist()
-    u = [kt[j] * inv_r[j] * dv[j] for j in rng]
-    b = [(pl._kb[j] if drv[j] else 0.0) + pl._visc[j] for j in rng]
-    fc, fs, inv_eps, inv_vs = (a.tolist() for a in (pl._fc, pl._fs, pl._inv_eps, pl._inv_vs))
-    stribeck = any(fs)
-    play = pl.play_joints  # the joints with play
-    gear = [j in play for j in rng]
-    moving = [j for j in play if not held[j]]  # their gear sides that turn (a held joint's stays still)
-    rigid = [j for j in rng if not gear[j]]
-    coefs = pl._coef
-    inv_jm = [c.inv_jm for c in coefs]
-    aba, array, tanh, exp, contact = pl._pin.aba, np.array, math.tanh, math.exp, contact_torque
-    free = None if not any(held) else [j for j in rng if not held[j]]
-    model, data = (pl.model, pl.data) if free is None else pl._reduced(free, q)
-    c0 = [(1.0 - dec[j]) * t_amb[j] for j in rng]
-    c1 = [(1.0 - dec[j]) * pl._r_th[j] * pl._r[j] for j in rng]
+            for j in rng:  # the copper loss at the step's start: the current follows the motor side
+                if drv[j]:
+                    i = (dv[j] - ke[j] * (wg[j] if gear[j] else w[j])) * inv_r[j]
+                    temp[j] = temp[j] * dec[j] + c0[j] + c1[j] * i * i
+                else:
+                    temp[j] = temp[j] * dec[j] + c0[j]
+            for _ in range(sub):
+                q, w, tg, wg = _rk4(acc, q, w, tg, wg, hs)
+        for j in rigid:  # a rigid joint's gear is its link
+            tg[j], wg[j] = q[j], w[j]
+        return np.array(q), np.array(w), np.array(temp), np.array(tg), np.array(wg)
 
-    def friction(j: int, v: float) -> float:
-        level = fc[j] + fs[j] * exp(-((v * inv_vs[j]) ** 2)) if stribeck else fc[j]
-        return b[j] * v + level * tanh(v * inv_eps[j])
 
-    def acc(q: list[float], w: list[float], tg: list[float], wg: list[float]) -> tuple[list, list]:
-        tau = [0.0] * pl.n
-        ag = [0.0] * pl.n
-        for j in rigid:
-            tau[j] = u[j] - friction(j, w[j])
-        for j in moving:
-            tau[j] = tc = contact(coefs[j], tg[j] - q[j], wg[j] - w[j])
-            ag[j] = (u[j] - friction(j, wg[j]) - tc) * inv_jm[j]
-        if free is None:
-            return aba(model, data, array(q), array(w), array(tau)).tolist(), ag
-        a = [0.0] * pl.n  # the held joints: q' = q'' = 0
-        af = aba(model, data, array([q[j] for j in free]), array([w[j] for j in free]),
-                 array([tau[j] for j in free]))  # fmt: skip
-        for j, aj in zip(free, af.tolist(), strict=True):
-            a[j] = aj
-        return a, ag
-
-    sub = pl.substeps
-    hs = h / sub
-    hh, h6 = 0.5 * hs, hs / 6.0
-    for _ in range(n):
-        for j in rng:  # the copper loss at the step's start: the current follows the motor side
-            if drv[j]:
-                i = (dv[j] - ke[j] * (wg[j] if gear[j] else w[j])) * inv_r[j]
-                temp[j] = temp[j] * dec[j] + c0[j] + c1[j] * i * i
-            else:
-                temp[j] = temp[j] * dec[j] + c0[j]
-        for _ in range(sub):
-            a1, g1 = acc(q, w, tg, wg)
-            w2 = [w[j] + hh * a1[j] for j in rng]
-            v2 = [wg[j] + hh * g1[j] for j in rng]
-            a2, g2 = acc([q[j] + hh * w[j] for j in rng], w2, [tg[j] + hh * wg[j] for j in rng], v2)
-            w3 = [w[j] + hh * a2[j] for j in rng]
-            v3 = [wg[j] + hh * g2[j] for j in rng]
-            a3, g3 = acc([q[j] + hh * w2[j] for j in rng], w3, [tg[j] + hh * v2[j] for j in rng], v3)
-            w4 = [w[j] + hs * a3[j] for j in rng]
-            v4 = [wg[j] + hs * g3[j] for j in rng]
-            a4, g4 = acc([q[j] + hs * w3[j] for j in rng], w4, [tg[j] + hs * v3[j] for j in rng], v4)
-            q = [q[j] + h6 * (w[j] + 2.0 * w2[j] + 2.0 * w3[j] + w4[j]) for j in rng]
-            w = [w[j] + h6 * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j]) for j in rng]
-            tg = [tg[j] + h6 * (wg[j] + 2.0 * v2[j] + 2.0 * v3[j] + v4[j]) for j in rng]
-            wg = [wg[j] + h6 * (g1[j] + 2.0 * g2[j] + 2.0 * g3[j] + g4[j]) for j in rng]
-    for j in rigid:  # a rigid joint's gear is its link
-        tg[j], wg[j] = q[j], w[j]
-    return np.array(q), np.array(w), np.array(temp), np.array(tg), np.array(wg)
+def _rk4(acc: Any, q: list[float], w: list[float], tg: list[float], wg: list[float], h: float) -> tuple:
+    """One classical RK4 step of (q, q', gear, gear') with acc(q, q', gear, gear') -> (q'', gear'')."""
+    rng = range(len(q))
+    hh, h6 = 0.5 * h, h / 6.0
+    a1, g1 = acc(q, w, tg, wg)
+    w2 = [w[j] + hh * a1[j] for j in rng]
+    v2 = [wg[j] + hh * g1[j] for j in rng]
+    a2, g2 = acc([q[j] + hh * w[j] for j in rng], w2, [tg[j] + hh * wg[j] for j in rng], v2)
+    w3 = [w[j] + hh * a2[j] for j in rng]
+    v3 = [wg[j] + hh * g2[j] for j in rng]
+    a3, g3 = acc([q[j] + hh * w2[j] for j in rng], w3, [tg[j] + hh * v2[j] for j in rng], v3)
+    w4 = [w[j] + h * a3[j] for j in rng]
+    v4 = [wg[j] + h * g3[j] for j in rng]
+    a4, g4 = acc([q[j] + h * w3[j] for j in rng], w4, [tg[j] + h * v3[j] for j in rng], v4)
+    return (
+        [q[j] + h6 * (w[j] + 2.0 * w2[j] + 2.0 * w3[j] + w4[j]) for j in rng],
+        [w[j] + h6 * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j]) for j in rng],
+        [tg[j] + h6 * (wg[j] + 2.0 * v2[j] + 2.0 * v3[j] + v4[j]) for j in rng],
+        [wg[j] + h6 * (g1[j] + 2.0 * g2[j] + 2.0 * g3[j] + g4[j]) for j in rng],
+    )

@@ -154,11 +154,22 @@ def _models(rest: dict[str, Any], where: str, prefix: str, n_ids: int) -> tuple[
     return model, tuple(_model(m, where, f"{prefix}models[{k}]").name for k, m in enumerate(raw))
 
 
+def _friction_gives_backlash(plant_raw: Any) -> bool:
+    """Whether `[emulator.plant.friction] backlash` is given, by the table or by its preset (whose own 0
+    keeps a published fit as published): then it, not the servo models' datasheet play, is each joint's."""
+    if not isinstance(plant_raw, Mapping):
+        return False
+    friction = with_preset(plant_raw).get("friction", {})
+    return isinstance(friction, Mapping) and "backlash" in friction
+
+
 def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulator.") -> EmulatorConfig:
     """The `[emulator]` table (ids, protocol, baud, latency_ms, wire_timing, return_delay_us, theta0,
     `model` (every ID; sim_backend.firmware_models) or `models` (one per ID), `[emulator.faults]`,
     `[emulator.firmware]`, `[emulator.plant]` (its `motor` keys override the model's own motor; a single
-    joint's `friction.backlash` defaults to the model's datasheet play, `FirmwareModel.backlash`),
+    joint's `friction.backlash` defaults to the model's datasheet play, `FirmwareModel.backlash`, and so
+    does each joint of a chain, as `[emulator.chain] backlash`, one play per joint, unless that key or
+    `friction.backlash` is given),
     `[emulator.arm]` (the coupled two-link arm, sim_backend.coupled.TwoLinkParams), `[emulator.chain]`
     (any URDF chain, hil.config.chain); see
     `sim_backend.EmulatorConfig`)."""
@@ -174,8 +185,9 @@ def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulato
     skip = ("plant", "arm", "chain", "model", "models", "plants")
     base = from_mapping(_scalars(EmulatorConfig, skip), rest, where, prefix=prefix)
 
-    # The coupled arm and the URDF chain do not model backlash (they refuse it): there the servo model's
-    # datasheet play is not the default, only a single joint gets it.
+    # The two-link closed form does not model backlash (it refuses it); a URDF chain takes each joint's
+    # datasheet play through ChainParams.backlash (_chain_play), not through the shared friction table, so a
+    # plant table's load (the single joint's, which a chain does not have) never judges a chain's play.
     coupled = arm_raw is not None or chain_raw is not None
 
     def plant_for(name: str) -> PhysicsParams:
@@ -195,6 +207,10 @@ def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulato
     plant = plant_for(models[0] if models else model)
     arm = None if arm_raw is None else from_mapping(TwoLinkParams, arm_raw, where, prefix + "arm.")
     chain = None if chain_raw is None else chain_params(chain_raw, where, prefix + "chain.")
+    if chain is not None and "backlash" not in chain_raw and not _friction_gives_backlash(plant_raw):
+        n = len(ids) if isinstance(ids, list | tuple) else 1
+        plays = tuple(firmware_model(m).backlash for m in (models or (model,) * n))
+        chain = dataclasses.replace(chain, backlash=plays if any(plays) else ())
     try:
         return EmulatorConfig(
             plant=plant, arm=arm, chain=chain, model=model, models=models, plants=plants, **vars(base)

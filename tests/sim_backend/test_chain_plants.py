@@ -39,7 +39,9 @@ def _bus(clock: VirtualClock):
             "ids": list(IDS),
             "baud": 3_000_000,
             "models": ["XM430-W350", "XM430-W350", "XM430-W350", "XL430-W250"],
-            "plant": {"friction": {"coulomb": 0.0, "viscous": 0.0}},  # the motors alone
+            # the motors alone, on rigid gear trains (the XM430's datasheet play is a chain joint's default:
+            # with it the back-EMF would follow the gear side, not the link speed this test reads)
+            "plant": {"friction": {"coulomb": 0.0, "viscous": 0.0, "backlash": 0.0}},
             "chain": {"urdf": str(OMX), "theta0": list(POSE)},
         },
         "test.toml",
