@@ -117,6 +117,7 @@ class BacklashRun:
         moving = [j for j in play if not held[j]]  # their gear sides that turn (a held joint's stays still)
         rigid = [j for j in rng if not gear[j]]
         coefs = self._coef
+        hb = [c.hb for c in coefs]
         inv_jm = [c.inv_jm for c in coefs]
         aba, array, tanh, exp, contact = self._pin.aba, np.array, math.tanh, math.exp, contact_torque
         free = None if not any(held) else [j for j in rng if not held[j]]
@@ -124,18 +125,20 @@ class BacklashRun:
         c0 = [(1.0 - dec[j]) * t_amb[j] for j in rng]
         c1 = [(1.0 - dec[j]) * self._r_th[j] * self._r[j] for j in rng]
 
-        def friction(j: int, v: float) -> float:
-            level = fc[j] + fs[j] * exp(-((v * inv_vs[j]) ** 2)) if stribeck else fc[j]
-            return b[j] * v + level * tanh(v * inv_eps[j])
-
         def acc(q: list[float], w: list[float], tg: list[float], wg: list[float]) -> tuple[list, list]:
             tau = [0.0] * self.n
             ag = [0.0] * self.n
-            for j in rigid:
-                tau[j] = u[j] - friction(j, w[j])
+            for j in rigid:  # the friction on each motor side: the joint itself, or its gear (play)
+                v = w[j]
+                level = fc[j] + fs[j] * exp(-((v * inv_vs[j]) ** 2)) if stribeck else fc[j]
+                tau[j] = u[j] - b[j] * v - level * tanh(v * inv_eps[j])
             for j in moving:
-                tau[j] = tc = contact(coefs[j], tg[j] - q[j], wg[j] - w[j])
-                ag[j] = (u[j] - friction(j, wg[j]) - tc) * inv_jm[j]
+                gap = tg[j] - q[j]  # contact_torque is 0 in the gap: asked only beyond it
+                tc = contact(coefs[j], gap, wg[j] - w[j]) if gap > hb[j] or gap < -hb[j] else 0.0
+                v = wg[j]
+                level = fc[j] + fs[j] * exp(-((v * inv_vs[j]) ** 2)) if stribeck else fc[j]
+                tau[j] = tc
+                ag[j] = (u[j] - b[j] * v - level * tanh(v * inv_eps[j]) - tc) * inv_jm[j]
             if free is None:
                 return aba(model, data, array(q), array(w), array(tau)).tolist(), ag
             a = [0.0] * self.n  # the held joints: q' = q'' = 0
