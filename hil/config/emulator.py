@@ -22,6 +22,7 @@ from typing import Any
 from hil.config.chain import chain_params
 from hil.config.schema import from_mapping
 from hil.errors import ConfigError
+from sim_backend.chain import load_chain_model
 from sim_backend.coupled import TwoLinkParams
 from sim_backend.faults import FaultConfig
 from sim_backend.firmware_models import FirmwareModel, firmware_model
@@ -186,7 +187,7 @@ def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulato
     base = from_mapping(_scalars(EmulatorConfig, skip), rest, where, prefix=prefix)
 
     # The two-link closed form does not model backlash (it refuses it); a URDF chain takes each joint's
-    # datasheet play through ChainParams.backlash (_chain_play), not through the shared friction table, so a
+    # datasheet play through ChainParams.backlash (below), not through the shared friction table, so that a
     # plant table's load (the single joint's, which a chain does not have) never judges a chain's play.
     coupled = arm_raw is not None or chain_raw is not None
 
@@ -210,7 +211,8 @@ def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulato
     if chain is not None and "backlash" not in chain_raw and not _friction_gives_backlash(plant_raw):
         n = len(ids) if isinstance(ids, list | tuple) else 1
         plays = tuple(firmware_model(m).backlash for m in (models or (model,) * n))
-        chain = dataclasses.replace(chain, backlash=plays if any(plays) else ())
+        if any(plays) and n == load_chain_model(chain).nq:  # else the IDs' count is the error to report
+            chain = dataclasses.replace(chain, backlash=plays)
     try:
         return EmulatorConfig(
             plant=plant, arm=arm, chain=chain, model=model, models=models, plants=plants, **vars(base)

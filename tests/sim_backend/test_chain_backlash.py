@@ -256,3 +256,27 @@ def test_present_position_and_velocity_are_the_link_s_and_current_follows_the_ge
     i_link = (d * 12.0 - 12.0 / (46 * 2 * math.pi / 60) * w[2]) / (12.0 / 2.3)
     assert amps == pytest.approx(i_gear, abs=2.69e-3)
     assert abs(i_gear - i_link) > 5 * 2.69e-3  # the link's speed would read otherwise
+
+
+@pytest.mark.parametrize(
+    ("extra", "chain_extra", "expected"),
+    [
+        ({}, {}, (math.radians(0.25),) * 4),  # the XM430-W350 row's datasheet play on every joint
+        ({"models": ["XM430-W350"] * 3 + ["XL430-W250"]}, {}, (math.radians(0.25),) * 3 + (0.0,)),  # N/A
+        ({"plant": {"friction": {"backlash": 0.0}}}, {}, ()),  # the friction table's play: every joint's
+        ({"plant": {"preset": "bam-mx64-m1"}}, {}, ()),  # a published fit as published: no play
+        ({}, {"backlash": [0.01, 0.0, 0.0, 0.02]}, (0.01, 0.0, 0.0, 0.02)),  # per joint
+    ],
+)
+def test_a_chain_joint_s_play_defaults_to_its_servo_model_s_datasheet(
+    extra: dict, chain_extra: dict, expected: tuple
+) -> None:
+    table = {"ids": [1, 2, 3, 4], "model": "XM430-W350", "chain": {"urdf": str(OMX), **chain_extra}, **extra}
+    cfg = emulator_config(table, "test.toml")
+    assert cfg.chain is not None and cfg.chain.backlash == pytest.approx(expected, abs=1e-15)
+
+
+def test_a_chain_with_the_wrong_number_of_ids_says_so_not_backlash() -> None:
+    cfg = emulator_config({"ids": [1, 2], "model": "XM430-W350", "chain": {"urdf": str(OMX)}}, "test.toml")
+    with pytest.raises(ValueError, match="give 4 servo IDs"):
+        build_bus(cfg, VirtualClock(), wire_timing=False)
