@@ -297,6 +297,7 @@ class ChainPlant(GridPlant, BacklashRun):
             float(self._kt[j] * i),
             float(self._v[j]),
             float(temp[j]),
+            motor,  # the current loop's back-EMF (sim_backend.current_mode) follows the gear side too
         )
 
     def positions(self) -> tuple[np.ndarray, np.ndarray]:

@@ -258,6 +258,41 @@ def test_present_position_and_velocity_are_the_link_s_and_current_follows_the_ge
     assert abs(i_gear - i_link) > 5 * 2.69e-3  # the link's speed would read otherwise
 
 
+def test_in_current_mode_a_chain_joint_s_current_loop_holds_goal_current_inside_the_play() -> None:
+    """Current mode on the OMX's joint 3 with its play: the emulated current loop sets the duty from the
+    winding's speed, the gear side's, so the winding current is Goal Current while the gear spins up inside
+    the play and the link does not (had the loop used the link's speed, the back-EMF of the gear's
+    speed would go uncompensated). The duty that does it is written here: (R I* + k_e w_gear) / V."""
+    cfg = emulator_config(
+        {
+            "ids": [1, 2, 3, 4],
+            "baud": 3_000_000,
+            "model": "XM430-W350",
+            "chain": {"urdf": str(OMX), "theta0": [0.0, -1.0, 1.0, 0.0], "rest_until_armed": True},
+        },
+        "test.toml",
+    )
+    clock = VirtualClock()
+    bus = build_bus(cfg, clock, wire_timing=False)
+    port = EmulatedPortHandler(bus)
+    assert port.openPort() and port.setBaudRate(3_000_000)
+    ph = PacketHandler(2.0)
+    assert ph.write1ByteTxRx(port, 3, 11, 0)[1] == 0  # Operating Mode: current
+    assert ph.write1ByteTxRx(port, 3, 64, 1)[1] == 0
+    i_goal = -150  # units of 2.69 mA: against gravity, as the PWM case above
+    assert ph.write2ByteTxRx(port, 3, 102, i_goal & 0xFFFF)[1] == 0
+    clock.advance(2e-3)
+    amps = ph.read2ByteTxRx(port, 3, 126)[0]
+    amps = amps - (1 << 16) if amps >= 1 << 15 else amps
+    plant = bus.servo(3).physics.plant
+    (q, w), (tg, wg) = plant.positions(), plant.gears()
+    assert abs(wg[2] - w[2]) > 0.2 and abs(tg[2] - q[2]) < math.radians(0.25) / 2  # in the play, apart
+    assert amps == pytest.approx(i_goal, abs=1)  # Present Current: the goal, to the unit
+    k_e, r = 12.0 / (46 * 2 * math.pi / 60), 12.0 / 2.3
+    # the link's speed in the loop would leave this much current unexplained
+    assert abs(k_e * (wg[2] - w[2]) / r) > 3 * 2.69e-3
+
+
 @pytest.mark.parametrize(
     ("extra", "chain_extra", "expected"),
     [
