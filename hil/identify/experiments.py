@@ -40,7 +40,7 @@ from hil.runtime.supervisor import Supervisor
 LSB = RAD_S_PER_P2_VEL
 DutyPolicy = Callable[[float, float, float], float | None]  # (t since leg start, q, dq) -> duty or off
 Until = Callable[[float, float, float], bool]
-ROTATION_DITHER = 0.15  # of duty_max, +- around each rotation leg's duty
+ROTATION_DITHER = 0.15  # of duty_max: the fast legs' dither, +- (the slow leg's: half)
 ROTATION_BIT_S = 0.04  # [s] the dither's bit (2 mechanical time constants)
 
 
@@ -260,35 +260,44 @@ def dither(seed: int, bit_s: float) -> Callable[[float], float]:
 
 
 def rotations(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
-    """Over the top and back around 0.85 duty_max, then once more around 0.65 duty_max ending one turn
+    """Over the top and back at 0.7-1.0 duty_max, then once more at 0.65-0.8 duty_max ending one turn
     on, released about release_angle short of hanging (a last free decay). Turn-around angles keep 0.6 rad
     inside the angle window.
 
-    Each leg's duty is dithered by +-0.15 duty_max (seeded, switching at random multiples of
+    Each leg's duty is dithered (seeded, switching at random multiples of
     ROTATION_BIT_S): at a constant duty the speed repeats the same profile turn after turn and leg after
     leg, and so does Present Velocity's truncation error, a deterministic error correlated over seconds
     that no residual-based covariance sees (docs/identify_coverage.md). The dither moves the speed by
     about ten velocity LSBs within a few mechanical time constants (J / (a k_e), about 20 ms), so the
-    quantization error decorrelates within a fit segment, as a dithered quantizer's does."""
+    quantization error decorrelates within a fit segment, as a dithered quantizer's does. No leg dips
+    below the constant slow leg's old 0.65 duty_max: lower, a heavy pendulum nearly stalls over the top,
+    where the speed reading's relative error is largest and the fit's smoothed sign(dq) differs most from
+    the servo's sticking friction (a first cut at 0.5 duty_max biased the Coulomb friction up, 3.1
+    half-widths on one truth)."""
     lo_w, hi_w = rig.sup.limits.angle_window
     hi = min(hi_w - 0.6, rest + 2.0 * math.pi + 0.8)
     lo = max(lo_w + 0.6, rest - 0.8)
     end = min(hi, rest + 2.0 * math.pi - spec.release_angle)
-    legs = [
-        ("rotation +", 0.85 * spec.duty_max, hi),
-        ("rotation -", -0.85 * spec.duty_max, lo),
-        ("rotation slow", 0.65 * spec.duty_max, end),
+    f = ROTATION_DITHER
+    legs = [  # (name, centre, dither amplitude, stop): no leg dips below the old slow leg's 0.65 duty_max
+        ("rotation +", (1.0 - f) * spec.duty_max, f * spec.duty_max, hi),
+        ("rotation -", -(1.0 - f) * spec.duty_max, f * spec.duty_max, lo),
+        ("rotation slow", (0.65 + 0.5 * f) * spec.duty_max, 0.5 * f * spec.duty_max, end),
     ]
-    amp = ROTATION_DITHER * spec.duty_max
     out = []
-    for i, (name, duty, stop_at) in enumerate(legs):
+    for i, (name, duty, amp, stop_at) in enumerate(legs):
         sign = math.copysign(1.0, duty)
         bits = dither(spec.seed + 1 + i, ROTATION_BIT_S)
 
         def policy(
-            t: float, _q: float, _dq: float, d: float = duty, b: Callable[[float], float] = bits
+            t: float,
+            _q: float,
+            _dq: float,
+            d: float = duty,
+            m: float = amp,
+            b: Callable[[float], float] = bits,
         ) -> float:
-            return _clip(d + amp * b(t), spec)
+            return _clip(d + m * b(t), spec)
 
         out.append(rig.leg(name, "rotation", spec.leg_timeout_s, policy,
                            lambda _t, q, _dq, a=stop_at, s=sign: s * (q - a) >= 0.0))  # fmt: skip
