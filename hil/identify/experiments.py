@@ -11,9 +11,8 @@ bridge open):
 - swing (both directions): driven up to the release angle, then torque off (the MX-28's bridge opens:
   no back-EMF braking, unlike Goal PWM 0, which shorts the winding): the free decay gives m g l / J, the
   joint's viscous damping b / J and the Coulomb level;
-- rotation: dithered duties over the top in both directions (over the speed range the duty bound
-  allows; the dither keeps Present Velocity's truncation error from repeating turn after turn), ending
-  in one more free swing: k_e (the driven damping), Coulomb and viscous friction, and
+- rotation: constant duties over the top in both directions (over the speed range the duty bound
+  allows), ending in one more free swing: k_e (the driven damping), Coulomb and viscous friction, and
   gravity over the whole turn; the velocity check uses these long monotonic runs.
 
 Torque is off between legs that ask for it (`TorqueServo.safe_stop`), re-armed by configure + enable.
@@ -40,8 +39,6 @@ from hil.runtime.supervisor import Supervisor
 LSB = RAD_S_PER_P2_VEL
 DutyPolicy = Callable[[float, float, float], float | None]  # (t since leg start, q, dq) -> duty or off
 Until = Callable[[float, float, float], bool]
-ROTATION_DITHER = 0.15  # of duty_max: the fast legs' dither, +- (the slow leg's: half)
-ROTATION_BIT_S = 0.04  # [s] the dither's bit (2 mechanical time constants)
 
 
 @dataclass(frozen=True, slots=True)
@@ -253,53 +250,23 @@ def swing(rig: Rig, spec: SequenceSpec, rest: float, sign: float) -> list[Trace]
     return [up, free]
 
 
-def dither(seed: int, bit_s: float) -> Callable[[float], float]:
-    """A seeded +-1 sequence switching at random bit boundaries of `bit_s` [s] (t [s] -> sign)."""
-    signs = np.where(np.random.default_rng(seed).random(4096) < 0.5, -1.0, 1.0)
-    return lambda t: float(signs[min(signs.size - 1, int(t / bit_s))])
-
-
 def rotations(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
-    """Over the top and back at 0.7-1.0 duty_max, then once more at 0.65-0.8 duty_max ending one turn
-    on, released about release_angle short of hanging (a last free decay). Turn-around angles keep 0.6 rad
-    inside the angle window.
-
-    Each leg's duty is dithered (seeded, switching at random multiples of
-    ROTATION_BIT_S): at a constant duty the speed repeats the same profile turn after turn and leg after
-    leg, and so does Present Velocity's truncation error, a deterministic error correlated over seconds
-    that no residual-based covariance sees (docs/identify_coverage.md). The dither moves the speed by
-    about ten velocity LSBs within a few mechanical time constants (J / (a k_e), about 20 ms), so the
-    quantization error decorrelates within a fit segment, as a dithered quantizer's does. No leg dips
-    below the constant slow leg's old 0.65 duty_max: lower, a heavy pendulum nearly stalls over the top,
-    where the speed reading's relative error is largest and the fit's smoothed sign(dq) differs most from
-    the servo's sticking friction (a first cut at 0.5 duty_max biased the Coulomb friction up, 3.1
-    half-widths on one truth)."""
+    """Over the top and back at duty_max, then once more at 0.65 duty_max ending one turn on, released
+    about release_angle short of hanging (a last free decay). Turn-around angles keep 0.6 rad inside
+    the angle window."""
     lo_w, hi_w = rig.sup.limits.angle_window
     hi = min(hi_w - 0.6, rest + 2.0 * math.pi + 0.8)
     lo = max(lo_w + 0.6, rest - 0.8)
     end = min(hi, rest + 2.0 * math.pi - spec.release_angle)
-    f = ROTATION_DITHER
-    legs = [  # (name, centre, dither amplitude, stop): no leg dips below the old slow leg's 0.65 duty_max
-        ("rotation +", (1.0 - f) * spec.duty_max, f * spec.duty_max, hi),
-        ("rotation -", -(1.0 - f) * spec.duty_max, f * spec.duty_max, lo),
-        ("rotation slow", (0.65 + 0.5 * f) * spec.duty_max, 0.5 * f * spec.duty_max, end),
+    legs = [
+        ("rotation +", spec.duty_max, hi),
+        ("rotation -", -spec.duty_max, lo),
+        ("rotation slow", 0.65 * spec.duty_max, end),
     ]
     out = []
-    for i, (name, duty, amp, stop_at) in enumerate(legs):
+    for name, duty, stop_at in legs:
         sign = math.copysign(1.0, duty)
-        bits = dither(spec.seed + 1 + i, ROTATION_BIT_S)
-
-        def policy(
-            t: float,
-            _q: float,
-            _dq: float,
-            d: float = duty,
-            m: float = amp,
-            b: Callable[[float], float] = bits,
-        ) -> float:
-            return _clip(d + m * b(t), spec)
-
-        out.append(rig.leg(name, "rotation", spec.leg_timeout_s, policy,
+        out.append(rig.leg(name, "rotation", spec.leg_timeout_s, lambda _t, _q, _dq, d=duty: d,
                            lambda _t, q, _dq, a=stop_at, s=sign: s * (q - a) >= 0.0))  # fmt: skip
     out.append(rig.leg("rotation free", "swing", spec.swing_s, lambda _t, _q, _dq: None))
     return out
