@@ -133,8 +133,10 @@ def test_no_estimate_lies_two_half_widths_or_more_off_the_truth(errors: list[tup
 
 @pytest.mark.xfail(
     strict=True,
-    reason="coverage is 76 % over 24 truths, not 95 %: the constant-duty rotations repeat their "
-    "speed-quantization error every turn, unseen by a residual-based covariance (docs/identify_coverage.md)",
+    reason="coverage is 76 % over 24 truths, not 95 % (4 of these 24 miss): the constant-duty rotations "
+    "repeat their speed-quantization error every turn, and the Coulomb friction is fitted high, the viscous "
+    "term low, on nearly every truth (a common bias, which dithered rotations did not remove: "
+    "docs/identify_coverage.md)",
 )
 def test_about_95_percent_of_the_intervals_hold_the_truth(errors: list[tuple[int, str, float]]) -> None:
     """The issue's bar: at most 3 of 24 miss (at a true 95 %, binomial probability 0.97)."""
