@@ -109,6 +109,19 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_backlash_contact.py",
             "tests/sim_backend/test_physics.py",
             "tests/sim_backend/test_physics_friction.py",
+            # under mutmut's trampoline these ran 6-70 s each (10 s of emulated hold at a fine step, the
+            # bam comparison's long drives) and every contact and slide mutant ran them; the short
+            # breakaway, steady-speed and coulomb/stribeck drive cases check the same slide
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_with_backlash_a_joint_held_by_the_gear_friction_stays_within_a_tick_for_10_s",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_a_joint_at_rest_under_a_torque_below_the_budget_does_not_move_one_tick_in_10_s",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_each_term_drives_and_back_drives_like_bams_integration[quadratic]",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_each_term_drives_and_back_drives_like_bams_integration[directional]",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_each_term_drives_and_back_drives_like_bams_integration[load-dependent]",
         ],
     ),
     "coupled": (
@@ -156,6 +169,9 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_sdk_protocol1.py",
             "tests/sim_backend/test_servo_boundaries.py",
             "tests/sim_backend/test_emanual_round2.py",
+            # 3 s of emulated wheel mode per run; test_p1_move_at_moving_speed_88 checks the same speed unit
+            "--deselect",
+            "tests/sim_backend/test_emanual_round2.py::test_p1_hold_then_wheel_runs_at_the_commanded_speed",
         ],
     ),
     "faults": (
@@ -181,6 +197,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/drivers/test_scan.py",
             "tests/drivers/test_scan_rates.py",
             "tests/drivers/test_scan_helpers.py",
+            # a pty served in real time (3 s a run, wall clock): every parse and sweep mutant ran it; the
+            # lock-step test_two_servos_with_one_id_are_reported_not_dropped checks the same conflict
+            "--deselect",
+            "tests/drivers/test_scan.py::test_cli_warns_of_an_id_conflict_on_a_pty",
         ],
     ),
     "doctor": (
@@ -197,12 +217,16 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/drivers/test_doctor_verdicts.py::test_a_pwm_limit_of_zero_blocks_all_torque",
             "tests/drivers/test_doctor_verdicts.py::test_a_tripped_watchdog_needs_configuring",
             "tests/drivers/test_doctor_verdicts.py::test_a_homing_offset_or_the_reverse_bit_is_a_fix_by_setup",
-            "tests/drivers/test_doctor_verdicts.py::test_the_supply_must_be_inside_the_limits_and_at_least_11_v",
+            "tests/drivers/test_doctor_verdicts.py::test_the_supply_must_be_inside_the_limits_and_the_rated_range",
+            "tests/drivers/test_doctor_verdicts.py::test_the_supply_is_judged_by_the_models_own_rated_range",
             "tests/drivers/test_doctor_verdicts.py::test_the_temperature_must_be_10_degc_under_its_limit",
             "tests/drivers/test_doctor_verdicts.py::test_a_latched_hardware_error_is_named_with_the_reboot_fix",
             "tests/drivers/test_doctor_verdicts.py::test_a_model_this_tool_does_not_drive_is_one_fix_naming_the_models",
             "tests/drivers/test_first_hour_round2.py::test_doctor_reads_true_values_when_replies_come_late",
             "tests/drivers/test_first_hour_round2.py::test_doctor_reads_its_registers_in_one_block",
+            # the CLI (cmd_doctor, _latency_check, register) on a pty, default tier: exit codes, FIX lines
+            "tests/drivers/test_first_hour_round2.py::test_doctor_and_setup_refuse_two_servos_on_one_id",
+            "tests/drivers/test_first_hour_round2.py::test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setup",
         ],
     ),
 }

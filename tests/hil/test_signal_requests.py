@@ -171,3 +171,18 @@ def test_after_a_stop_began_the_first_signal_still_sets_its_own_exit_code(name: 
     PROCESS.begin()  # the next command of the process
     os.kill(os.getpid(), getattr(signal, name))  # latched, not raised
     assert PROCESS.signal_name == name and PROCESS.exit_code(0) == code
+
+
+@pytest.mark.parametrize(
+    ("name", "escape", "code"), [("SIGINT", KeyboardInterrupt, 130), ("SIGTERM", SystemExit, 143)]
+)
+def test_before_a_stop_the_signal_that_escapes_sets_its_own_exit_code(
+    name: str, escape: type[BaseException], code: int
+) -> None:
+    """Outside a run (no stop begun yet) the process handler raises, and the process still exits with the
+    signal's own code: Ctrl-C 130 (128 + SIGINT's 2), SIGTERM 143 (128 + 15), whatever else failed."""
+    install_process_handlers()
+    with pytest.raises(escape):
+        os.kill(os.getpid(), getattr(signal, name))
+    assert PROCESS.signal_name == name and PROCESS.exit_code(0) == code
+    assert PROCESS.exit_code(1) == code  # a failed command does not hide the signal
