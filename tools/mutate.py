@@ -107,11 +107,19 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "sim_backend/stepper.py",
         [
             "tests/sim_backend/test_backlash_contact.py",
+            "tests/sim_backend/test_bite_stepper.py",
             "tests/sim_backend/test_physics.py",
             "tests/sim_backend/test_physics_friction.py",
-            # under mutmut's trampoline these ran 6-70 s each (10 s of emulated hold at a fine step, the
-            # bam comparison's long drives) and every contact and slide mutant ran them; the short
-            # breakaway, steady-speed and coulomb/stribeck drive cases check the same slide
+            # under mutmut's trampoline these ran 1-70 s each (10 s of emulated hold at a fine step, the
+            # bam comparison's long drives, the fine-step reference) and every surviving contact and slide
+            # mutant ran them all; test_bite_stepper.py's closed forms, the breakaway, steady-speed and
+            # coulomb/stribeck drive cases check the same step (physics' selection keeps test_physics.py)
+            "--deselect",
+            "tests/sim_backend/test_physics.py::test_backlash_pendulum_matches_a_fine_step_reference",
+            "--deselect",
+            "tests/sim_backend/test_physics.py::test_one_call_and_many_uneven_calls_give_the_same_state",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_hold_against_gravity_on_the_bench_pendulum_matches_the_source_to_one_tick",
             "--deselect",
             "tests/sim_backend/test_physics_friction.py::test_with_backlash_a_joint_held_by_the_gear_friction_stays_within_a_tick_for_10_s",
             "--deselect",
