@@ -205,6 +205,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/drivers/test_scan.py",
             "tests/drivers/test_scan_rates.py",
             "tests/drivers/test_scan_helpers.py",
+            "tests/drivers/test_bite_scan.py",
             # a pty served in real time (3 s a run, wall clock): every parse and sweep mutant ran it; the
             # lock-step test_two_servos_with_one_id_are_reported_not_dropped checks the same conflict
             "--deselect",
