@@ -192,7 +192,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "pacing": (
         "hil/runtime/pacing.py",
-        ["tests/hil/test_loop_pacing.py", "tests/hil/test_pacing_stats.py"],
+        ["tests/hil/test_loop_pacing.py", "tests/hil/test_pacing_stats.py", "tests/hil/test_bite_pacing.py"],
     ),
     "signals": (
         "hil/runtime/signals.py",
