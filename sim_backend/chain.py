@@ -217,11 +217,7 @@ class ChainPlant(GridPlant, BacklashRun):
             for _ in range(n):
                 temp = [temp[j] * dec[j] + (1.0 - dec[j]) * self._t_amb[j] for j in rng]
             return x[0], np.zeros(self.n), np.array(temp)
-        dv = [0.0 if dj is None else dj * v for dj, v in zip(d, self._v.tolist(), strict=True)]
-        kt, inv_r, ke = self._kt.tolist(), self._inv_r.tolist(), self._ke.tolist()
-        u = [kt[j] * inv_r[j] * dv[j] for j in rng]
-        b = [(self._kb[j] if drv[j] else 0.0) + self._visc[j] for j in rng]
-        fc, fs, inv_eps, inv_vs = (a.tolist() for a in (self._fc, self._fs, self._inv_eps, self._inv_vs))
+        (u, b, ke, inv_r, dv), (fc, fs, inv_eps, inv_vs) = self._drive_terms(d, drv)
         stribeck = any(fs)
         aba, model, data, array = self._pin.aba, self.model, self.data, np.array
         tanh, exp = math.tanh, math.exp

@@ -92,6 +92,18 @@ class BacklashRun:
         """The model with the held joints locked: ChainPlant's."""
         raise NotImplementedError
 
+    def _drive_terms(self, d: list[float | None], drv: list[bool]) -> tuple[tuple, tuple]:
+        """Per joint, as lists for the float loops: (k_t d V / R, the back-EMF slope while driven plus the
+        viscous friction, k_e, 1 / R, the bridge voltage d V) and the friction's (Coulomb, Stribeck
+        excess, 1 / smoothing speed, 1 / Stribeck speed): the rigid and the split integrators' set-up."""
+        rng = range(self.n)
+        dv = [0.0 if dj is None else dj * v for dj, v in zip(d, self._v.tolist(), strict=True)]
+        kt, inv_r, ke = self._kt.tolist(), self._inv_r.tolist(), self._ke.tolist()
+        u = [kt[j] * inv_r[j] * dv[j] for j in rng]
+        b = [(self._kb[j] if drv[j] else 0.0) + self._visc[j] for j in rng]
+        friction = tuple(a.tolist() for a in (self._fc, self._fs, self._inv_eps, self._inv_vs))
+        return (u, b, ke, inv_r, dv), friction
+
     def _run_backlash(self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None]) -> tuple:
         """n grid steps of (q, q', temperature, gear, gear') with the duties d held (ChainPlant._run's, with
         the joints with play split in two, module docstring); each grid step's thermal update is exact at the
@@ -106,11 +118,7 @@ class BacklashRun:
             for _ in range(n):
                 temp = [temp[j] * dec[j] + (1.0 - dec[j]) * t_amb[j] for j in rng]
             return x[0], np.zeros(self.n), np.array(temp), x[3], np.zeros(self.n)
-        dv = [0.0 if dj is None else dj * v for dj, v in zip(d, self._v.tolist(), strict=True)]
-        kt, inv_r, ke = self._kt.tolist(), self._inv_r.tolist(), self._ke.tolist()
-        u = [kt[j] * inv_r[j] * dv[j] for j in rng]
-        b = [(self._kb[j] if drv[j] else 0.0) + self._visc[j] for j in rng]
-        fc, fs, inv_eps, inv_vs = (a.tolist() for a in (self._fc, self._fs, self._inv_eps, self._inv_vs))
+        (u, b, ke, inv_r, dv), (fc, fs, inv_eps, inv_vs) = self._drive_terms(d, drv)
         stribeck = any(fs)
         play = self.play_joints  # the joints with play
         gear = [j in play for j in rng]

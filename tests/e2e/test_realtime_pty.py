@@ -7,6 +7,7 @@ after SIGKILL of the run process the servo's Bus Watchdog has stopped it.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -49,10 +50,11 @@ def short_config(tmp_path: Path, tau_s: float, hold_s: float) -> Path:
     return path
 
 
-@pytest.fixture
-def pty(tmp_path: Path) -> Iterator[str]:
+@contextlib.contextmanager
+def emulator(tmp_path: Path, *args: str) -> Iterator[tuple[subprocess.Popen[str], str]]:
+    """`tbg-hil emulate ARGS` serving a pty: (the process, the device path), SIGTERM at the end."""
     emu = subprocess.Popen(
-        [*TBG_HIL, "emulate", "--config", str(ROOT / "configs" / "pendulum.toml"), "--baud", str(BAUD)],
+        [*TBG_HIL, "emulate", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -62,7 +64,7 @@ def pty(tmp_path: Path) -> Iterator[str]:
         assert emu.stdout is not None
         path = emu.stdout.readline().strip()
         assert path.startswith("/dev/"), emu.stderr.read() if emu.stderr else path
-        yield path
+        yield emu, path
     finally:
         emu.send_signal(signal.SIGTERM)
         try:
@@ -70,6 +72,13 @@ def pty(tmp_path: Path) -> Iterator[str]:
         except subprocess.TimeoutExpired:
             emu.kill()
             emu.wait()
+
+
+@pytest.fixture
+def pty(tmp_path: Path) -> Iterator[str]:
+    config = str(ROOT / "configs" / "pendulum.toml")
+    with emulator(tmp_path, "--config", config, "--baud", str(BAUD)) as (_emu, path):
+        yield path
 
 
 def servo_registers(path: str, *names: str) -> dict[str, int]:
@@ -167,21 +176,11 @@ def _fifo_permitted() -> bool:
 @pytest.mark.parametrize("extra", [(), ("--no-realtime",)])
 def test_the_emulator_serves_at_real_time_priority_unless_told_not_to(tmp_path: Path, extra: tuple) -> None:
     """The emulated servos' firmware has no CPU of its own: on a busy host at normal priority its physics
-    fell 0.25 s behind the clock in a 2 s move, and a run against it missed its target. Every thread of
-    `tbg-hil emulate` (the pty reader too) is SCHED_FIFO 60, above the run loop's 50."""
+    fell 0.25 s behind the clock in a 2 s move, and a run against it missed its target. The serving loop
+    and the pty reader of `tbg-hil emulate` are SCHED_FIFO 60, above the run loop's 50."""
     if not _fifo_permitted():
         pytest.skip("SCHED_FIFO is not permitted to this user")
-    emu = subprocess.Popen(
-        [*TBG_HIL, "emulate", "--baud", str(BAUD), *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=tmp_path,
-    )
-    try:
-        assert emu.stdout is not None
-        path = emu.stdout.readline().strip()
-        assert path.startswith("/dev/")
+    with emulator(tmp_path, "--baud", str(BAUD), *extra) as (emu, path):
         servo_registers(path, "model_number")  # served: the reader thread is up
         tids = [int(t) for t in os.listdir(f"/proc/{emu.pid}/task")]
         fifo = {t for t in tids if os.sched_getscheduler(t) == os.SCHED_FIFO}
@@ -189,6 +188,3 @@ def test_the_emulator_serves_at_real_time_priority_unless_told_not_to(tmp_path: 
         # the serving loop (the main thread) and the pty reader; the libraries' idle pool threads, started
         # at import, keep the normal policy
         assert fifo == (set() if extra else fifo | {emu.pid}) and len(fifo) == (0 if extra else 2)
-    finally:
-        emu.send_signal(signal.SIGTERM)
-        emu.wait(10)

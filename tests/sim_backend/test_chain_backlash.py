@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -215,11 +216,9 @@ def test_omx_with_play_conserves_energy_with_friction_off_and_no_torque() -> Non
 
 
 # -- encoder semantics through the bus --------------------------------------------------------------
-def test_present_position_and_velocity_are_the_link_s_and_current_follows_the_gear() -> None:
-    """The OMX of XM430-W350s with their datasheet play (the chain default), driven at a Goal PWM from the
-    home pose (the other joints on their rest): within the play the link falls under gravity while the gear
-    spins up the other way; the registers read
-    through dynamixel-sdk against the ticks, velocity units and current written here."""
+def _omx_xm430() -> tuple[Any, VirtualClock, Any, EmulatedPortHandler]:
+    """The OMX of XM430-W350s (their datasheet play by default) at its home pose, joints resting until
+    armed, on a lock-step bus opened through dynamixel-sdk's port interface."""
     cfg = emulator_config(
         {
             "ids": [1, 2, 3, 4],
@@ -229,11 +228,20 @@ def test_present_position_and_velocity_are_the_link_s_and_current_follows_the_ge
         },
         "test.toml",
     )
-    assert cfg.chain is not None and cfg.chain.backlash == (math.radians(0.25),) * 4  # the datasheet play
     clock = VirtualClock()
     bus = build_bus(cfg, clock, wire_timing=False)
     port = EmulatedPortHandler(bus)
     assert port.openPort() and port.setBaudRate(3_000_000)
+    return cfg, clock, bus, port
+
+
+def test_present_position_and_velocity_are_the_link_s_and_current_follows_the_gear() -> None:
+    """The OMX of XM430-W350s with their datasheet play (the chain default), driven at a Goal PWM from the
+    home pose (the other joints on their rest): within the play the link falls under gravity while the gear
+    spins up the other way; the registers read
+    through dynamixel-sdk against the ticks, velocity units and current written here."""
+    cfg, clock, bus, port = _omx_xm430()
+    assert cfg.chain is not None and cfg.chain.backlash == (math.radians(0.25),) * 4  # the datasheet play
     ph = PacketHandler(2.0)
     assert ph.write1ByteTxRx(port, 3, 11, 16)[1] == 0  # Operating Mode: PWM
     assert ph.write1ByteTxRx(port, 3, 64, 1)[1] == 0
@@ -263,19 +271,7 @@ def test_in_current_mode_a_chain_joint_s_current_loop_holds_goal_current_inside_
     winding's speed, the gear side's, so the winding current is Goal Current while the gear spins up inside
     the play and the link does not (had the loop used the link's speed, the back-EMF of the gear's
     speed would go uncompensated). The duty that does it is written here: (R I* + k_e w_gear) / V."""
-    cfg = emulator_config(
-        {
-            "ids": [1, 2, 3, 4],
-            "baud": 3_000_000,
-            "model": "XM430-W350",
-            "chain": {"urdf": str(OMX), "theta0": [0.0, -1.0, 1.0, 0.0], "rest_until_armed": True},
-        },
-        "test.toml",
-    )
-    clock = VirtualClock()
-    bus = build_bus(cfg, clock, wire_timing=False)
-    port = EmulatedPortHandler(bus)
-    assert port.openPort() and port.setBaudRate(3_000_000)
+    _cfg, clock, bus, port = _omx_xm430()
     ph = PacketHandler(2.0)
     assert ph.write1ByteTxRx(port, 3, 11, 0)[1] == 0  # Operating Mode: current
     assert ph.write1ByteTxRx(port, 3, 64, 1)[1] == 0
