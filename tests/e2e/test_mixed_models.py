@@ -216,18 +216,27 @@ def test_the_two_link_closed_form_refuses_servos_of_different_models() -> None:
         virtual_experiment(cfg)
 
 
+def _mixed_chain_cfg(play: str) -> AppConfig:
+    text = _mixed_arm_text()
+    start = text.index("[emulator.arm]")
+    end = text.index("[emulator.plant.friction]")
+    text = text[:start] + f'[emulator.chain]\nurdf = "arm2"\n{play}\n' + text[end:]
+    return with_overrides(
+        loads_config(text, "arm2_xm430.toml, elbow XL430, chain"), experiment={"hold_s": 1.0}
+    )
+
+
+# The XM430 shoulder runs in current mode: with its datasheet play (the chain's default) the current loop,
+# whose back-EMF follows the gear side, leaves the gear-load contact undamped and super-twisting keeps a
+# limit cycle going, as on the single XM430 (issue 22, docs/gains.md: configs/xm430.toml pins it too).
+RIGID = "backlash = [0.0, 0.0]  # current mode with play: issue 22"
+
+
 def test_a_mixed_arm_on_the_chain_emulator_completes() -> None:
     """The same arm on [emulator.chain] (each joint its own true motor): it completes within tau_s, each
     servo in its own mode, each joint clamped at its own capability under the URDF's effort limit (2.5 N m,
     hil/data/arm2.urdf: the MX-28's stall torque)."""
-    text = _mixed_arm_text()
-    start = text.index("[emulator.arm]")
-    end = text.index("[emulator.plant.friction]")
-    text = text[:start] + '[emulator.chain]\nurdf = "arm2"\n\n' + text[end:]
-    cfg = with_overrides(
-        loads_config(text, "arm2_xm430.toml, elbow XL430, chain"), experiment={"hold_s": 1.0}
-    )
-    exp = virtual_experiment(cfg)
+    exp = virtual_experiment(_mixed_chain_cfg(RIGID))
     res = exp.execute()
     assert res.summary["exit_reason"] == "completed", res.detail
     assert res.summary["settled_within_tau_s"] is True
@@ -235,3 +244,14 @@ def test_a_mixed_arm_on_the_chain_emulator_completes() -> None:
     effort = 2.5
     clamp = [min(_capability("a"), effort), min(_capability("b"), effort)]  # 2.5 and 1.5 N m
     assert res.summary["torque_clamp"] == pytest.approx(clamp, rel=1e-9)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 22: current mode with the XM430's datasheet play limit-cycles under super-twisting "
+    "(the shoulder settled at 2.386 s for tau_s 2 s); an XPASS means a current-mode law or a measured "
+    "contact damping has fixed it: drop RIGID",
+)
+def test_a_mixed_arm_with_the_shoulder_s_datasheet_play_completes() -> None:
+    res = virtual_experiment(_mixed_chain_cfg("")).execute()
+    assert res.summary["exit_reason"] == "completed", res.detail
