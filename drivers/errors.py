@@ -154,6 +154,7 @@ class WatchdogTripped(BenchError):
         self.servo_id = servo_id
         self.gap_s = gap_s
         self.watchdog_s = watchdog_s
+        self.guess = ""  # the "held up on the way" inference, which a caller with a clock may refute
         if gap_s is not None and watchdog_s is not None and gap_s < watchdog_s:
             # the host kept its rhythm, so the silence happened on the way: say so rather than blame the loop
             why = (
@@ -161,6 +162,7 @@ class WatchdogTripped(BenchError):
                 f"{watchdog_s * 1e3:.0f} ms watchdog, so packets were held up on the way: a stalled USB "
                 f"adapter, a loaded machine or an emulator process that did not run)"
             )
+            self.guess = why
         elif gap_s is not None:
             why = f" (host silent for {gap_s * 1e3:.0f} ms: the control loop missed its deadlines)"
         else:

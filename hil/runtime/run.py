@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -19,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from drivers.errors import WatchdogTripped
 from drivers.state import JointGroup, JointStates
 from hil.clock import Clock
 from hil.config.app import LimitsConfig
@@ -36,7 +36,6 @@ SUPPLY_SAG = 0.15  # a fall of the measured supply past this fraction of its sta
 # A stall: no cycle began for this long on the clock (and at least STALL_PERIODS periods). One that ended
 # within STALL_END_S of the loop's end explains a fault (a watchdog trip) found right after it.
 STALL_S, STALL_PERIODS, STALL_END_S = 0.02, 10, 0.25
-_HELD_UP = re.compile(r" \(this host's last packet went out [^()]*held up on the way[^()]*\)")
 
 TorqueLimit = Callable[[JointStates], np.ndarray]  # the measured state -> torque clamp per joint [N m]
 
@@ -119,6 +118,7 @@ class Run:
         self.feasibility: list[dict[str, Any]] = []
         self.outcome: Outcome | None = None
         self.end_reason: ExitReason | None = None  # the reason the run stopped with (None: not yet)
+        self.ended_by: BaseException | None = None  # the exception that ended it, if one did
 
     def _event(self, text: str, level: str = "info") -> None:
         t = self.clock.now()
@@ -139,6 +139,7 @@ class Run:
             except (StopRun, KeyboardInterrupt, Exception) as exc:  # every exit goes through the safe stop
                 sup.signals.stopping = True  # first: a second Ctrl-C here must not skip the next line
                 reason, detail = sup.classify(exc)
+                self.ended_by = exc
             finally:
                 sup.signals.stopping = True  # nor the stop (from here every signal is deferred)
                 reason, detail, summary = self._stop(reason, detail)
@@ -311,7 +312,8 @@ class Run:
         if reason.is_fault and at + stall_s >= t_end - STALL_END_S:
             # the driver judged the trip by its last gap between packets, which a stall between two of
             # them (after a read, before the write) does not show: the clock's account replaces its guess
-            return f"{_HELD_UP.sub('', detail)}; {text}"
+            guess = _driver_guess(self.ended_by)
+            return f"{detail.replace(guess, '') if guess else detail}; {text}"
         return detail
 
     def _note(self, text: str) -> None:
@@ -343,3 +345,15 @@ class Run:
             events=tuple(self.events),
             link_lost=self.end_reason in (None, ExitReason.COMM_LOST),
         )
+
+
+def _driver_guess(exc: BaseException | None) -> str:
+    """The driver's inference of where a watchdog trip's silence happened (WatchdogTripped.guess), found
+    on the exception that ended the run or the fault it was raised from; "" when there is none."""
+    seen = 0
+    while exc is not None and seen < 8:  # a StopRun raised from the driver's fault, at most a short chain
+        if isinstance(exc, WatchdogTripped):
+            return exc.guess
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return ""
