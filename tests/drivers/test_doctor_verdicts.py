@@ -24,7 +24,7 @@ from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
 from sim_backend.physics import PhysicsParams
 from sim_backend.plant import MotorParams
 from tests.drivers.pty_thread import served
-from tests.drivers.test_doctor_lines import MODEL_FILES
+from tests.drivers.test_doctor_lines import MODE_NAMES, MODEL_FILES
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux ptys")
 CONFIGURED = {"Return Delay Time": 0, "Operating Mode": 16, "Drive Mode": 0, "Homing Offset": 0}
@@ -126,14 +126,7 @@ def test_setup_restores_status_return_level_2_and_then_doctor_reads_the_servo(
 )
 def test_the_operating_mode_note_names_what_configuring_sets(model: str, mode: int, note: str) -> None:
     """Mode names from the e-manual's Operating Mode (11) table."""
-    names = {
-        0: "current",
-        1: "velocity",
-        3: "position",
-        4: "extended position",
-        5: "current-based",
-        16: "PWM",
-    }
+    names = MODE_NAMES
     c = _checks({"Operating Mode": mode}, model=model)["operating mode"]
     assert c.ok and c.fix == note
     assert c.value == f"{mode} ({names.get(mode, '?')})"

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -24,6 +23,7 @@ import pytest
 
 from drivers.dynamixel import Bus
 from drivers.errors import CommError
+from tests.e2e.test_stop_pty import stop_emulator
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "omx.toml"
@@ -88,9 +88,4 @@ def test_omx_on_a_pty_completes_and_ends_with_torque_off(tmp_path: Path) -> None
         assert abs(q[0] - TARGETS[0]) < 1e-2, q
         assert max(abs(a - b) for a, b in zip(q[1:], TARGETS[1:], strict=True)) > 0.05, q
     finally:
-        emu.send_signal(signal.SIGTERM)
-        try:
-            emu.wait(10)
-        except subprocess.TimeoutExpired:
-            emu.kill()
-            emu.wait()
+        stop_emulator(emu)

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.e2e.test_stop_pty import stop_emulator
+
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "omx.toml"
 TBG_HIL = [sys.executable, "-m", "hil"]
@@ -95,12 +97,7 @@ def test_sigterm_over_a_pty_to_an_emulator_behind_real_time_stops_with_torque_of
             run.kill()
             run.wait()
         os.kill(emu.pid, signal.SIGCONT)
-        emu.send_signal(signal.SIGTERM)
-        try:
-            emu.wait(10)
-        except subprocess.TimeoutExpired:
-            emu.kill()
-            emu.wait()
+        stop_emulator(emu)
     said = (tmp_path / "emu.err").read_text()
     m = re.search(r"fell ([0-9.]+) s behind real time .*; ([0-9.]+) s of it with torque on", said)
     assert m is not None, said

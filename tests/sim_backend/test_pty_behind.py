@@ -22,6 +22,7 @@ from hil.clock import VirtualClock
 from sim_backend.catchup import LaggingClock
 from sim_backend.protocol import encode2, split_status2
 from sim_backend.transport import EmulatorConfig, build_bus
+from tests.sim_backend.test_catchup import CostlyClock
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs Linux ptys")
 pty_server = pytest.importorskip("sim_backend.pty_server")  # termios, fcntl: POSIX only
@@ -34,20 +35,6 @@ TORQUE_ENABLE, OPERATING_MODE, GOAL_PWM, PRESENT_POSITION = 64, 11, 100, 132
 # the wire time of a 4-byte READ, computed here from the protocol: 14 bytes out, the default Return Delay
 # Time (500 us), 15 bytes back, each byte 10 bits at BAUD, and the adapter's 1 ms latency
 READ_WIRE_S = (14 + 15) * 10 / BAUD + 500e-6 + 1e-3
-
-
-class CostlyClock:
-    """Host time that advances by `cost` at every reading (integrating is slow on this host)."""
-
-    def __init__(self, cost: float) -> None:
-        self.t, self.cost = 0.0, cost
-
-    def now(self) -> float:
-        self.t += self.cost
-        return self.t
-
-    def advance(self, dt: float) -> None:
-        self.t += dt
 
 
 def _write(reg: int, value: int, size: int) -> bytes:
