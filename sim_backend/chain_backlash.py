@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from sim_backend.stepper import Coefficients, contact_torque
+from sim_backend.stepper import Coefficients
 
 __all__ = ["BacklashRun", "contact_substeps"]
 
@@ -127,29 +127,47 @@ class BacklashRun:
         coefs = self._coef
         hb = [c.hb for c in coefs]
         inv_jm = [c.inv_jm for c in coefs]
-        aba, array, tanh, exp, contact = self._pin.aba, np.array, math.tanh, math.exp, contact_torque
+        aba, array, tanh, exp = self._pin.aba, np.array, math.tanh, math.exp
         free = None if not any(held) else [j for j in rng if not held[j]]
         model, data = (self.model, self.data) if free is None else self._reduced(free, q)
         c0 = [(1.0 - dec[j]) * t_amb[j] for j in rng]
         c1 = [(1.0 - dec[j]) * self._r_th[j] * self._r[j] for j in rng]
 
+        # per moving gear side, its constants in one tuple: the 4-joint OMX asks `acc` 40 000 times per
+        # emulated second, and the attribute look-ups and the contact's call were a third of its cost
+        gears = [
+            (j, hb[j], coefs[j].kg, coefs[j].cg, inv_jm[j], u[j], b[j], fc[j], fs[j], inv_vs[j], inv_eps[j])
+            for j in moving
+        ]
+        n_j = self.n
+
         def acc(q: list[float], w: list[float], tg: list[float], wg: list[float]) -> tuple[list, list]:
-            tau = [0.0] * self.n
-            ag = [0.0] * self.n
+            tau = [0.0] * n_j
+            ag = [0.0] * n_j
             for j in rigid:  # the friction on each motor side: the joint itself, or its gear (play)
                 v = w[j]
                 level = fc[j] + fs[j] * exp(-((v * inv_vs[j]) ** 2)) if stribeck else fc[j]
                 tau[j] = u[j] - b[j] * v - level * tanh(v * inv_eps[j])
-            for j in moving:
-                gap = tg[j] - q[j]  # contact_torque is 0 in the gap: asked only beyond it
-                tc = contact(coefs[j], gap, wg[j] - w[j]) if gap > hb[j] or gap < -hb[j] else 0.0
+            for j, hb_j, kg, cg, inv_jm_j, u_j, b_j, fc_j, fs_j, inv_vs_j, inv_eps_j in gears:
+                gap = tg[j] - q[j]
                 v = wg[j]
-                level = fc[j] + fs[j] * exp(-((v * inv_vs[j]) ** 2)) if stribeck else fc[j]
+                # stepper.contact_torque, inlined: 0 in the gap, beyond it a spring-damper that only pushes
+                if gap > hb_j:
+                    tc = kg * (gap - hb_j) + cg * (v - w[j])
+                    if tc < 0.0:
+                        tc = 0.0
+                elif gap < -hb_j:
+                    tc = kg * (gap + hb_j) + cg * (v - w[j])
+                    if tc > 0.0:
+                        tc = 0.0
+                else:
+                    tc = 0.0
+                level = fc_j + fs_j * exp(-((v * inv_vs_j) ** 2)) if stribeck else fc_j
                 tau[j] = tc
-                ag[j] = (u[j] - b[j] * v - level * tanh(v * inv_eps[j]) - tc) * inv_jm[j]
+                ag[j] = (u_j - b_j * v - level * tanh(v * inv_eps_j) - tc) * inv_jm_j
             if free is None:
                 return aba(model, data, array(q), array(w), array(tau)).tolist(), ag
-            a = [0.0] * self.n  # the held joints: q' = q'' = 0
+            a = [0.0] * n_j  # the held joints: q' = q'' = 0
             af = aba(model, data, array([q[j] for j in free]), array([w[j] for j in free]),
                      array([tau[j] for j in free]))  # fmt: skip
             for j, aj in zip(free, af.tolist(), strict=True):
