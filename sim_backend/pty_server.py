@@ -54,16 +54,23 @@ _TCGETS2 = 0x802C542A  # _IOR('T', 0x2A, struct termios2), Linux
 _BOTHER = 0o010000
 _CBAUD = 0o010017
 IDLE_TICK_S = 0.001  # physics catch-up period while no reply is pending
+# The least wait between two idle ticks, however far behind: at SCHED_FIFO a serving loop that never waits
+# takes its whole core, and the kernel's real-time throttling (sched_rt_runtime_us, 0.95 s of every 1 s)
+# then stops it, and the pty reader with it, for tens of ms at a time. At most 1 ms of budget per tick,
+# this keeps the loop at about 90 % of a core.
+IDLE_GAP_S = 1e-4
 # The bounded catch-up on a pty (a LaggingClock's budgets [s of host time] and chunk [s of emulated time]).
 # The client times a reply out a few ms after its packet (wire time + 2 x 1 ms latency + 1.5 ms margin for
-# the driver on a pty), so a packet may wait for one idle tick's catch-up (CATCH_UP_BUDGET_S plus a chunk)
-# and then spend CATCH_UP_PACKET_BUDGET_S plus a chunk on its own, and is answered at the time reached. A
-# chunk is 0.25 ms emulated: 0.13 ms of CPU for the armed 4-joint OMX chain (0.5 ms per emulated ms), 0.4
-# ms on a plant slowed threefold, so no chunk holds a packet for long. A server that keeps up integrates an
-# idle period (1 ms) in less than the packet's budget and is never cut. In process, where no timeout runs
-# during the catch-up, sim_backend.catchup's 20 ms / 5 ms apply.
+# the driver on a pty), so a packet may wait for one idle chunk (an idle tick yields to a packet waiting for
+# the bus between chunks, `EmulatedBus.yield_to`) and then spend CATCH_UP_PACKET_BUDGET_S plus a chunk on
+# its own, and is answered at the time reached. A chunk is 1 ms emulated: 0.4-0.6 ms of CPU for the armed
+# 4-joint OMX chain with its play. Every chunk's end costs each servo an update (its present registers, its
+# checks) and the plant a split grid step: at 0.25 ms chunks that was as much again as the physics (1.1 ms
+# of CPU per emulated ms of the OMX against 0.6 ms at 1 ms chunks). A server that keeps up integrates an
+# idle period (1 ms) in one chunk and is never cut. In process, where no timeout runs during the catch-up,
+# sim_backend.catchup's 20 ms / 5 ms apply.
 CATCH_UP_BUDGET_S = 0.001
-CATCH_UP_CHUNK_S = 0.00025
+CATCH_UP_CHUNK_S = 0.001
 CATCH_UP_PACKET_BUDGET_S = 0.0005
 # CPython hands the GIL over only every switch interval (5 ms by default): far too late for a reader that
 # must take bytes within tens of microseconds while the other thread integrates physics.
@@ -127,6 +134,10 @@ class PtyServer:
         self._wake = threading.Event()  # a reply was queued: the serving loop re-plans its wait
         self._stopping = False
         self._reader: threading.Thread | None = None
+        self._rx_waiting = False  # bytes read, not yet handed to the bus: an idle tick yields to them
+        self._rx_idle = threading.Event()  # set once the bytes read are on the bus
+        self._rx_idle.set()
+        bus.yield_to = lambda: self._rx_waiting
         if link:
             p = Path(link)
             # only an old symlink is replaced; a file or directory there makes symlink_to raise
@@ -153,7 +164,12 @@ class PtyServer:
             t_rx = clock.now()  # the bytes' arrival: wire time is counted from here, not from the lock
             if self._stopping or not data:
                 return
-            nxt = self.on_bytes(data, tty_baud(self._slave), t_rx)
+            self._rx_idle.clear()
+            self._rx_waiting = True
+            try:
+                nxt = self.on_bytes(data, tty_baud(self._slave), t_rx)
+            finally:
+                self._rx_idle.set()
             if nxt is None:
                 continue
             if nxt - clock.now() <= SPIN_S:
@@ -174,6 +190,7 @@ class PtyServer:
         bytes have arrived by now, so they arrive no later than now; a server that keeps up never clamps
         (its stamp is always earlier)."""
         with self._lock:
+            self._rx_waiting = False
             self.bus.receive(data, baud, min(t_rx, self.bus.clock.now()))
             return self.bus.next_ready_time()
 
@@ -190,19 +207,30 @@ class PtyServer:
     def serve(self, stop: Callable[[], bool]) -> None:
         """Serve until `stop()` is True (asked at least every `IDLE_TICK_S`) or the port is closed."""
         clock = self.bus.clock
+        wall = getattr(clock, "host", clock).now  # a LaggingClock's host: the ticks' period is real time
         old_interval = sys.getswitchinterval()
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._reader = threading.Thread(target=self._read_loop, name="pty-reader", daemon=True)
         self._reader.start()
+        next_tick = wall()
         try:
             while not stop() and not self.bus.faults.port_closed:
+                if self._rx_waiting:  # a yielding tick hands the lock over: CPython's is not fair
+                    self._rx_idle.wait(IDLE_TICK_S)
+                    continue
                 self._wake.clear()  # before looking: a reply queued from here on wakes the wait below
                 with self._lock:
                     nxt = self.bus.next_ready_time()
                 if nxt is None or nxt - clock.now() > IDLE_TICK_S:
-                    if self._wake.wait(IDLE_TICK_S):
+                    # Idle ticks start every IDLE_TICK_S, the tick's own time not added to the wait: a
+                    # plant costing half of real time (the OMX with its play) otherwise waited 1 ms after
+                    # each 1 ms tick, found 2 ms to catch up, overran the tick's budget and fell behind
+                    # with the CPU half idle
+                    wait = IDLE_TICK_S if nxt is not None else max(IDLE_GAP_S, next_tick - wall())
+                    if self._wake.wait(wait):
                         continue  # something arrived: plan again
                     if nxt is None:  # a tick cut short would postpone a pending reply by what it drops
+                        next_tick = wall() + IDLE_TICK_S
                         with self._lock:
                             self.bus.tick(clock.now())
                     continue

@@ -29,7 +29,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import serial
@@ -111,6 +111,9 @@ class EmulatedBus:
         self._last_rx = -math.inf
         self._rx_baud: int | None = None
         self._t_caught = clock.now()  # every servo's physics is at least here (see _catch_up)
+        # True while a packet waits for the bus (the pty server's reader): an idle tick's catch-up stops at
+        # the end of its chunk and leaves the rest to the packet and the next tick, nothing dropped
+        self.yield_to: Callable[[], bool] | None = None
 
     def servo(self, servo_id: int) -> EmulatedServo:
         for s in self.servos:
@@ -164,10 +167,15 @@ class EmulatedBus:
             return goal
         start = clock.host.now()
         budget = clock.packet_budget if packet else clock.budget
+        yield_to = None if packet else self.yield_to
         t = self._t_caught
         while t < goal:
             t = min(t + clock.chunk, goal)
             self._bring(t)
+            if t < goal and yield_to is not None and yield_to():
+                self._t_caught = t  # the packet's own catch-up goes on from here: nothing is dropped
+                clock.recover(t - now)
+                return t
             if t < goal and clock.host.now() - start > budget:
                 # never back behind a servo already brought further by a reader outside the bus (the
                 # emulator's Rerun monitor samples `true_state()`): the emulated time must not repeat

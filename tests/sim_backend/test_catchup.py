@@ -150,3 +150,38 @@ def test_a_plant_costlier_than_real_time_stays_behind_and_its_time_never_repeats
     assert all(b >= a for a, b in itertools.pairwise(lags)) and lags[0] > 0.9
     assert all(b >= a for a, b in itertools.pairwise(times))
     assert clock.recovered == 0.0
+
+
+def test_an_idle_tick_yields_to_a_waiting_packet_after_one_chunk_and_drops_nothing() -> None:
+    """A packet waits for the bus (the pty reader has read it) while an idle tick has 20 ms to catch up: the
+    tick stops at the end of its first chunk, with nothing dropped into the lag, and the packet's own
+    catch-up goes on from there, so the reply reports the servo at the packet's time. Without the yield the
+    packet waited for the whole tick (here 4 chunks), a client's reply timeout running."""
+    host = CostlyClock(0.0)
+    clock = LaggingClock(host, budget=1.0, chunk=0.005)  # a budget that never runs out: only the yield stops
+    bus, port, ph = _bus(clock)
+    servo = bus.servo(1)
+    t0 = servo.physics.state.t
+    waiting = [True]
+    bus.yield_to = lambda: waiting[0]
+    host.advance(0.02)
+    bus.tick(clock.now())
+    assert servo.physics.state.t == pytest.approx(t0 + 0.005, abs=1e-12)  # one chunk, then it yielded
+    assert clock.lag == 0.0 and clock.cut_short == 0 and clock.dropped == 0.0
+    waiting[0] = False
+    _, result, _ = ph.read4ByteTxRx(port, 1, PRESENT_POSITION)  # the packet, stamped at the host's now
+    assert result == 0
+    assert servo.physics.state.t == pytest.approx(host.t, abs=1e-12)  # brought to the packet's time
+    assert clock.lag == 0.0 and clock.cut_short == 0
+
+
+def test_a_packet_s_own_catch_up_does_not_yield() -> None:
+    """The yield is an idle tick's: a packet's catch-up, which the yield exists to serve, goes to its time
+    whatever the flag says."""
+    host = CostlyClock(0.0)
+    clock = LaggingClock(host, budget=1.0, chunk=0.005)
+    bus, port, ph = _bus(clock)
+    bus.yield_to = lambda: True
+    host.advance(0.02)
+    assert ph.read4ByteTxRx(port, 1, PRESENT_POSITION)[1] == 0
+    assert bus.servo(1).physics.state.t == pytest.approx(host.t, abs=1e-12)
