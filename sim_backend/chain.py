@@ -69,7 +69,10 @@ class ChainParams:
     real OMX reads 2048 ticks = pi there): the servo reports q + mount; rest_until_armed: each joint is
     held in its power-up pose until its own servo first drives (module docstring); backlash: each joint's
     gear play [rad] (() = each joint's `friction.backlash`; 0 = rigid), the two-inertia joint of
-    sim_backend.chain_backlash."""
+    sim_backend.chain_backlash; held_steps: grid steps one RK4 step spans while every duty is held (PWM
+    mode between two packets; a firmware loop asked every step, and a split step, keep the grid's step),
+    checked against the friction's and the contacts' RK4 bounds at the longer step: 2 halves the chain's
+    cost (module docstring)."""
 
     urdf: str
     gravity: float = field(default=9.80665, metadata={"lo": 0.0, "unit": "m/s^2"})
@@ -78,8 +81,11 @@ class ChainParams:
     mount: tuple[float, ...] = ()
     rest_until_armed: bool = False
     backlash: tuple[float, ...] = ()
+    held_steps: int = field(default=1, metadata={"lo": 1, "hi": 10})
 
     def __post_init__(self) -> None:
+        if not 1 <= self.held_steps <= 10:
+            raise ValueError(f"held_steps: give 1-10 grid steps per RK4 step, got {self.held_steps}")
         if any(not (math.isfinite(b) and b >= 0.0) for b in self.backlash):
             raise ValueError(f"backlash: give each joint's play >= 0 [rad], got {list(self.backlash)}")
         if any(not (math.isfinite(s) and s > 0.0) for s in self.mass_scale):
@@ -139,6 +145,8 @@ class ChainPlant(GridPlant, BacklashRun):
         self.data = self.model.createData()
         self._setup_coefficients()
         self.substeps = contact_substeps(self.model, [b > 0.0 for b in play], self._coef, self._h)
+        m = self._held_steps = chain.held_steps
+        self._held_substeps = contact_substeps(self.model, [b > 0.0 for b in play], self._coef, m * self._h)
         self._mount = np.array(chain.mount if chain.mount else [0.0] * n, dtype=float)
         theta = np.array(chain.theta0 if chain.theta0 else [theta0] * n, dtype=float)
         if theta.shape != (n,) or self._mount.shape != (n,):
@@ -192,6 +200,11 @@ class ChainPlant(GridPlant, BacklashRun):
                 "plant: step * friction slope / rotor inertia is too stiff for RK4: raise "
                 "motor.rotor_inertia or friction.smoothing_velocity, or lower step"
             )
+        if self.chain.held_steps * self._h * float(slope.max()) / floor > _MAX_STEP_STIFFNESS:
+            raise ValueError(
+                f"chain.held_steps = {self.chain.held_steps}: held_steps * step * friction slope / rotor "
+                "inertia is too stiff for RK4: lower held_steps"
+            )
 
     # -- the dynamics behind the grid protocol (sim_backend.grid_plant) ---------------------------------
     def joint_params(self, k: int) -> PhysicsParams:
@@ -205,9 +218,23 @@ class ChainPlant(GridPlant, BacklashRun):
         some joint: sim_backend.chain_backlash).
 
         The per-joint arithmetic is on Python floats (a 4-vector costs numpy ~1 us per operation, more
-        than the arithmetic): only pinocchio's ABA sees arrays."""
+        than the arithmetic): only pinocchio's ABA sees arrays. With `held_steps` m > 1, n grid steps are
+        n // m RK4 steps of m h (the thermal update exact over each: decay^m at its starting current) and
+        the rest single steps."""
+        m = self._held_steps
+        if m > 1 and n >= m:
+            k, n = divmod(n, m)
+            x = self._run_steps(x, k, m * h, decay**m, d, self._held_substeps)
+            if n == 0:
+                return x
+        return self._run_steps(x, n, h, decay, d, self.substeps)
+
+    def _run_steps(
+        self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None], sub: int
+    ) -> tuple:
+        """n RK4 steps of h (`_run`), each in `sub` substeps where a joint has play."""
         if self.play_joints:
-            return self._run_backlash(x, n, h, decay, d)
+            return self._run_backlash(x, n, h, decay, d, sub)
         rng = range(self.n)
         q, w, temp = x[0].tolist(), x[1].tolist(), x[2].tolist()
         drv = [dj is not None for dj in d]

@@ -104,7 +104,9 @@ class BacklashRun:
         friction = tuple(a.tolist() for a in (self._fc, self._fs, self._inv_eps, self._inv_vs))
         return (u, b, ke, inv_r, dv), friction
 
-    def _run_backlash(self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None]) -> tuple:
+    def _run_backlash(
+        self, x: tuple, n: int, h: float, decay: np.ndarray, d: list[float | None], sub: int
+    ) -> tuple:
         """n grid steps of (q, q', temperature, gear, gear') with the duties d held (ChainPlant._run's, with
         the joints with play split in two, module docstring); each grid step's thermal update is exact at the
         step's starting current, which follows the motor side's speed."""
@@ -174,7 +176,6 @@ class BacklashRun:
                 a[j] = aj
             return a, ag
 
-        sub = self.substeps
         hs = h / sub
         for _ in range(n):
             for j in rng:  # the copper loss at the step's start: the current follows the motor side
