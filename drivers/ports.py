@@ -20,6 +20,7 @@ import contextlib
 import errno
 import os
 import platform
+import select
 import shutil
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -229,8 +230,33 @@ def port_error(port: str, exc: BaseException, system: str | None = None) -> Port
     return PortError(port, f"cannot be opened ({text})", "check the device path and the adapter")
 
 
+# The longest a read with nothing to take waits for the first byte [s]: the SDK's rxPacket calls readPort
+# in a loop until its packet timeout, and a read that returns at once makes that loop a busy spin.
+READ_WAIT_S = 0.002
+
+
 class SerialPortHandler(sdk.PortHandler):  # type: ignore[misc]
-    """PortHandler that opens any baud rate and takes the port exclusively (a second opener fails)."""
+    """PortHandler that opens any baud rate and takes the port exclusively (a second opener fails), and
+    whose reads wait for bytes instead of spinning (`readPort`)."""
+
+    def readPort(self, length: int) -> bytes:
+        """Up to `length` bytes; with none waiting, first a wait of at most READ_WAIT_S (and never past the
+        packet's timeout) for some to arrive. The SDK polls this until a reply is whole or timed out: on a
+        non-blocking port that poll took a whole core for every reply, a core that a real-time run on a 2-core
+        host shares with `tbg-hil emulate` (the OMX run held 97 Hz of 200 there, with stalls of up to 66
+        ms). The wait ends as soon as a byte arrives (select), so a reply is taken no later than by the
+        spin."""
+        data = self.ser.read(length)
+        if data or length <= 0:
+            return data
+        wait = min(READ_WAIT_S, (self.packet_timeout - self.getTimeSinceStart()) / 1000.0)
+        if wait > 0.0:
+            try:
+                select.select([self.ser.fileno()], [], [], wait)
+            except (OSError, ValueError, AttributeError):  # no descriptor (another platform's port): spin
+                return data
+            data = self.ser.read(length)
+        return data
 
     def setBaudRate(self, baudrate: int) -> bool:
         if baudrate <= 0:
