@@ -27,9 +27,12 @@ from hil.laws.registry import LawContext, LawEntry, register
 @dataclass(frozen=True, slots=True)
 class LinearParams:
     """Theorem 3.2, (10): tracking gains K_f (A - B K_f Hurwitz); default: poles -1..-n (the paper's
-    K_f = [2, 3] for n = 2)."""
+    K_f = [2, 3] for n = 2). k_i > 0 adds the integral z' = k_i eps_1 ([k_i, K_f] Hurwitz), frozen past
+    t_f inside hold_band (hil.laws.control.TBGLinear; 0 = off, the paper's (10))."""
 
     K_f: tuple[float, ...] | None = None
+    k_i: float = field(default=0.0, metadata={"lo": 0.0})
+    hold_band: float = field(default=0.0, metadata={"lo": 0.0, "unit": "rad"})
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,6 +48,13 @@ class SuperTwistingParams:
     schedule_floor: float = field(default=1.0, metadata={"lo": 0.0, "lo_open": True, "hi": 1.0})  # 1 = off
 
 
+@dataclass(frozen=True, slots=True)
+class LemmaParams:
+    """Lemma 3.1, (7): the regulation gains K_f it switches to near t_f (default: poles -1..-n)."""
+
+    K_f: tuple[float, ...] | None = None
+
+
 def default_K_f(n: int, K_f: tuple[float, ...] | None) -> np.ndarray:
     """K_f as given, or the gains of poles -1..-n."""
     if K_f is None:
@@ -54,7 +64,7 @@ def default_K_f(n: int, K_f: tuple[float, ...] | None) -> np.ndarray:
 
 def _build_linear(p: LinearParams, ctx: LawContext) -> Law:
     assert ctx.tbg is not None
-    return TBGLinear(ctx.tbg, default_K_f(ctx.n, p.K_f), ctx.e_i, ctx.sampling)
+    return TBGLinear(ctx.tbg, default_K_f(ctx.n, p.K_f), ctx.e_i, ctx.sampling, p.k_i, p.hold_band)
 
 
 def _build_super_twisting(p: SuperTwistingParams, ctx: LawContext) -> Law:
@@ -67,13 +77,20 @@ def _build_super_twisting(p: SuperTwistingParams, ctx: LawContext) -> Law:
     )
 
 
-def _build_lemma(p: LinearParams, ctx: LawContext) -> Law:
+def _build_lemma(p: LemmaParams, ctx: LawContext) -> Law:
     assert ctx.tbg is not None
     return TBGLemma(ctx.tbg, default_K_f(ctx.n, p.K_f))
 
 
 LINEAR = register(
-    LawEntry("linear", LinearParams, _build_linear, description="Theorem 3.2, (10)", reference=True)
+    LawEntry(
+        "linear",
+        LinearParams,
+        _build_linear,
+        description="Theorem 3.2, (10)",
+        reference=True,
+        anti_windup=True,  # the integral k_i (off by default) stops integrating outward when saturated
+    )
 )
 SUPER_TWISTING = register(
     LawEntry(
@@ -86,7 +103,7 @@ SUPER_TWISTING = register(
     )
 )
 LEMMA = register(
-    LawEntry("lemma", LinearParams, _build_lemma, description="Lemma 3.1, (7), regulation near t_f")
+    LawEntry("lemma", LemmaParams, _build_lemma, description="Lemma 3.1, (7), regulation near t_f")
 )
 
 # -- the baselines of Fig. 1 (hil.laws.baselines) ----------------------------------------------------

@@ -185,20 +185,67 @@ class TBGLinear(_TrackingLaw):
 
     The tracking error eps = e - H e_i obeys eps' = (A - B K_f) eps (11), so K_f must make A - B K_f
     Hurwitz (checked here). For t >= t_f the law is u = -K_f e. e_i may be a batch (B, n). `sampling`
-    (optional) evaluates the reference where a discrete-time plant needs it (see `Sampling`)."""
+    (optional) evaluates the reference where a discrete-time plant needs it (see `Sampling`).
 
-    def __init__(self, tbg: TBG, K_f: ArrayLike, e_i: ArrayLike, sampling: Sampling | None = None) -> None:
+    Integral action (`k_i` > 0, off by default: the paper's (10)): u = (10) - z, z' = k_i eps_1. The
+    integral is one more integrator in front of the chain (2), so (11) becomes the chain of order n + 1
+    with the gains [k_i, K_f]: they must be Hurwitz together (checked; for n = 2, K_f[1] K_f[0] > k_i).
+    z absorbs a slowly varying matched disturbance rho (15) (a bob mass or k_t error in the computed
+    torque) that (10) leaves as a tracking error rho / K_f[0]. It is frozen (kept, not integrated) once
+    t >= t_f and |e_1| < hold_band: inside the play and the encoder's last count an integral only pushes
+    the gear across its backlash (the hold of docs/gains.md). A saturated actuator stops z integrating
+    outward (`windup`, as the super-twisting law's v).
+
+    Why this law exists: in current mode the gear-load contact of a servo with play is a lightly damped
+    mode that a torque source does not damp, and load-side velocity feedback (K_f[n-1], and the
+    super-twisting term of (12), whose gain is unbounded at s = 0) excites it; position feedback does not.
+    A stiff K_f[0] with a low K_f[1], plus z, tracks robustly there (docs/gains.md, current mode)."""
+
+    def __init__(
+        self,
+        tbg: TBG,
+        K_f: ArrayLike,
+        e_i: ArrayLike,
+        sampling: Sampling | None = None,
+        k_i: float = 0.0,
+        hold_band: float = 0.0,
+    ) -> None:
         self.K_f = check_hurwitz(K_f, "K_f")
         if self.K_f.size != tbg.n:
             raise ValueError(f"K_f has {self.K_f.size} gains, the TBG has order n = {tbg.n}")
+        if not (np.isfinite(k_i) and k_i >= 0):
+            raise ValueError(f"k_i = {k_i!r}: the integral gain must be >= 0 [1/s^(n+1)] (0 = off)")
+        if k_i > 0:
+            check_hurwitz(np.concatenate(([k_i], self.K_f)), "[k_i, K_f] (the chain with the integral)")
+        if not (np.isfinite(hold_band) and hold_band >= 0):
+            raise ValueError(f"hold_band = {hold_band!r}: the hold band must be >= 0 [rad] (0 = off)")
+        self.k_i, self.hold_band = float(k_i), float(hold_band)
         super().__init__(tbg, e_i, sampling)
+        self.reset()
 
     def step(self, t: float, e: FloatArray) -> FloatArray:
         r = self._ref(t)
-        return r[..., -1] - (e - r[..., :-1]) @ self.K_f
+        eps = e - r[..., :-1]
+        if self.k_i > 0:
+            self._integrate(t, e, eps)
+        return r[..., -1] - eps @ self.K_f - self.z
+
+    def _integrate(self, t: float, e: FloatArray, eps: FloatArray) -> None:
+        """z += k_i eps_1 dt (explicit Euler, dt = t - t_prev), unless frozen in the hold band or wound up."""
+        if self._t_prev is not None:
+            dz = self.k_i * eps[..., 0] * (t - self._t_prev)
+            # -z drives u: while the actuator saturates in direction `windup`, z may not grow against it
+            dz = np.where(-np.sign(dz) * self.windup > 0, 0.0, dz)
+            if t >= self.tbg.t_f:
+                dz = np.where(np.abs(e[..., 0]) < self.hold_band, 0.0, dz)
+            self.z = self.z + dz
+        self._t_prev = t
 
     def reset(self) -> None:
-        """Theorem 3.2's law has no state."""
+        """Clear the integral z (the paper's (10) has no state)."""
+        self.z: FloatArray | float = 0.0
+        self._t_prev: float | None = None
+        self.windup: FloatArray | float = 0.0
 
 
 class TBGSuperTwisting(_TrackingLaw):

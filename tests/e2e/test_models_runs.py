@@ -45,7 +45,10 @@ def test_config_completes_within_tau_s_in_current_mode(name: str) -> None:
 
 def test_goal_current_is_the_commanded_torque_over_k_t() -> None:
     """Mid-run, the Goal Current register holds round((tau + tau_f) / k_t / unit) of the torque the loop
-    recorded, k_t being the XM430's stall torque over stall current (4.1 N m / 2.3 A, e-manual)."""
+    recorded, k_t being the XM430's stall torque over stall current (4.1 N m / 2.3 A, e-manual). The shipped
+    config as it is: friction "reference" puts the friction feed-forward in the recorded tau and keeps the
+    driver's own compensation off, so Goal Current is tau / k_t alone (friction "off" no longer completes
+    within tau_s since the config runs with the XM430's datasheet play: settled 3.049 s, issue 22)."""
     from .conftest import CycleHook
 
     seen: dict[str, float] = {}
@@ -54,7 +57,7 @@ def test_goal_current_is_the_commanded_torque_over_k_t() -> None:
         seen["goal"] = exp.emulator.servo(1).register("Goal Current")
 
     cfg = load_config(ROOT / "configs" / "xm430.toml")
-    cfg = with_overrides(cfg, controller={"friction_compensation": "off"})
+    assert cfg.controller.friction_compensation == "reference"
     hook = CycleHook(1500, grab)
     res = virtual_experiment(cfg, hook=hook).execute()
     assert res.summary["exit_reason"] == "completed", res.detail
