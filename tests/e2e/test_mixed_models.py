@@ -226,10 +226,8 @@ def _mixed_chain_cfg(play: str) -> AppConfig:
     )
 
 
-# The XM430 shoulder runs in current mode: with its datasheet play (the chain's default) the current loop,
-# whose back-EMF follows the gear side, leaves the gear-load contact undamped and super-twisting keeps a
-# limit cycle going, as on the single XM430 (issue 22, docs/gains.md: configs/xm430.toml pins it too).
-RIGID = "backlash = [0.0, 0.0]  # current mode with play: issue 22"
+# The rigid chain (the paper's model); the with-play run is the next test.
+RIGID = "backlash = [0.0, 0.0]  # a rigid gear train"
 
 
 def test_a_mixed_arm_on_the_chain_emulator_completes() -> None:
@@ -246,12 +244,12 @@ def test_a_mixed_arm_on_the_chain_emulator_completes() -> None:
     assert res.summary["torque_clamp"] == pytest.approx(clamp, rel=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 22: current mode with the XM430's datasheet play limit-cycles under super-twisting "
-    "(the shoulder settled at 2.386 s for tau_s 2 s); an XPASS means a current-mode law or a measured "
-    "contact damping has fixed it: drop RIGID",
-)
 def test_a_mixed_arm_with_the_shoulder_s_datasheet_play_completes() -> None:
-    res = virtual_experiment(_mixed_chain_cfg("")).execute()
+    """The chain's default play (each servo model's datasheet backlash) on both joints: the XM430 shoulder
+    in current mode completes within tau_s under configs/arm2_xm430.toml's law (Theorem 3.2 with the
+    integral k_i; super-twisting settled at 2.386 s for tau_s 2 s here, issue 22)."""
+    exp = virtual_experiment(_mixed_chain_cfg(""))
+    res = exp.execute()
     assert res.summary["exit_reason"] == "completed", res.detail
+    assert res.summary["settled_within_tau_s"] is True
+    assert [sv.true_state().operating_mode for sv in exp.emulator.servos] == [0, 16]
