@@ -33,7 +33,11 @@ def _corner(name: str) -> dict[str, Any]:
     (k_t = stall torque / stall current, R = V / stall current, k_e = V / no-load speed), friction +15 %."""
     _, tau, amps, rpm, volts, coulomb, viscous = SERVOS[name]
     return {
-        "motor": {"k_t": 1.12 * tau / amps, "k_e": 1.12 * volts / (rpm * RPM), "resistance": 0.88 * volts / amps},
+        "motor": {
+            "k_t": 1.12 * tau / amps,
+            "k_e": 1.12 * volts / (rpm * RPM),
+            "resistance": 0.88 * volts / amps,
+        },
         "friction": {"coulomb": 1.15 * coulomb, "viscous": 1.15 * viscous},
     }
 

@@ -65,7 +65,7 @@ def test_a_saturated_actuator_stops_the_integral_growing_into_the_saturation() -
 
 @pytest.mark.parametrize(("k_i", "ok"), [(449.0, True), (451.0, False), (600.0, False)])
 def test_k_i_must_keep_the_chain_with_the_integral_hurwitz(k_i: float, ok: bool) -> None:
-    """s^3 + K_f[1] s^2 + K_f[0] s + k_i is Hurwitz iff K_f[1] K_f[0] > k_i (Routh, all > 0): 3 x 150 = 450."""
+    """s^3 + K_f[1] s^2 + K_f[0] s + k_i is Hurwitz iff K_f[1] K_f[0] > k_i (Routh, all > 0): 450 here."""
     assert (K_F[1] * K_F[0] > k_i) == ok
     tbg = tbg_optimal(2, 3.0, 8, t_i=0.0)
     if ok:
