@@ -216,12 +216,24 @@ class TBGLinear(_TrackingLaw):
         if not (np.isfinite(k_i) and k_i >= 0):
             raise ValueError(f"k_i = {k_i!r}: the integral gain must be >= 0 [1/s^(n+1)] (0 = off)")
         if k_i > 0:
-            check_hurwitz(np.concatenate(([k_i], self.K_f)), "[k_i, K_f] (the chain with the integral)")
+            self._check_integral(float(k_i))
         if not (np.isfinite(hold_band) and hold_band >= 0):
             raise ValueError(f"hold_band = {hold_band!r}: the hold band must be >= 0 [rad] (0 = off)")
         self.k_i, self.hold_band = float(k_i), float(hold_band)
         super().__init__(tbg, e_i, sampling)
         self.reset()
+
+    def _check_integral(self, k_i: float) -> None:
+        """ValueError unless [k_i, K_f] is Hurwitz (the chain of order n + 1), naming the bound for n = 2."""
+        poles = closed_loop_poles(np.concatenate(([k_i], self.K_f)))
+        if np.max(poles.real) < 0:
+            return
+        hint = f" (n = 2: k_i < K_f[0] K_f[1] = {self.K_f[0] * self.K_f[1]:g})" if self.K_f.size == 2 else ""
+        raise ValueError(
+            f"k_i = {k_i:g} with K_f = {self.K_f.tolist()}: the chain with the integral is not stabilizing, "
+            f"[k_i, K_f] has closed-loop eigenvalues {np.round(poles, 3).tolist()}; lower k_i{hint} or "
+            "raise K_f"
+        )
 
     def step(self, t: float, e: FloatArray) -> FloatArray:
         r = self._ref(t)

@@ -71,7 +71,7 @@ def test_k_i_must_keep_the_chain_with_the_integral_hurwitz(k_i: float, ok: bool)
     if ok:
         TBGLinear(tbg, K_F, E_I, k_i=k_i)
     else:
-        with pytest.raises(ValueError, match=r"k_i, K_f"):
+        with pytest.raises(ValueError, match=r"k_i = .*lower k_i \(n = 2: k_i < K_f\[0\] K_f\[1\] = 450\)"):
             TBGLinear(tbg, K_F, E_I, k_i=k_i)
 
 
