@@ -140,7 +140,7 @@ def check_law(name: str, params: Any, n: int, where: str) -> None:
         entry.build(params, ctx)
     except ValueError as exc:
         msg = str(exc)
-        key = next((k for k in ("K_fr", "K_f", "k1", "k2") if msg.startswith(k)), "law")
+        key = next((k for k in ("K_fr", "K_f", "k_i", "hold_band", "k1", "k2") if msg.startswith(k)), "law")
         value = getattr(params, key, None)
         raise ConfigError(
             where, f"controller.{key}", list(value) if isinstance(value, tuple) else value, msg
