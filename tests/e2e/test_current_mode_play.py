@@ -68,3 +68,27 @@ def test_current_mode_config_completes_with_the_datasheet_play(name: str, plant:
     assert s["settled_within_tau_s"] is True
     assert s["settling_time"] <= cfg.experiment.tau_s
     assert abs(s["final_error"]["angle"]) < 1e-2
+
+
+def test_the_arm_on_two_xm430s_with_their_play_completes() -> None:
+    """configs/arm2_xm430.toml on [emulator.chain] (its coupled emulator has no play model): both joints
+    with the XM430's datasheet 0.25 deg (the chain's default), both in current mode, complete within
+    tau_s (super-twisting k1 5, k2 10 ended missed_target here, the shoulder settled at 2.567 s)."""
+    from hil.config.app import loads_config
+    from hil.config.emulator import emulator_config
+
+    text = (ROOT / "configs" / "arm2_xm430.toml").read_text()
+    start, end = text.index("[emulator.arm]"), text.index("[emulator.plant.friction]")
+    text = text[:start] + '[emulator.chain]\nurdf = "arm2"\n' + text[end:]
+    cfg = with_overrides(loads_config(text, "arm2_xm430.toml on the chain"), experiment={"hold_s": 1.0})
+    exp = virtual_experiment(cfg)
+    servos = exp.emulator.servos
+    emulated = emulator_config(cfg.emulator, "arm2_xm430.toml on the chain")
+    assert emulated.chain is not None and emulated.chain.backlash == (math.radians(0.25),) * 2
+    assert servos[0].physics.plant.play_joints == [0, 1]  # both joints are two bodies: the play acts
+    res = exp.execute()
+    s = res.summary
+    assert [sv.true_state().operating_mode for sv in servos] == [0, 0]
+    assert s["exit_reason"] == "completed", res.detail
+    assert s["settled_within_tau_s"] is True
+    assert abs(s["final_error"]["angle"]) < 1e-2
