@@ -108,6 +108,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         [
             "tests/sim_backend/test_backlash_contact.py",
             "tests/sim_backend/test_bite_stepper.py",
+            "tests/sim_backend/test_bite_stepper_rk4.py",  # round 5: one RK4 step against scipy's DOP853
             "tests/sim_backend/test_physics.py",
             "tests/sim_backend/test_physics_friction.py",
             # under mutmut's trampoline these ran 1-70 s each (10 s of emulated hold at a fine step, the
@@ -177,6 +178,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_sdk_protocol1.py",
             "tests/sim_backend/test_servo_boundaries.py",
             "tests/sim_backend/test_emanual_round2.py",
+            # round 5: the control modes' duty and the register writes' effects, lock step through the SDK
+            "tests/sim_backend/test_bite_emu_servo.py",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py",
+            "tests/sim_backend/test_models_firmware.py",
+            "tests/sim_backend/test_supply.py",
             # 3 s of emulated wheel mode per run; test_p1_move_at_moving_speed_88 checks the same speed unit
             "--deselect",
             "tests/sim_backend/test_emanual_round2.py::test_p1_hold_then_wheel_runs_at_the_commanded_speed",
