@@ -39,7 +39,7 @@ class SignalGuard:
         self._old: dict[int, Any] = {}
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
-        name = _NAMES.get(signum, str(signum))
+        name = _NAMES[signum]  # installed for the signals of _NAMES only
         PROCESS.note_signal(name, signum == signal.SIGINT)
         if self.stopping:
             self.deferred.append(name)
@@ -86,12 +86,11 @@ _STOP_BEGUN = threading.Event()  # a safe stop has begun in this process
 
 
 def _process_handler(signum: int, frame: FrameType | None) -> None:
+    PROCESS.note_signal(_NAMES[signum], signum == signal.SIGINT)  # installed for _NAMES only
     if _STOP_BEGUN.is_set():
         # A run's stop is done or under way: never raise into the printing or into the next run's set-up;
         # the request is latched instead, so that no later run arms and the exit code is the signal's.
-        PROCESS.note_signal(_NAMES.get(signum, str(signum)), signum == signal.SIGINT)
         return
-    PROCESS.note_signal(_NAMES.get(signum, str(signum)), signum == signal.SIGINT)
     if signum == signal.SIGINT:
         raise KeyboardInterrupt
     raise SystemExit(_EXIT_TERMINATED)
