@@ -475,17 +475,6 @@ class EmulatedServo:
         return process1(self, frame)
 
 
-def make_servo(
-    servo_id: int,
-    physics: ServoPhysics,
-    clock: Clock,
-    protocol: int = 2,
-    baud: int | None = None,
-    firmware: FirmwareParams | None = None,
-) -> EmulatedServo:
-    return EmulatedServo(servo_id, physics, clock, protocol=protocol, baud=baud, firmware=firmware)
-
-
 __all__ = [
     "INSTRUCTION_NAMES",
     "MX28_P1",
@@ -494,5 +483,4 @@ __all__ = [
     "FirmwareParams",
     "Reply",
     "ServoTrueState",
-    "make_servo",
 ]

@@ -179,10 +179,14 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_servo_boundaries.py",
             "tests/sim_backend/test_emanual_round2.py",
             # round 5: the control modes' duty and the register writes' effects, lock step through the SDK
+            # (not test_supply.py nor the velocity loop's unwinding: 1-3 s each under the trampoline, for
+            # every surviving _apply / _duty mutant; firmware_loop's and the supply's properties)
             "tests/sim_backend/test_bite_emu_servo.py",
-            "tests/sim_backend/test_loops_and_alarms_sdk.py",
             "tests/sim_backend/test_models_firmware.py",
-            "tests/sim_backend/test_supply.py",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py::test_p2_mode_switch_starts_the_velocity_loop_afresh",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py::test_p1_error_bits_report_the_condition_whatever_alarm_shutdown_says",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py::test_p1_condition_bit_clears_with_the_condition_when_not_shut_down",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py::test_p2_only_conditions_named_in_shutdown_latch_alert_and_hardware_error",
             # 3 s of emulated wheel mode per run; test_p1_move_at_moving_speed_88 checks the same speed unit
             "--deselect",
             "tests/sim_backend/test_emanual_round2.py::test_p1_hold_then_wheel_runs_at_the_commanded_speed",

@@ -273,3 +273,15 @@ def test_a_stalled_joint_at_a_small_goal_current_is_no_overload(make_rig) -> Non
     r.run(2.5)
     truth = r.bus.servo(1).true_state()
     assert truth.hardware_error == 0 and truth.torque_enable and abs(truth.omega) < 0.05
+
+
+def test_poke_sets_a_register_the_firmware_uses_and_eeprom_keeps_it(make_rig) -> None:
+    """`poke` (tools, configuration): Homing Offset at once in Present Position; PWM Limit kept over REBOOT,
+    where Goal PWM starts at it (e-manual "Goal PWM(100)": initialised to PWM Limit)."""
+    r = _light(make_rig)
+    servo = r.bus.servo(1)
+    servo.poke("Homing Offset", 100)
+    assert _read(r, PRESENT_POSITION, 4) == 100
+    servo.poke("PWM Limit", 500)
+    assert r.ph.reboot(r.port, 1)[0] == COMM_SUCCESS
+    assert (_read(r, 36, 2), _read(r, GOAL_PWM, 2), _read(r, HOMING_OFFSET, 4)) == (500, 500, 100)
