@@ -246,6 +246,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             # the CLI (cmd_doctor, _latency_check, register) on a pty, default tier: exit codes, FIX lines
             "tests/drivers/test_first_hour_round2.py::test_doctor_and_setup_refuse_two_servos_on_one_id",
             "tests/drivers/test_first_hour_round2.py::test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setup",
+            # round 5: the latency line's branches and the printed layout, lock step
+            "tests/drivers/test_bite_doctor.py",
         ],
     ),
 }

@@ -225,6 +225,15 @@ def cmd_doctor(args: argparse.Namespace) -> int:
         checks = [_latency_check(args.port, bus, info.servo_id)]
         checks += _doctor_checks(bus, info)
     print(f"servo ID {info.servo_id} on {args.port}, {info.baudrate} bps, protocol {info.protocol}")
+    for line in report_lines(checks):
+        print(line)
+    return 0 if all(c.ok or c.status == "?" for c in checks) else 1
+
+
+def report_lines(checks: list[Check]) -> list[str]:
+    """One line per check: `STATUS name value`, then `  -> fix` for a FIX or `  (note)` for an OK with a
+    note; STATUS is OK, FIX or the check's own ("?": not checkable, never shown as OK)."""
+    lines = []
     for c in checks:
         status = c.status or ("OK " if c.ok else "FIX")
         line = f"  {status} {c.name:<20} {c.value}"
@@ -232,8 +241,8 @@ def cmd_doctor(args: argparse.Namespace) -> int:
             line += f"  -> {c.fix}"
         elif c.fix:
             line += f"  ({c.fix})"
-        print(line)
-    return 0 if all(c.ok or c.status == "?" for c in checks) else 1
+        lines.append(line)
+    return lines
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
