@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dynamixel_sdk as sdk
 
-from drivers.scan import parse_status1, parse_status2
+from drivers.scan import Conflict, parse_status1, parse_status2, scan
 from tests.drivers.test_scan_helpers import p2_status
 
 
@@ -42,3 +42,27 @@ def test_protocol_2_counts_each_damaged_packet_in_every_branch_and_finds_each_go
     frames = parse_status2(stream, p2)
     assert frames.valid == [(9, b""), (4, b"\x1e\x00\x26")]
     assert frames.corrupt == 5  # 2 CRCs, 2 lengths, the header cut short at the end
+
+
+def test_a_scan_that_stops_at_a_later_rate_still_fills_the_progress_bar() -> None:
+    """Found at the second of four 2.0 rates: the scan stops there and counts the two rates it skips as
+    done, so the progress units add up to count_steps (one per 2.0 rate): 1 + 1 + 2."""
+    from hil.clock import VirtualClock
+    from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
+
+    emu = build_bus(EmulatorConfig(ids=(4,), baud=1_000_000), VirtualClock(), wire_timing=False)
+    steps: list[int] = []
+    rates = (57600, 1_000_000, 2_000_000, 3_000_000)
+    report = scan(EmulatedPortHandler(emu), baudrates=rates, protocols=[2], progress=steps.append)
+    assert [(f.servo_id, f.baudrate) for f in report.found] == [(4, 1_000_000)]
+    assert steps == [1, 1, 2] and sum(steps) == len(rates)
+
+
+def test_an_id_conflict_warning_names_the_id_not_the_broadcast() -> None:
+    text = Conflict(3, 57600, 2, "two replies").message()
+    assert (
+        text.startswith("warning: ID 3 at 57600 bps, protocol 2: two replies: ") and "broadcast" not in text
+    )
+    assert (
+        Conflict(None, 57600, 2, "two replies").message().startswith("warning: the broadcast ping at 57600")
+    )
