@@ -170,7 +170,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_coupled_arm.py::test_closed_form_matches_pinocchio_at_random_states",
         ],
     ),
-    "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
+    "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py", "tests/hil/test_bite_loop.py"]),
     "emu_servo": (
         "sim_backend/servo.py",
         [
