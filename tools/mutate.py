@@ -208,6 +208,44 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "hil/runtime/signals.py",
         ["tests/hil/test_signal_guard.py", "tests/hil/test_signal_requests.py"],
     ),
+    # round 5: the plant's parameters, identify, the run's lifecycle and setup's checks
+    "plant": (
+        "sim_backend/plant.py",
+        [
+            # the parameter checks (file, key, value) and the derived quantities the equations use
+            "tests/hil/test_emulator_config.py",
+            "tests/sim_backend/test_physics_equations.py",
+            "tests/sim_backend/test_physics_steps.py",
+        ],
+    ),
+    "identify_fit": (
+        # one test, 14 s plain (a recorded reference plant refitted): too slow to score per mutant yet
+        "hil/identify/fit.py",
+        ["tests/hil/test_identify_fit.py", "tests/hil/test_identify_velocity.py"],
+    ),
+    "identify_experiments": (
+        # Trace and the experiment sequences: reached only through test_identify_fit.py's recording and
+        # the e2e identify runs (tests/e2e/test_identify*.py, minutes): no fast selection yet
+        "hil/identify/experiments.py",
+        ["tests/hil/test_identify_fit.py"],
+    ),
+    "run": (
+        # virtual-time runs of the shipped pendulum (0.5-0.9 s of emulated time each, ~2 s plain)
+        "hil/runtime/run.py",
+        ["tests/hil/test_bite_loop.py", "tests/hil/test_loop_feedback.py"],
+    ),
+    "setup": (
+        # setup's checks live in hil/commands/hardware.py (cmd_setup, _locate_for_setup, restore_replies,
+        # _verify, read_block, _factory_frame); reached only through the CLI on a pty (default tier)
+        "hil/commands/hardware.py",
+        [
+            "tests/drivers/test_pty_cli.py::test_setup_changes_id_and_baud_and_verifies",
+            "tests/drivers/test_pty_cli.py::test_setup_refuses_an_id_in_use",
+            "tests/drivers/test_pty_cli.py::test_doctor_and_setup_know_other_models",
+            "tests/drivers/test_first_hour_round2.py::test_doctor_and_setup_refuse_two_servos_on_one_id",
+            "tests/drivers/test_first_hour_round2.py::test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setup",
+        ],
+    ),
     # the bench tools: scan and doctor's checks
     "scan": (
         "drivers/scan.py",
@@ -251,6 +289,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
 }
+
+
+# Entries without a fast selection yet (each a run's or a recording's worth of seconds per mutant): run
+# by name, not by `all`, whose 20-minute budget they would exceed on their own (docs/testing.md, Round 5).
+NOT_IN_ALL = ("identify_fit", "identify_experiments", "run", "setup")
 
 
 def _configure(name: str) -> None:
@@ -309,7 +352,7 @@ def main(argv: list[str]) -> int:
         _configure(argv[1])
         _mutmut(["show", argv[2]])
         return 0
-    names = list(MODULES) if argv == ["all"] else argv
+    names = [n for n in MODULES if n not in NOT_IN_ALL] if argv == ["all"] else argv
     unknown = [n for n in names if n not in MODULES]
     if unknown:
         print(f"unknown module {unknown[0]!r}; one of: {', '.join(MODULES)}", file=sys.stderr)
