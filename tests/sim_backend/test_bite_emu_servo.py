@@ -285,3 +285,104 @@ def test_poke_sets_a_register_the_firmware_uses_and_eeprom_keeps_it(make_rig) ->
     servo.poke("PWM Limit", 500)
     assert r.ph.reboot(r.port, 1)[0] == COMM_SUCCESS
     assert (_read(r, 36, 2), _read(r, GOAL_PWM, 2), _read(r, HOMING_OFFSET, 4)) == (500, 500, 100)
+
+
+def test_torque_off_opens_the_bridge_at_once_and_stays_open(make_rig) -> None:
+    """Torque Enable 0: no duty on the bridge from that packet on (e-manual "Torque Enable(64)")."""
+    r = _light(make_rig)
+    _ok(r.ph.write1ByteTxRx(r.port, 1, OPERATING_MODE, 16))
+    _ok(r.ph.write2ByteTxRx(r.port, 1, GOAL_PWM, 400))
+    _ok(r.ph.write1ByteTxRx(r.port, 1, TORQUE_ENABLE, 1))
+    r.run(0.02)
+    _ok(r.ph.write1ByteTxRx(r.port, 1, TORQUE_ENABLE, 0))
+    now = r.bus.servo(1).true_state()
+    assert now.duty == 0.0 and now.bridge_open
+    r.run(0.02)
+    later = r.bus.servo(1).true_state()
+    assert later.duty == 0.0 and later.bridge_open
+
+
+def test_pwm_mode_accelerates_in_proportion_to_goal_pwm(make_rig) -> None:
+    """From rest, 20 ms of Goal PWM 300 and of 885: the drive torque k_t d V / R scales with the duty d, so
+    the speed reached by the 300 run is about 300/885 of the full-duty run's (less: Coulomb friction takes
+    the same share off both)."""
+    speeds = []
+    for goal in (300, 885):
+        r = _light(make_rig)
+        _ok(r.ph.write1ByteTxRx(r.port, 1, OPERATING_MODE, 16))
+        _ok(r.ph.write2ByteTxRx(r.port, 1, GOAL_PWM, goal))
+        _ok(r.ph.write1ByteTxRx(r.port, 1, TORQUE_ENABLE, 1))
+        r.run(0.02)
+        speeds.append(r.bus.servo(1).true_state().omega)
+    assert 0.2 < speeds[0] / speeds[1] < 300 / 885 + 0.02
+
+
+def test_overload_latches_after_two_seconds_of_stall_not_before(make_rig) -> None:
+    """FirmwareParams: a demand >= 80 % on a joint below 0.05 rad/s for more than overload_time = 2 s (the
+    count starts at the stall, from 0, also after a held low demand). XL330 at its Current Limit against
+    1 N m of friction."""
+    from sim_backend.plant import FrictionParams
+
+    fm = firmware_model("XL330-M288")
+    stuck = FrictionParams(coulomb=1.0, viscous=0.0, smoothing_velocity=0.02)
+    plant = PhysicsParams(motor=fm.motor, load=InertiaLoad(0.01), friction=stuck)
+    r = make_rig(model="XL330-M288", plant=plant)
+    r.run(0.05)  # torque off first: nothing counts while the bridge is open
+    _ok(r.ph.write1ByteTxRx(r.port, 1, OPERATING_MODE, 0))
+    _ok(r.ph.write2ByteTxRx(r.port, 1, GOAL_CURRENT, 175))
+    _ok(r.ph.write1ByteTxRx(r.port, 1, TORQUE_ENABLE, 1))
+    r.run(0.1)  # 10 % of the limit: held, but no overload demand; the count stays at 0
+    _ok(r.ph.write2ByteTxRx(r.port, 1, GOAL_CURRENT, 1750))
+    r.run(1.8)
+    assert r.bus.servo(1).true_state().hardware_error == 0  # 1.8 s of stall: not yet
+    r.run(0.3)
+    assert r.bus.servo(1).true_state().hardware_error == 0x20
+
+
+def test_p1_torque_limit_above_zero_recovers_a_shutdown_but_zero_does_not(make_rig) -> None:
+    """MX 1.0: a condition named in Alarm Shutdown sets Torque Limit 0 and keeps its error bit after the
+    condition is gone, until a non-zero Torque Limit is written (the 1.0 recovery); writing 0 recovers
+    nothing, writing 1 does."""
+    r = _light(make_rig, protocol=1)
+    _ok(r.ph.write1ByteTxRx(r.port, 1, P1_SHUTDOWN, 0x01))
+    volts = _read(r, 42, 1)
+    r.ph.write1ByteTxRx(r.port, 1, P1_MAX_VOLT, volts - 10)
+    r.run(0.01)
+    r.ph.write1ByteTxRx(r.port, 1, P1_MAX_VOLT, 160)
+    r.run(0.01)
+    assert _read(r, P1_TORQUE_LIMIT, 2) == 0
+    assert r.ph.write2ByteTxRx(r.port, 1, P1_TORQUE_LIMIT, 0) == (COMM_SUCCESS, 0x01)  # latched
+    assert r.ph.write2ByteTxRx(r.port, 1, P1_TORQUE_LIMIT, 0) == (COMM_SUCCESS, 0x01)  # still
+    assert r.ph.write2ByteTxRx(r.port, 1, P1_TORQUE_LIMIT, 1) == (COMM_SUCCESS, 0)  # this one clears
+    assert r.ph.ping(r.port, 1)[1:] == (COMM_SUCCESS, 0)
+
+
+def test_a_2_0_servo_switched_to_protocol_1_reports_its_latched_errors_only(make_rig) -> None:
+    """Protocol Type (13) = 1: the MX-28(2.0) answers Protocol 1.0 packets; its error byte carries the
+    latched Hardware Error Status bits (here the input voltage, bit 0, named in Shutdown), not a condition
+    Shutdown does not name (the temperature over its limit, bit 2), and no 2.0 Alert bit (0x80)."""
+    from dynamixel_sdk import PacketHandler
+
+    r = _light(make_rig)
+    _ok(r.ph.write1ByteTxRx(r.port, 1, SHUTDOWN, 0x01))
+    volts, temp = _read(r, PRESENT_VOLTAGE, 2), _read(r, PRESENT_TEMP, 1)
+    _ok(r.ph.write2ByteTxRx(r.port, 1, MAX_VOLT, volts - 10))
+    _ok(r.ph.write1ByteTxRx(r.port, 1, TEMP_LIMIT, temp - 5))
+    r.run(0.01)
+    assert _read(r, HW_ERROR, 1) == 0x01
+    r.ph.write1ByteTxRx(r.port, 1, 13, 1)  # Protocol Type: 1.0 from the next packet on
+    p1 = PacketHandler(1.0)
+    _, result, error = p1.ping(r.port, 1)
+    assert result == COMM_SUCCESS and error == 0x01
+
+
+@pytest.mark.parametrize(("option", "baud_after"), [(0x01, 57600), (0x02, 1_000_000)])
+def test_factory_reset_with_0x02_keeps_the_baud_rate(make_rig, option: int, baud_after: int) -> None:
+    """e-manual "Factory Reset": 0x01 resets all but ID, 0x02 all but ID and Baud Rate."""
+    r = _light(make_rig)
+    _ok(r.ph.write2ByteTxRx(r.port, 1, 36, 600))  # PWM Limit
+    _ok(r.ph.write1ByteTxRx(r.port, 1, 8, 3))  # Baud Rate 1 Mbps
+    assert r.port.setBaudRate(1_000_000)
+    r.ph.factoryReset(r.port, 1, option)
+    servo = r.bus.servo(1)
+    assert (servo.baud, servo.register("PWM Limit")) == (baud_after, 885)
