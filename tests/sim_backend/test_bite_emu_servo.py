@@ -151,13 +151,13 @@ def test_p2_reboot_and_drive_mode_bring_the_turn_count_into_one_turn(make_rig) -
 
 
 def test_p1_joint_mode_holds_a_goal_read_from_present_position_past_a_turn(make_rig) -> None:
-    """MX-28 1.0 joint mode: with Multi Turn Offset 2048 at 3000 ticks the position is 5048, which the joint
-    mode reads (and compares) as 5048 mod 4096 = 952; holding that goal does not move the joint."""
+    """MX-28 1.0 joint mode: with Multi Turn Offset 20000 at 3000 ticks the position is 23000, which the
+    joint mode reads (and compares) as 23000 mod 4096 = 2520; holding that goal does not move the joint."""
     r = _light(make_rig, protocol=1)
     _at_ticks(r, 3000.0)
-    _ok(r.ph.write2ByteTxRx(r.port, 1, P1_MULTI_TURN_OFFSET, 2048))
+    _ok(r.ph.write2ByteTxRx(r.port, 1, P1_MULTI_TURN_OFFSET, 20000))
     present = _read(r, P1_PRESENT_POSITION, 2) & 0xFFFF
-    assert present == (3000 + 2048) % 4096
+    assert present == (3000 + 20000) % 4096
     _ok(r.ph.write2ByteTxRx(r.port, 1, P1_GOAL_POSITION, present))
     _ok(r.ph.write1ByteTxRx(r.port, 1, P1_TORQUE_ENABLE, 1))
     r.run(0.2)
@@ -386,3 +386,23 @@ def test_factory_reset_with_0x02_keeps_the_baud_rate(make_rig, option: int, baud
     r.ph.factoryReset(r.port, 1, option)
     servo = r.bus.servo(1)
     assert (servo.baud, servo.register("PWM Limit")) == (baud_after, 885)
+
+
+def test_a_servo_just_built_drives_nothing_and_bad_arguments_are_refused() -> None:
+    """A new EmulatedServo (Protocol 2.0 by default, the MX-28(2.0) firmware parameters) has its bridge
+    open and no duty before any time passes; a protocol, model or baud rate it cannot have is a
+    ValueError that says which."""
+    from hil.clock import VirtualClock
+    from sim_backend.physics import ServoPhysics
+    from sim_backend.servo import EmulatedServo, FirmwareParams
+
+    clock = VirtualClock()
+    servo = EmulatedServo(1, ServoPhysics(PhysicsParams()), clock)
+    truth = servo.true_state()
+    assert (servo.protocol, servo.fw, truth.duty, truth.bridge_open) == (2, FirmwareParams(), 0.0, True)
+    with pytest.raises(ValueError, match="protocol must be 1 or 2, got 3"):
+        EmulatedServo(1, ServoPhysics(PhysicsParams()), clock, protocol=3)
+    with pytest.raises(ValueError, match=r"XM430-W350 speaks Protocol 2.0 only .*use protocol 2"):
+        EmulatedServo(1, ServoPhysics(PhysicsParams()), clock, protocol=1, model=firmware_model("XM430-W350"))
+    with pytest.raises(ValueError, match="baud 12345 is not a Baud Rate the MX-28"):
+        EmulatedServo(1, ServoPhysics(PhysicsParams()), clock, baud=12345)
