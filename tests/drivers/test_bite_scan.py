@@ -9,6 +9,7 @@ two FF bytes at the very end survived."""
 from __future__ import annotations
 
 import dynamixel_sdk as sdk
+import pytest
 
 from drivers.scan import Conflict, parse_status1, parse_status2, scan
 from tests.drivers.test_scan_helpers import p2_status
@@ -66,3 +67,36 @@ def test_an_id_conflict_warning_names_the_id_not_the_broadcast() -> None:
     assert (
         Conflict(None, 57600, 2, "two replies").message().startswith("warning: the broadcast ping at 57600")
     )
+
+
+def _short_write_bus():
+    """A bus whose adapter accepts no byte of a write (writePort returns 0: a stalled USB adapter), so the
+    SDK's txPacket reports COMM_TX_FAIL."""
+    from drivers.dynamixel import Bus
+    from hil.clock import VirtualClock
+    from sim_backend import EmulatedPortHandler, EmulatorConfig, build_bus
+
+    class ShortWrite(EmulatedPortHandler):
+        def writePort(self, packet: list[int]) -> int:  # the SDK's name
+            return 0
+
+    emu = build_bus(EmulatorConfig(ids=(1,), baud=57600), VirtualClock(), wire_timing=False)
+    return Bus.open(ShortWrite(emu), 57600, 2)
+
+
+def test_a_ping_that_cannot_be_sent_is_a_comm_error_naming_the_ping() -> None:
+    from drivers.errors import CommError
+    from drivers.scan import ping_one
+
+    bus = _short_write_bus()
+    with pytest.raises(CommError, match=r"^PING: .*\(code -1001\)$"):
+        ping_one(bus, 1)
+    assert bus.port.is_using is False
+
+
+def test_answers_at_goes_on_past_a_rate_where_the_ping_cannot_be_sent() -> None:
+    from drivers.scan import answers_at
+
+    bus = _short_write_bus()
+    assert answers_at(bus, 1, (57600, 1_000_000, 3_000_000)) is None  # each failed send: not there
+    assert bus.baudrate == 57600  # back at its own rate
