@@ -100,3 +100,30 @@ def test_answers_at_goes_on_past_a_rate_where_the_ping_cannot_be_sent() -> None:
     bus = _short_write_bus()
     assert answers_at(bus, 1, (57600, 1_000_000, 3_000_000)) is None  # each failed send: not there
     assert bus.baudrate == 57600  # back at its own rate
+
+
+def test_a_shared_id_before_another_servo_is_one_conflict_and_both_ids_are_found() -> None:
+    """Two servos on ID 1 and one on ID 2 (their replies in that order): the broadcast lists IDs 1 and 2
+    (the duplicate does not end the list), and the shared ID is one conflict, not one per way of seeing
+    it (the broadcast's two replies, then the PING of ID 1's two)."""
+    from sim_backend import EmulatedPortHandler
+    from tests.drivers.test_scan_helpers import _bus_of
+
+    emu = _bus_of([(1, 57600), (1, 57600), (2, 57600)], duplicates=True)
+    report = scan(EmulatedPortHandler(emu), baudrates=(57600,), protocols=[2])
+    assert [f.servo_id for f in report.found] == [1, 2]
+    assert [(c.servo_id, c.baudrate, c.two_replies) for c in report.conflicts] == [(1, 57600, True)]
+
+
+def test_a_corrupt_reply_beside_a_clean_one_is_an_answer_and_a_conflict_of_that_id() -> None:
+    """Two servos on ID 1, one reply damaged: the PING was answered (the clean reply) and the collision is
+    reported for ID 1 at the bus's rate and protocol."""
+    from drivers.dynamixel import Bus
+    from drivers.scan import ping_one
+    from sim_backend import EmulatedPortHandler
+    from tests.drivers.test_scan_helpers import _bus_of
+
+    emu = _bus_of([(1, 57600), (1, 57600)], duplicates=True)
+    bus = Bus.open(EmulatedPortHandler(emu), 57600, 2)
+    emu.faults.corrupt_next(1)
+    assert ping_one(bus, 1) == (True, Conflict(1, 57600, 2, "a corrupt status packet"))
