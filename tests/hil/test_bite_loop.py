@@ -71,3 +71,49 @@ def test_a_full_recording_ends_the_run_as_a_limit_keeping_every_row() -> None:
     assert result.reason.name == "LIMIT"
     assert result.detail.startswith("recording full (max run time exceeded)")
     assert result.rows.shape[0] == 60
+
+
+def _last_cycles_costs(exp: Any) -> np.ndarray:
+    """The timing log's per-cycle phase costs (read, compute, write, log) [s]."""
+    return exp.run.timing.phases
+
+
+def test_the_cycle_a_controller_fault_ends_is_timed_with_its_own_read_and_compute() -> None:
+    """The cycle whose controller raised: its read and its compute are perf_counter differences of that
+    cycle (finite, >= 0, far below a second: a sum of two readings would be the machine's uptime), and it
+    wrote and logged nothing (0, not NaN)."""
+    exp = _experiment()
+    real, calls = exp.run.controller.update, []
+
+    def update(t: float, states: Any) -> Any:
+        calls.append(t)
+        if len(calls) == 100:
+            raise ZeroDivisionError("boom at cycle 100")
+        return real(t, states)
+
+    exp.run.controller.update = update  # type: ignore[method-assign]
+    assert exp.execute().reason.name == "CONTROL_ERROR"
+    phases = _last_cycles_costs(exp)
+    assert phases.shape[0] == 100
+    read, compute, write, log = phases[-1]
+    assert 0.0 < read < 0.5 and 0.0 <= compute < 0.5 and (write, log) == (0.0, 0.0)
+
+
+def test_the_read_that_ends_the_run_and_each_missed_read_are_timed() -> None:
+    """The servo muted after cycle 100: each missed read's row has its read cost and a finite log cost;
+    the read that raised COMM_LOST (no row) is timed with its read only."""
+    exp = _experiment()
+    real, calls = exp.run.controller.update, []
+
+    def update(t: float, states: Any) -> Any:
+        calls.append(t)
+        if len(calls) == 100:
+            exp.emulator.faults.mute(1)
+        return real(t, states)
+
+    exp.run.controller.update = update  # type: ignore[method-assign]
+    assert exp.execute().reason.name == "COMM_LOST"
+    phases = _last_cycles_costs(exp)
+    assert np.all(np.isfinite(phases)) and np.all((phases >= 0.0) & (phases < 0.5))
+    read, compute, write, log = phases[-1]
+    assert read > 0.0 and (compute, write, log) == (0.0, 0.0, 0.0)
