@@ -60,7 +60,10 @@ def test_a_write_that_fails_ends_the_run_with_the_faults_armed_reason() -> None:
     assert "the adapter went away during a write" in result.detail
     assert result.rows.shape[0] == 1 + 99  # the first read, then the 99 cycles written before it
     assert result.stats.cycles == 100  # the cycle whose write failed is timed too
-    assert result.stats.write_p99_us >= 0.0
+    phases = exp.run.timing.phases
+    assert phases.shape[0] == 100 and np.all(np.isfinite(phases)) and np.all((phases >= 0.0) & (phases < 0.5))
+    read, compute, write, log = phases[-1]  # its own read, compute and failed write; nothing logged
+    assert read > 0.0 and compute >= 0.0 and write >= 0.0 and log == 0.0
 
 
 def test_a_full_recording_ends_the_run_as_a_limit_keeping_every_row() -> None:
@@ -117,3 +120,15 @@ def test_the_read_that_ends_the_run_and_each_missed_read_are_timed() -> None:
     assert np.all(np.isfinite(phases)) and np.all((phases >= 0.0) & (phases < 0.5))
     read, compute, write, log = phases[-1]
     assert read > 0.0 and (compute, write, log) == (0.0, 0.0, 0.0)
+
+
+def test_every_cycle_of_a_run_to_its_end_is_timed_and_the_last_wrote_nothing() -> None:
+    """A run to its duration: every cycle's four costs are perf_counter differences of that cycle (finite,
+    >= 0, far below a second), and the cycle the supervisor ended (DURATION) read and computed but neither
+    wrote nor logged."""
+    exp = _experiment()
+    assert exp.execute().reason.name == "DURATION"
+    phases = exp.run.timing.phases
+    assert phases.shape[0] > 400 and np.all(np.isfinite(phases)) and np.all((phases >= 0.0) & (phases < 0.5))
+    read, compute, write, log = phases[-1]
+    assert read > 0.0 and compute >= 0.0 and (write, log) == (0.0, 0.0)
