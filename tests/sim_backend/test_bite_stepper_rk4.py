@@ -82,3 +82,26 @@ def test_the_backlash_step_in_contact_is_rk4_of_both_sides(sign: float) -> None:
     assert abs(want[2] - want[0]) > hb  # still in contact at the step's end: the smooth case
     for g, w, tol in zip(got, want, (1e-11, 1e-9, 1e-11, 1e-9), strict=True):
         assert g == pytest.approx(w, abs=tol)
+
+
+@pytest.mark.parametrize("u", [U, -U])
+def test_a_breakaway_from_rest_is_rk4_with_coulomb_against_the_drive(u: float) -> None:
+    """At rest with a drive above gravity plus the Coulomb budget, the step slides from 0 (the stepper's
+    `slide`, the whole step): RK4 of the same equation with the friction held against the drive."""
+    p = _plant()
+    load = p.load
+    j = p.total_inertia
+    bl = load.damping * load.length**2
+    mgl = load.mass * load.gravity * load.length
+    th0 = MOUNT + 0.3
+
+    def f(_t: float, y: list[float]) -> list[float]:
+        th, om = y
+        return [om, (u - (KB + VISC + bl) * om - mgl * math.sin(th - MOUNT) - math.copysign(FC, u)) / j]
+
+    assert abs(u) > mgl * abs(math.sin(th0 - MOUNT)) + FC  # it breaks away either way
+    h = 5e-4
+    th, om = rigid_stepper(Coefficients(p))(th0, 0.0, h, u, KB)
+    want_th, want_om = _solve(f, [th0, 0.0], h)
+    assert math.copysign(1.0, om) == math.copysign(1.0, u)
+    assert th == pytest.approx(want_th, abs=1e-11) and om == pytest.approx(want_om, abs=5e-10)
