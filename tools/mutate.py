@@ -216,6 +216,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_emulator_config.py",
             "tests/sim_backend/test_physics_equations.py",
             "tests/sim_backend/test_physics_steps.py",
+            "tests/sim_backend/test_bite_plant.py",  # each refusal's boundary and message, the RK4 bound
         ],
     ),
     "identify_fit": (
