@@ -1,7 +1,7 @@
 """Mutation testing, one module at a time, each against its own fast test selection (issue 17).
 
     python tools/mutate.py MODULE [MODULE ...]     # e.g. motor_model run_summary
-    python tools/mutate.py all                     # every module below, one after the other
+    python tools/mutate.py all                     # every module below but NOT_IN_ALL, one after the other
     python tools/mutate.py --list
 
 Runs mutmut 3 (`pip install mutmut`) with the [tool.mutmut] section of pyproject.toml, overriding per
