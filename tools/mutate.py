@@ -1,7 +1,7 @@
 """Mutation testing, one module at a time, each against its own fast test selection (issue 17).
 
     python tools/mutate.py MODULE [MODULE ...]     # e.g. motor_model run_summary
-    python tools/mutate.py all                     # every module below, one after the other
+    python tools/mutate.py all                     # every module below but NOT_IN_ALL, one after the other
     python tools/mutate.py --list
 
 Runs mutmut 3 (`pip install mutmut`) with the [tool.mutmut] section of pyproject.toml, overriding per
@@ -108,6 +108,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         [
             "tests/sim_backend/test_backlash_contact.py",
             "tests/sim_backend/test_bite_stepper.py",
+            "tests/sim_backend/test_bite_stepper_rk4.py",  # round 5: one RK4 step against scipy's DOP853
             "tests/sim_backend/test_physics.py",
             "tests/sim_backend/test_physics_friction.py",
             # under mutmut's trampoline these ran 1-70 s each (10 s of emulated hold at a fine step, the
@@ -169,7 +170,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_coupled_arm.py::test_closed_form_matches_pinocchio_at_random_states",
         ],
     ),
-    "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
+    "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py", "tests/hil/test_bite_loop.py"]),
     "emu_servo": (
         "sim_backend/servo.py",
         [
@@ -177,6 +178,15 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_sdk_protocol1.py",
             "tests/sim_backend/test_servo_boundaries.py",
             "tests/sim_backend/test_emanual_round2.py",
+            # round 5: the control modes' duty and the register writes' effects, lock step through the SDK
+            # (not test_supply.py nor the velocity loop's unwinding: 1-3 s each under the trampoline, for
+            # every surviving _apply / _duty mutant; firmware_loop's and the supply's properties)
+            "tests/sim_backend/test_bite_emu_servo.py",
+            "tests/sim_backend/test_models_firmware.py",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py::test_p2_mode_switch_starts_the_velocity_loop_afresh",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py::test_p1_error_bits_report_the_condition_whatever_alarm_shutdown_says",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py::test_p1_condition_bit_clears_with_the_condition_when_not_shut_down",
+            "tests/sim_backend/test_loops_and_alarms_sdk.py::test_p2_only_conditions_named_in_shutdown_latch_alert_and_hardware_error",
             # 3 s of emulated wheel mode per run; test_p1_move_at_moving_speed_88 checks the same speed unit
             "--deselect",
             "tests/sim_backend/test_emanual_round2.py::test_p1_hold_then_wheel_runs_at_the_commanded_speed",
@@ -197,6 +207,45 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "signals": (
         "hil/runtime/signals.py",
         ["tests/hil/test_signal_guard.py", "tests/hil/test_signal_requests.py"],
+    ),
+    # round 5: the plant's parameters, identify, the run's lifecycle and setup's checks
+    "plant": (
+        "sim_backend/plant.py",
+        [
+            # the parameter checks (file, key, value) and the derived quantities the equations use
+            "tests/hil/test_emulator_config.py",
+            "tests/sim_backend/test_physics_equations.py",
+            "tests/sim_backend/test_physics_steps.py",
+            "tests/sim_backend/test_bite_plant.py",  # each refusal's boundary and message, the RK4 bound
+        ],
+    ),
+    "identify_fit": (
+        # one test, 14 s plain (a recorded reference plant refitted): too slow to score per mutant yet
+        "hil/identify/fit.py",
+        ["tests/hil/test_identify_fit.py", "tests/hil/test_identify_velocity.py"],
+    ),
+    "identify_experiments": (
+        # Trace and the experiment sequences: reached only through test_identify_fit.py's recording and
+        # the e2e identify runs (tests/e2e/test_identify*.py, minutes): no fast selection yet
+        "hil/identify/experiments.py",
+        ["tests/hil/test_identify_fit.py"],
+    ),
+    "run": (
+        # virtual-time runs of the shipped pendulum (0.5-0.9 s of emulated time each, ~2 s plain)
+        "hil/runtime/run.py",
+        ["tests/hil/test_bite_loop.py", "tests/hil/test_loop_feedback.py"],
+    ),
+    "setup": (
+        # setup's checks live in hil/commands/hardware.py (cmd_setup, _locate_for_setup, restore_replies,
+        # _verify, read_block, _factory_frame); reached only through the CLI on a pty (default tier)
+        "hil/commands/hardware.py",
+        [
+            "tests/drivers/test_pty_cli.py::test_setup_changes_id_and_baud_and_verifies",
+            "tests/drivers/test_pty_cli.py::test_setup_refuses_an_id_in_use",
+            "tests/drivers/test_pty_cli.py::test_doctor_and_setup_know_other_models",
+            "tests/drivers/test_first_hour_round2.py::test_doctor_and_setup_refuse_two_servos_on_one_id",
+            "tests/drivers/test_first_hour_round2.py::test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setup",
+        ],
     ),
     # the bench tools: scan and doctor's checks
     "scan": (
@@ -236,9 +285,16 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             # the CLI (cmd_doctor, _latency_check, register) on a pty, default tier: exit codes, FIX lines
             "tests/drivers/test_first_hour_round2.py::test_doctor_and_setup_refuse_two_servos_on_one_id",
             "tests/drivers/test_first_hour_round2.py::test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setup",
+            # round 5: the latency line's branches and the printed layout, lock step
+            "tests/drivers/test_bite_doctor.py",
         ],
     ),
 }
+
+
+# Entries without a fast selection yet (each a run's or a recording's worth of seconds per mutant): run
+# by name, not by `all`, whose 20-minute budget they would exceed on their own (docs/testing.md, Round 5).
+NOT_IN_ALL = ("identify_fit", "identify_experiments", "run", "setup")
 
 
 def _configure(name: str) -> None:
@@ -297,7 +353,7 @@ def main(argv: list[str]) -> int:
         _configure(argv[1])
         _mutmut(["show", argv[2]])
         return 0
-    names = list(MODULES) if argv == ["all"] else argv
+    names = [n for n in MODULES if n not in NOT_IN_ALL] if argv == ["all"] else argv
     unknown = [n for n in names if n not in MODULES]
     if unknown:
         print(f"unknown module {unknown[0]!r}; one of: {', '.join(MODULES)}", file=sys.stderr)
