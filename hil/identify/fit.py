@@ -14,7 +14,8 @@ joint's whole viscous damping: the gearbox's viscous friction and the pendulum's
 same speed and cannot be told apart at the joint.
 
 The fit is output error with multiple shooting: the records are cut into short segments, each simulated
-(RK4 at the loop period, duty held over each period, sign smoothed over half a velocity LSB) from its own
+(RK4 at the loop period, duty held over each period, the Coulomb friction's reversals and sticking
+resolved inside the step as the gears have them) from its own
 fitted initial state, against Present Position (quantization tick / sqrt 12) and Present Velocity
 (corrected for truncation when the velocity check says so; LSB / sqrt 12). Confidence intervals: the
 sandwich covariance over the segments (hil.identify.covariance: the quantization error is not white, so
@@ -42,7 +43,6 @@ LSB = RAD_S_PER_P2_VEL
 TICK = RAD_PER_TICK
 SIGMA_THETA = TICK / math.sqrt(12.0)
 SIGMA_OMEGA = LSB / math.sqrt(12.0)
-EPS = 0.5 * LSB  # sign smoothing [rad/s]
 FIT_KINDS = ("prbs", "swing", "rotation")
 GLOBALS = ("J", "b", "k_e", "coulomb", "mgl", "a", "mount")
 
@@ -188,33 +188,74 @@ def _ffill(x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _rk4(
+    th: np.ndarray, om: np.ndarray, h: np.ndarray, uf: np.ndarray, dk: np.ndarray, a1: np.ndarray, g: tuple
+) -> tuple[np.ndarray, np.ndarray]:
+    """Classical RK4 of J ddq = uf - dk dq - m g l sin(q - mount), uf (drive plus friction) held over the
+    step; a1 the acceleration at its start, `g` = (m g l, mount, 1 / J)."""
+    mgl, mount, inv_j = g
+    sin = np.sin
+    hh = 0.5 * h
+    v2 = om + hh * a1
+    a2 = (uf - dk * v2 - mgl * sin(th + hh * om - mount)) * inv_j
+    v3 = om + hh * a2
+    a3 = (uf - dk * v3 - mgl * sin(th + hh * v2 - mount)) * inv_j
+    v4 = om + h * a3
+    a4 = (uf - dk * v4 - mgl * sin(th + h * v3 - mount)) * inv_j
+    h6 = h / 6.0
+    return th + h6 * (om + 2.0 * v2 + 2.0 * v3 + v4), om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+
+
+def _from_rest(
+    th: np.ndarray, h: np.ndarray, uk: np.ndarray, dk: np.ndarray, c: float, g: tuple
+) -> tuple[np.ndarray, np.ndarray]:
+    """A step of length h from rest: stuck while the net torque is within the Coulomb friction c, else
+    sliding toward the net torque with the friction against it."""
+    mgl, mount, inv_j = g
+    net = uk - mgl * np.sin(th - mount)
+    f = -c * np.sign(net)
+    th_n, om_n = _rk4(th, np.zeros_like(th), h, uk + f, dk, (net + f) * inv_j, g)
+    stuck = np.abs(net) <= c
+    return np.where(stuck, th, th_n), np.where(stuck, 0.0, om_n)
+
+
 def simulate(
     p: dict[str, float], seg: Segments, th0: np.ndarray, om0: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """(theta, omega) (S, L) at the sample times from (th0, om0): one RK4 step per sample interval, the
-    sample's duty held over it."""
+    sample's duty held over it, and the Coulomb friction as the servo's gears have it, exactly: -c sign(dq)
+    held over a step, a step in which the speed would change sign split at the (Euler-predicted) stop,
+    the rest of it from rest (stuck while |net torque| <= c, as sim_backend.stepper, BAM's clipping).
+
+    Not a smoothed sign: tanh(dq / (LSB / 2)) at the loop period, as before, has less friction than the
+    gears over every reversal of the free swings, and the fit made it up with a larger Coulomb level and
+    a smaller viscous slope on every truth (docs/identify_coverage.md, the ablation)."""
     open_ = np.isnan(seg.duty)
     u = np.where(open_, 0.0, p["a"] * np.nan_to_num(seg.duty) * seg.volts)
     damp = np.where(open_, 0.0, p["a"] * p["k_e"]) + p["b"]
     inv_j, c, mgl, mount = 1.0 / p["J"], p["coulomb"], p["mgl"], p["mount"]
+    g = (mgl, mount, inv_j)
     n_s, n_l = seg.duty.shape
     th_out, om_out = np.empty((n_s, n_l)), np.empty((n_s, n_l))
     th, om = th0.astype(float).copy(), om0.astype(float).copy()
-    tanh, sin = np.tanh, np.sin
+    sin, sign = np.sin, np.sign
     for k in range(n_l):
         th_out[:, k], om_out[:, k] = th, om
         uk, dk, h = u[:, k], damp[:, k], seg.dt[:, k]
-
-        def acc(x: np.ndarray, w: np.ndarray, uk: np.ndarray = uk, dk: np.ndarray = dk) -> np.ndarray:
-            return (uk - dk * w - c * tanh(w / EPS) - mgl * sin(x - mount)) * inv_j
-
-        hh = 0.5 * h
-        v2 = om + hh * (a1 := acc(th, om))
-        v3 = om + hh * (a2 := acc(th + hh * om, v2))
-        v4 = om + h * (a3 := acc(th + hh * v2, v3))
-        a4 = acc(th + h * v3, v4)
-        th = th + h / 6.0 * (om + 2.0 * v2 + 2.0 * v3 + v4)
-        om = om + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        s = sign(om)
+        f = -c * s
+        net = uk - dk * om - mgl * sin(th - mount)
+        a1 = (net + f) * inv_j
+        th_n, om_n = _rk4(th, om, h, uk + f, dk, a1, g)
+        turn = (om + h * a1) * s <= 0.0  # stops inside the step, or is at rest
+        if turn.any():
+            i = np.flatnonzero(turn)
+            om_i, end_i = om[i], om[i] + h[i] * a1[i]
+            moving = om_i != 0.0
+            frac = np.where(moving, om_i / np.where(moving, om_i - end_i, 1.0), 0.0)
+            th_stop, _ = _rk4(th[i], om_i, frac * h[i], uk[i] + f[i], dk[i], a1[i], g)
+            th_n[i], om_n[i] = _from_rest(th_stop, (1.0 - frac) * h[i], uk[i], dk[i], c, g)
+        th, om = th_n, om_n
     return th_out, om_out
 
 
