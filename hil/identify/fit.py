@@ -188,35 +188,35 @@ def _ffill(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _rk4(
-    th: np.ndarray, om: np.ndarray, h: np.ndarray, uf: np.ndarray, dk: np.ndarray, a1: np.ndarray, g: tuple
-) -> tuple[np.ndarray, np.ndarray]:
-    """Classical RK4 of J ddq = uf - dk dq - m g l sin(q - mount), uf (drive plus friction) held over the
-    step; a1 the acceleration at its start, `g` = (m g l, mount, 1 / J)."""
-    mgl, mount, inv_j = g
-    sin = np.sin
+def _rk4(x: float, w: float, h: float, uf: float, dk: float, mgl: float) -> tuple[float, float]:
+    """One classical RK4 step of ddx = uf - dk dx - mgl sin(x), everything per unit inertia and uf (drive
+    plus friction) held: the scalar step of the few segments that stop inside a step."""
     hh = 0.5 * h
-    v2 = om + hh * a1
-    a2 = (uf - dk * v2 - mgl * sin(th + hh * om - mount)) * inv_j
-    v3 = om + hh * a2
-    a3 = (uf - dk * v3 - mgl * sin(th + hh * v2 - mount)) * inv_j
-    v4 = om + h * a3
-    a4 = (uf - dk * v4 - mgl * sin(th + h * v3 - mount)) * inv_j
+    a1 = uf - dk * w - mgl * math.sin(x)
+    v2 = w + hh * a1
+    a2 = uf - dk * v2 - mgl * math.sin(x + hh * w)
+    v3 = w + hh * a2
+    a3 = uf - dk * v3 - mgl * math.sin(x + hh * v2)
+    v4 = w + h * a3
+    a4 = uf - dk * v4 - mgl * math.sin(x + h * v3)
     h6 = h / 6.0
-    return th + h6 * (om + 2.0 * v2 + 2.0 * v3 + v4), om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return x + h6 * (w + 2.0 * v2 + 2.0 * v3 + v4), w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
 
 
-def _from_rest(
-    th: np.ndarray, h: np.ndarray, uk: np.ndarray, dk: np.ndarray, c: float, g: tuple
-) -> tuple[np.ndarray, np.ndarray]:
-    """A step of length h from rest: stuck while the net torque is within the Coulomb friction c, else
-    sliding toward the net torque with the friction against it."""
-    mgl, mount, inv_j = g
-    net = uk - mgl * np.sin(th - mount)
-    f = -c * np.sign(net)
-    th_n, om_n = _rk4(th, np.zeros_like(th), h, uk + f, dk, (net + f) * inv_j, g)
-    stuck = np.abs(net) <= c
-    return np.where(stuck, th, th_n), np.where(stuck, 0.0, om_n)
+def _turn(x: float, w: float, h: float, u: float, dk: float, c: float, mgl: float) -> tuple[float, float]:
+    """A step in which the joint stops (its Euler-predicted end speed changes sign) or starts at rest:
+    RK4 up to the stop, then from rest, stuck while the net torque is within the Coulomb friction c, else
+    sliding toward it (sim_backend.stepper's rule, BAM's clipping of the stopping torque)."""
+    if w != 0.0:
+        f = -c if w > 0.0 else c
+        a1 = u + f - dk * w - mgl * math.sin(x)
+        frac = min(1.0, max(0.0, -w / (h * a1))) if a1 != 0.0 else 1.0
+        x, _ = _rk4(x, w, frac * h, u + f, dk, mgl)
+        h *= 1.0 - frac
+    net = u - mgl * math.sin(x)
+    if abs(net) <= c or h <= 0.0:
+        return x, 0.0
+    return _rk4(x, 0.0, h, u + (-c if net > 0.0 else c), dk, mgl)
 
 
 def simulate(
@@ -224,38 +224,45 @@ def simulate(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(theta, omega) (S, L) at the sample times from (th0, om0): one RK4 step per sample interval, the
     sample's duty held over it, and the Coulomb friction as the servo's gears have it, exactly: -c sign(dq)
-    held over a step, a step in which the speed would change sign split at the (Euler-predicted) stop,
-    the rest of it from rest (stuck while |net torque| <= c, as sim_backend.stepper, BAM's clipping).
+    held over a step, and a step in which the speed would change sign split at the (Euler-predicted)
+    stop, the rest of it from rest (stuck while |net torque| <= c), as sim_backend.stepper does.
 
-    Not a smoothed sign: tanh(dq / (LSB / 2)) at the loop period, as before, has less friction than the
-    gears over every reversal of the free swings, and the fit made it up with a larger Coulomb level and
-    a smaller viscous slope on every truth (docs/identify_coverage.md, the ablation)."""
+    Not a smoothed sign: c tanh(dq / (LSB / 2)) at the loop period, as before, has less friction than the
+    gears through every reversal, and the fit made up for it with a larger Coulomb level and a smaller
+    viscous slope on every truth, even from exact readings (docs/identify_coverage.md, the ablation)."""
     open_ = np.isnan(seg.duty)
-    u = np.where(open_, 0.0, p["a"] * np.nan_to_num(seg.duty) * seg.volts)
-    damp = np.where(open_, 0.0, p["a"] * p["k_e"]) + p["b"]
-    inv_j, c, mgl, mount = 1.0 / p["J"], p["coulomb"], p["mgl"], p["mount"]
-    g = (mgl, mount, inv_j)
+    inv_j = 1.0 / p["J"]
+    # per unit inertia, in x = theta - mount: one multiplication and one subtraction less per stage
+    u = np.where(open_, 0.0, p["a"] * inv_j * np.nan_to_num(seg.duty) * seg.volts)
+    damp = (np.where(open_, 0.0, p["a"] * p["k_e"]) + p["b"]) * inv_j
+    c, mgl, mount = p["coulomb"] * inv_j, p["mgl"] * inv_j, p["mount"]
     n_s, n_l = seg.duty.shape
     th_out, om_out = np.empty((n_s, n_l)), np.empty((n_s, n_l))
-    th, om = th0.astype(float).copy(), om0.astype(float).copy()
+    x, om = th0.astype(float) - mount, om0.astype(float).copy()
     sin, sign = np.sin, np.sign
     for k in range(n_l):
-        th_out[:, k], om_out[:, k] = th, om
+        th_out[:, k], om_out[:, k] = x + mount, om
         uk, dk, h = u[:, k], damp[:, k], seg.dt[:, k]
         s = sign(om)
-        f = -c * s
-        net = uk - dk * om - mgl * sin(th - mount)
-        a1 = (net + f) * inv_j
-        th_n, om_n = _rk4(th, om, h, uk + f, dk, a1, g)
+        uf = uk - c * s
+        a1 = uf - dk * om - mgl * sin(x)
         turn = (om + h * a1) * s <= 0.0  # stops inside the step, or is at rest
+        hh = 0.5 * h
+        v2 = om + hh * a1
+        a2 = uf - dk * v2 - mgl * sin(x + hh * om)
+        v3 = om + hh * a2
+        a3 = uf - dk * v3 - mgl * sin(x + hh * v2)
+        v4 = om + h * a3
+        a4 = uf - dk * v4 - mgl * sin(x + h * v3)
+        h6 = h / 6.0
+        x_n = x + h6 * (om + 2.0 * v2 + 2.0 * v3 + v4)
+        om_n = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         if turn.any():
-            i = np.flatnonzero(turn)
-            om_i, end_i = om[i], om[i] + h[i] * a1[i]
-            moving = om_i != 0.0
-            frac = np.where(moving, om_i / np.where(moving, om_i - end_i, 1.0), 0.0)
-            th_stop, _ = _rk4(th[i], om_i, frac * h[i], uk[i] + f[i], dk[i], a1[i], g)
-            th_n[i], om_n[i] = _from_rest(th_stop, (1.0 - frac) * h[i], uk[i], dk[i], c, g)
-        th, om = th_n, om_n
+            for i in np.flatnonzero(turn).tolist():  # a few segments: scalar steps are cheaper
+                x_n[i], om_n[i] = _turn(
+                    float(x[i]), float(om[i]), float(h[i]), float(uk[i]), float(dk[i]), c, mgl
+                )
+        x, om = x_n, om_n
     return th_out, om_out
 
 
