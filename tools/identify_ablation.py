@@ -234,13 +234,22 @@ VARIANTS = {  # label -> (position, velocity)
 }
 
 
-def run_seed(seed: int, smooth: bool, variants: list[str]) -> dict[str, Any]:
+FIT_NOW, FIT_OLD = "exact Coulomb (now)", "tanh(dq / (LSB/2)) (before)"
+
+
+def run_seed(seed: int, smooth: bool, variants: list[str], fit: str = FIT_NOW) -> dict[str, Any]:
     t0 = time.process_time()
     rec = record(seed, smooth)
     want = truth_globals(rec["truth"])
     shipped = rec["result"].model_fit
     hw = {k: Z95 * shipped.sd(k) for k in KEYS}
-    row: dict[str, Any] = {"seed": seed, "smooth": smooth, "timing": timing_check(rec), "fits": {}}
+    row: dict[str, Any] = {
+        "seed": seed,
+        "smooth": smooth,
+        "fit": fit,
+        "timing": timing_check(rec),
+        "fits": {},
+    }
     for label in variants:
         pos, vel = VARIANTS[label]
         if pos == "read" and vel == "read":
@@ -273,13 +282,14 @@ def _z(cell: dict[str, float], key: str) -> float:
 def table(rows: list[dict[str, Any]]) -> str:
     """Mean signed error per key (+- its standard error over the truths), per variant and emulator."""
     lines = []
-    for smooth in (False, True):
-        sel = [r for r in rows if r["smooth"] == smooth]
+    for fit, smooth in [(f, s) for f in (FIT_OLD, FIT_NOW) for s in (False, True)]:
+        sel = [r for r in rows if r["smooth"] == smooth and r.get("fit", FIT_OLD) == fit]
         if not sel:
             continue
         labels = list(dict.fromkeys(lab for r in sel for lab in r["fits"]))
         emu = "tanh friction (fit's)" if smooth else "exact stick-slip (shipped)"
-        lines.append(f"\nemulator friction: {emu}; {len(sel)} truths {[r['seed'] for r in sel]}")
+        seeds = [r["seed"] for r in sel]
+        lines.append(f"\nfit friction: {fit}; emulator friction: {emu}; {len(sel)} truths {seeds}")
         lines.append("| data fitted | " + " | ".join(KEYS) + " |")
         lines.append("|---|" + "---|" * len(KEYS))
         for lab in labels:
@@ -318,7 +328,8 @@ def main() -> int:
     modes = [] if args.merge else ([True] if args.only_smooth else [False] + ([True] if args.smooth else []))
     for smooth in modes:
         for seed in args.seeds:
-            row = run_seed(seed, smooth, labels if not smooth else labels[:2])
+            fit = FIT_OLD if args.old_fit else FIT_NOW
+            row = run_seed(seed, smooth, labels if not smooth else labels[:2], fit)
             rows.append(row)
             print(f"  seed {seed} smooth={smooth}: {row['cpu_s']:.0f} s CPU, {row['timing']}", flush=True)
             if args.save:

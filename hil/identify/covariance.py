@@ -3,9 +3,8 @@
 The textbook s^2 (J^T J)^-1 holds when the residuals are independent. Here they are not: the residual is
 mostly the servo's quantization (Present Position rounded to a tick, Present Velocity truncated to an LSB),
 and over a slow stretch of a trajectory the rounding error stays put, or drifts as a sawtooth, for tens to
-hundreds of samples, together with the smoothed-friction error around each reversal. Summing N such
-residuals as if independent counts every stretch many times over, and the intervals came out 2-5 x too
-narrow (issue 24: in 4 of 6 truth sets the truth lay 2-5 half-widths off).
+hundreds of samples. Summing N such residuals as if independent counts every stretch many times over, and
+the intervals came out 2-5 x too narrow (issue 24: in 4 of 6 truth sets the truth lay 2-5 half-widths off).
 
 The sandwich (a Huber-White estimator with the segments as clusters, and Newey-West's Bartlett weight 1/2
 between neighbouring segments of one record):
@@ -23,10 +22,11 @@ samples. Chosen over a block bootstrap (a refit per replicate: minutes per ident
 scalar effective-sample-size inflation (one factor for all parameters, while the correlation differs by
 parameter: the gravity torque lives in the slow swings, k_e in the fast rotations).
 
-Measured (tools/identify_coverage.py, docs/identify_coverage.md): over 24 emulated truths 76 % of the
-intervals hold the truth, against 61 % before, and 2 of 144 lie 2 half-widths off, against 19. Not 95 %:
-a constant-duty rotation repeats its speed-quantization error every turn, a deterministic error over the
-whole leg that no covariance built from one run's residuals can see.
+Measured (tools/identify_coverage.py, docs/identify_coverage.md): over 24 emulated truths 88 % of the
+intervals hold the truth (76 % before the fit's friction was made exact, 61 % with the classic formula),
+and none of 144 lies 2 half-widths off. Not 95 %: the errors, now without a common bias, spread 1.35 x
+a true interval's; a constant-duty rotation repeats its speed-quantization error every turn, a
+deterministic error over the whole leg that no covariance built from one run's residuals can see.
 """
 
 from __future__ import annotations

@@ -121,8 +121,9 @@ def errors() -> list[tuple[int, str, float]]:
 
 def test_no_estimate_lies_two_half_widths_or_more_off_the_truth(errors: list[tuple[int, str, float]]) -> None:
     """For a true 95 % interval that is a 3.9-sigma event (1 in 11 000 per interval). The old covariance
-    s^2 (J^T J)^-1 had truth 2's Coulomb friction 6.2 and its drag 4.5 half-widths off (now: 1.85 at
-    most). Not a guarantee for every truth: in the 24-truth study 2 of 144 lie just past 2 (2.12, 2.05)."""
+    s^2 (J^T J)^-1 had truth 2's Coulomb friction 6.2 and its drag 4.5 half-widths off (now: 1.31 at
+    most). Not a guarantee for every truth: in the 24-truth study none of 144 lies past 2 (the worst 1.74;
+    with the fit's old tanh friction 2 did, 2.12 and 2.05)."""
     assert len(errors) == 6 * len(TRUTHS)  # one of friction_viscous / damping is estimated per truth
     worst = max(errors, key=lambda e: abs(e[2]))
     assert abs(worst[2]) < 2.0, worst
@@ -133,10 +134,11 @@ def test_no_estimate_lies_two_half_widths_or_more_off_the_truth(errors: list[tup
 
 @pytest.mark.xfail(
     strict=True,
-    reason="coverage is 76 % over 24 truths, not 95 % (4 of these 24 miss): the constant-duty rotations "
-    "repeat their speed-quantization error every turn, and the Coulomb friction is fitted high, the viscous "
-    "term low, on nearly every truth (a common bias, which dithered rotations did not remove: "
-    "docs/identify_coverage.md)",
+    reason="coverage is 88 % over 24 truths, not 95 % (4 of these 24 miss, all within 1.31 half-widths): "
+    "the common bias is gone (the fit's exact Coulomb friction), but the errors spread 1.35 x a true "
+    "interval's (the earlier analysis: the constant-duty rotations repeat their speed-quantization "
+    "error every turn) "
+    "(docs/identify_coverage.md)",
 )
 def test_about_95_percent_of_the_intervals_hold_the_truth(errors: list[tuple[int, str, float]]) -> None:
     """The issue's bar: at most 3 of 24 miss (at a true 95 %, binomial probability 0.97)."""
