@@ -6,9 +6,10 @@
 Each truth (tools/identify_coverage.py's draw_truth and overrides) runs identify's experiment sequence
 against the emulator in virtual time, as `tbg-hil identify --emulator --virtual-time` does. A patch of
 the emulator's present-value refresh (`sim_backend.servo.refresh_present`, tool-only) records the true
-(theta, omega) at every read, and a patch of `EmulatedServo._apply` the physics time of every Goal PWM
-write. The same recorded run is then refitted (`hil.identify.fit.fit_model`, the session's own guess and
-fixed set) with one difference between the fit and the servo removed at a time:
+(theta, omega) at every read, and a patch of `EmulatedServo.write` and `write_or_register` the physics
+time and Goal PWM of every write. The same recorded run is then refitted (`hil.identify.fit.fit_model`,
+the session's own guess and fixed set) with one difference between the fit and the servo removed at a
+time:
 
 - measurement: Present Velocity as read (truncated; the fit corrects by LSB/2) / exact / rounded /
   truncated without the correction; Present Position as read (rounded) / exact;
@@ -129,16 +130,22 @@ def record(seed: int, smooth: bool) -> dict[str, Any]:
     true_at: dict[float, tuple[float, float]] = {}
     writes: list[tuple[float, int]] = []
     captured: dict[str, Any] = {}
-    orig_refresh, orig_apply, orig_fit = servo_mod.refresh_present, servo_mod.EmulatedServo._apply, None
+    servo = servo_mod.EmulatedServo
+    orig_refresh, orig_write, orig_wor = servo_mod.refresh_present, servo.write, servo.write_or_register
     orig_stepper = physics_mod.rigid_stepper
 
     def refresh(sv: Any, s: Any) -> None:
         true_at[s.t] = (s.theta, s.omega)
         orig_refresh(sv, s)
 
-    def apply(self: Any, segs: list) -> None:
-        orig_apply(self, segs)
-        writes.append((self.physics.state.t, self._c.goal_pwm if self._c.torque else 0))
+    def logged(method: Any) -> Any:
+        def wrapper(self: Any, *args: Any) -> int:
+            err = method(self, *args)
+            on = bool(self.register("Torque Enable"))
+            writes.append((self.physics.state.t, self.register("Goal PWM") if on else 0))
+            return err
+
+        return wrapper
 
     orig_fit = session_mod.fit_model
 
@@ -146,14 +153,16 @@ def record(seed: int, smooth: bool) -> dict[str, Any]:
         captured.update(truncated=truncated, guess=dict(guess), fixed=tuple(fixed), period=period)
         return orig_fit(traces, truncated, guess, fixed, period)
 
-    servo_mod.refresh_present, servo_mod.EmulatedServo._apply = refresh, apply
+    servo_mod.refresh_present = refresh
+    servo.write, servo.write_or_register = logged(orig_write), logged(orig_wor)
     session_mod.fit_model = fit_spy
     if smooth:
         physics_mod.rigid_stepper = smooth_stepper
     try:
         result = identify(cfg, IdentifyOptions(emulator=True, virtual_time=True), clock=VirtualClock())
     finally:
-        servo_mod.refresh_present, servo_mod.EmulatedServo._apply = orig_refresh, orig_apply
+        servo_mod.refresh_present = orig_refresh
+        servo.write, servo.write_or_register = orig_write, orig_wor
         session_mod.fit_model = orig_fit
         physics_mod.rigid_stepper = orig_stepper
     assert result.model_fit is not None, result.detail
