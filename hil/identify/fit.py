@@ -14,7 +14,8 @@ joint's whole viscous damping: the gearbox's viscous friction and the pendulum's
 same speed and cannot be told apart at the joint.
 
 The fit is output error with multiple shooting: the records are cut into short segments, each simulated
-(RK4 at the loop period, duty held over each period, sign smoothed over half a velocity LSB) from its own
+(RK4 at the loop period, duty held over each period, the Coulomb friction's reversals and sticking
+resolved inside the step as the gears have them) from its own
 fitted initial state, against Present Position (quantization tick / sqrt 12) and Present Velocity
 (corrected for truncation when the velocity check says so; LSB / sqrt 12). Confidence intervals: the
 sandwich covariance over the segments (hil.identify.covariance: the quantization error is not white, so
@@ -42,7 +43,6 @@ LSB = RAD_S_PER_P2_VEL
 TICK = RAD_PER_TICK
 SIGMA_THETA = TICK / math.sqrt(12.0)
 SIGMA_OMEGA = LSB / math.sqrt(12.0)
-EPS = 0.5 * LSB  # sign smoothing [rad/s]
 FIT_KINDS = ("prbs", "swing", "rotation")
 GLOBALS = ("J", "b", "k_e", "coulomb", "mgl", "a", "mount")
 
@@ -188,33 +188,81 @@ def _ffill(x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _rk4(x: float, w: float, h: float, uf: float, dk: float, mgl: float) -> tuple[float, float]:
+    """One classical RK4 step of ddx = uf - dk dx - mgl sin(x), everything per unit inertia and uf (drive
+    plus friction) held: the scalar step of the few segments that stop inside a step."""
+    hh = 0.5 * h
+    a1 = uf - dk * w - mgl * math.sin(x)
+    v2 = w + hh * a1
+    a2 = uf - dk * v2 - mgl * math.sin(x + hh * w)
+    v3 = w + hh * a2
+    a3 = uf - dk * v3 - mgl * math.sin(x + hh * v2)
+    v4 = w + h * a3
+    a4 = uf - dk * v4 - mgl * math.sin(x + h * v3)
+    h6 = h / 6.0
+    return x + h6 * (w + 2.0 * v2 + 2.0 * v3 + v4), w + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+
+
+def _turn(x: float, w: float, h: float, u: float, dk: float, c: float, mgl: float) -> tuple[float, float]:
+    """A step in which the joint stops (its Euler-predicted end speed changes sign) or starts at rest:
+    RK4 up to the stop, then from rest, stuck while the net torque is within the Coulomb friction c, else
+    sliding toward it (sim_backend.stepper's rule, BAM's clipping of the stopping torque)."""
+    if w != 0.0:
+        f = -c if w > 0.0 else c
+        a1 = u + f - dk * w - mgl * math.sin(x)
+        frac = min(1.0, max(0.0, -w / (h * a1))) if a1 != 0.0 else 1.0
+        x, _ = _rk4(x, w, frac * h, u + f, dk, mgl)
+        h *= 1.0 - frac
+    net = u - mgl * math.sin(x)
+    if abs(net) <= c or h <= 0.0:
+        return x, 0.0
+    return _rk4(x, 0.0, h, u + (-c if net > 0.0 else c), dk, mgl)
+
+
 def simulate(
     p: dict[str, float], seg: Segments, th0: np.ndarray, om0: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """(theta, omega) (S, L) at the sample times from (th0, om0): one RK4 step per sample interval, the
-    sample's duty held over it."""
+    sample's duty held over it, and the Coulomb friction as the servo's gears have it, exactly: -c sign(dq)
+    held over a step, and a step in which the speed would change sign split at the (Euler-predicted)
+    stop, the rest of it from rest (stuck while |net torque| <= c), as sim_backend.stepper does.
+
+    Not a smoothed sign: c tanh(dq / (LSB / 2)) at the loop period, as before, has less friction than the
+    gears through every reversal, and the fit made up for it with a larger Coulomb level and a smaller
+    viscous slope on every truth, even from exact readings (docs/identify_coverage.md, the ablation)."""
     open_ = np.isnan(seg.duty)
-    u = np.where(open_, 0.0, p["a"] * np.nan_to_num(seg.duty) * seg.volts)
-    damp = np.where(open_, 0.0, p["a"] * p["k_e"]) + p["b"]
-    inv_j, c, mgl, mount = 1.0 / p["J"], p["coulomb"], p["mgl"], p["mount"]
+    inv_j = 1.0 / p["J"]
+    # per unit inertia, in x = theta - mount: one multiplication and one subtraction less per stage
+    u = np.where(open_, 0.0, p["a"] * inv_j * np.nan_to_num(seg.duty) * seg.volts)
+    damp = (np.where(open_, 0.0, p["a"] * p["k_e"]) + p["b"]) * inv_j
+    c, mgl, mount = p["coulomb"] * inv_j, p["mgl"] * inv_j, p["mount"]
     n_s, n_l = seg.duty.shape
     th_out, om_out = np.empty((n_s, n_l)), np.empty((n_s, n_l))
-    th, om = th0.astype(float).copy(), om0.astype(float).copy()
-    tanh, sin = np.tanh, np.sin
+    x, om = th0.astype(float) - mount, om0.astype(float).copy()
+    sin, sign = np.sin, np.sign
     for k in range(n_l):
-        th_out[:, k], om_out[:, k] = th, om
+        th_out[:, k], om_out[:, k] = x + mount, om
         uk, dk, h = u[:, k], damp[:, k], seg.dt[:, k]
-
-        def acc(x: np.ndarray, w: np.ndarray, uk: np.ndarray = uk, dk: np.ndarray = dk) -> np.ndarray:
-            return (uk - dk * w - c * tanh(w / EPS) - mgl * sin(x - mount)) * inv_j
-
+        s = sign(om)
+        uf = uk - c * s
+        a1 = uf - dk * om - mgl * sin(x)
+        turn = (om + h * a1) * s <= 0.0  # stops inside the step, or is at rest
         hh = 0.5 * h
-        v2 = om + hh * (a1 := acc(th, om))
-        v3 = om + hh * (a2 := acc(th + hh * om, v2))
-        v4 = om + h * (a3 := acc(th + hh * v2, v3))
-        a4 = acc(th + h * v3, v4)
-        th = th + h / 6.0 * (om + 2.0 * v2 + 2.0 * v3 + v4)
-        om = om + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        v2 = om + hh * a1
+        a2 = uf - dk * v2 - mgl * sin(x + hh * om)
+        v3 = om + hh * a2
+        a3 = uf - dk * v3 - mgl * sin(x + hh * v2)
+        v4 = om + h * a3
+        a4 = uf - dk * v4 - mgl * sin(x + h * v3)
+        h6 = h / 6.0
+        x_n = x + h6 * (om + 2.0 * v2 + 2.0 * v3 + v4)
+        om_n = om + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        if turn.any():
+            for i in np.flatnonzero(turn).tolist():  # a few segments: scalar steps are cheaper
+                x_n[i], om_n[i] = _turn(
+                    float(x[i]), float(om[i]), float(h[i]), float(uk[i]), float(dk[i]), c, mgl
+                )
+        x, om = x_n, om_n
     return th_out, om_out
 
 
