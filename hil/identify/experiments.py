@@ -11,6 +11,11 @@ bridge open):
 - swing (both directions): driven up to the release angle, then torque off (the MX-28's bridge opens:
   no back-EMF braking, unlike Goal PWM 0, which shorts the winding): the free decay gives m g l / J, the
   joint's viscous damping b / J and the Coulomb level;
+- ramps: slow triangular duty ramps 0 -> + -> - -> 0 at two slopes, turning where the joint reaches
+  ramp_angle * release_angle from hanging (or at duty_max): the joint creeps through zero speed, sticks at
+  every reversal and breaks away again, under a load (gravity) and a drive that both change along the
+  ramp: the budget at rest and at low speed, and its dependence on the motor's and the load's torque,
+  which the richer friction model needs (hil.identify.friction_fit);
 - rotation: constant duties over the top in both directions (over the speed range the duty bound
   allows), ending in one more free swing: k_e (the driven damping), Coulomb and viscous friction, and
   gravity over the whole turn; the velocity check uses these long monotonic runs.
@@ -61,6 +66,8 @@ class SequenceSpec:
     breakaway_step_s: float = field(default=0.4, metadata=rng(lo=0.05, hi=5.0, unit="s"))
     breakaway_max: float = field(default=0.08, metadata=rng(lo=0.005, hi=0.5, unit="duty"))
     leg_timeout_s: float = field(default=12.0, metadata=rng(lo=1.0, hi=60.0, unit="s"))
+    ramp_rate: float = field(default=0.03, metadata=rng(lo=0.0, hi=1.0, unit="duty/s"))
+    ramp_angle: float = field(default=0.8, metadata=rng(lo=0.1, hi=1.0))
     seed: int = 14
 
 
@@ -250,6 +257,35 @@ def swing(rig: Rig, spec: SequenceSpec, rest: float, sign: float) -> list[Trace]
     return [up, free]
 
 
+def ramps(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
+    """Two triangular duty ramps (module docstring), at ramp_rate and at 2.5 ramp_rate, each turning at
+    |q - rest| >= ramp_angle * release_angle (kept 0.3 rad inside the angle window) or at duty_max, and
+    ending when the duty is back to 0 after both turns; duty 0 (braking) rest between them."""
+    lo_w, hi_w = rig.sup.limits.angle_window
+    reach = spec.ramp_angle * spec.release_angle
+    turn_hi, turn_lo = min(hi_w - 0.3, rest + reach), max(lo_w + 0.3, rest - reach)
+    out = []
+    for i, rate in enumerate((spec.ramp_rate, 2.5 * spec.ramp_rate)):
+        state = {"duty": 0.0, "slope": rate, "turns": 0, "t": 0.0}
+
+        def policy(t: float, q: float, _dq: float, st: dict = state) -> float:
+            st["duty"] += st["slope"] * (t - st["t"])
+            st["t"] = t
+            up, down = st["slope"] > 0 and st["turns"] == 0, st["slope"] < 0 and st["turns"] == 1
+            if (up and (q >= turn_hi or st["duty"] >= spec.duty_max)) or (
+                down and (q <= turn_lo or st["duty"] <= -spec.duty_max)
+            ):
+                st["slope"], st["turns"] = -st["slope"], st["turns"] + 1
+            return _clip(st["duty"], spec)
+
+        def done(_t: float, _q: float, _dq: float, st: dict = state) -> bool:
+            return st["turns"] == 2 and st["duty"] >= 0.0
+
+        out.append(rig.leg(f"ramp {i + 1}", "ramp", 2.0 * spec.leg_timeout_s, policy, done))
+        out.append(rig.leg("rest", "rest", 0.3, lambda _t, _q, _dq: 0.0))
+    return out
+
+
 def rotations(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
     """Over the top and back at duty_max, then once more at 0.65 duty_max ending one turn on, released
     about release_angle short of hanging (a last free decay). Turn-around angles keep 0.6 rad inside
@@ -286,6 +322,8 @@ def run_sequence(rig: Rig, spec: SequenceSpec) -> SequenceRecord:
     if spec.prbs_s > 0:
         traces.append(prbs(rig, spec))
         traces.append(rig.leg("rest", "rest", 0.3, lambda _t, _q, _dq: None))
+    if spec.ramp_rate > 0:
+        traces += ramps(rig, spec, rest)
     for sign in (1.0, -1.0):
         traces += swing(rig, spec, rest, sign)
     traces += rotations(rig, spec, rest)

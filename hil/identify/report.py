@@ -72,6 +72,9 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     from hil.wiring.experiment import motor_model
 
     fit, model, motor = result.model_fit, result.model, motor_model(cfg)
+    choice = getattr(result, "friction", None)  # hil.identify.friction_fit: the richer model if supported
+    if choice is not None and choice.chosen == "stribeck-load":
+        fit = choice.rich
     g, l, fv, kt = model.gravity, model.length, motor.friction_viscous, motor.k_t
     out = []
 
@@ -112,6 +115,10 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
         add("model.damping", lambda p: (p["b"] - fv) / l**2, "kg/s", torque)
     add("model.rotor_inertia", lambda p: p["J"] - p["mgl"] * l / g, "kg m^2", torque)
     add("model.mount_angle", lambda p: math.remainder(p["mount"], 2 * math.pi), "rad")
+    if choice is not None:
+        from hil.identify.friction_report import friction_estimates
+
+        out += friction_estimates(choice)
     return out
 
 
@@ -163,6 +170,8 @@ def toml_fragment(
     ]
     if result.stiction is not None and math.isfinite(result.stiction.value):
         lines.append(f"# breakaway (static friction) {result.stiction.value:.4f} N m (not in the model)")
+    if getattr(result, "friction", None) is not None:
+        lines.append(f"# {result.friction.verdict()}")
     if result.velocity is not None:
         lines.append(
             f"# Present Velocity reads {result.velocity.offset_lsb:+.2f} LSB on average against the position"

@@ -46,7 +46,7 @@ from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
 from hil.wiring.group import emulator_connect, joint_group
-from hil.wiring.servo_models import capability, is_current_mode, motor_for, run_servo
+from hil.wiring.servo_models import capability, gear_friction, is_current_mode, motor_for, run_servo
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,19 +123,22 @@ def driver_motor_model(cfg: AppConfig) -> MotorModel:
 
 
 def friction_compensation(cfg: AppConfig) -> FrictionCompensation | None:
-    """The loop's feed-forward (mode "reference") from [motor]'s identified friction, else None."""
+    """The loop's feed-forward (mode "reference") from [motor]'s identified friction (Coulomb-viscous, or
+    with the richer terms of hil.models.gear_friction when [motor] has any), else None."""
     ctrl = cfg.controller
     if ctrl.friction_compensation != "reference":
         return None
     from drivers.control_table import RAD_S_PER_P2_VEL
 
     motor = motor_model(cfg)
+    gear = gear_friction(cfg, motor)  # [motor]'s richer terms (identify's fragment), if any
     return FrictionCompensation(
         motor.friction_coulomb,
         motor.friction_viscous,
         ctrl.friction_deadband,
         back_emf=0.0 if is_current_mode(cfg) else motor.damping,  # current mode: no back-EMF term
         velocity_lsb=RAD_S_PER_P2_VEL if ctrl.velocity_truncated else 0.0,
+        gear=gear if gear.rich else None,
     )
 
 

@@ -1,0 +1,41 @@
+"""The friction model's rows of the identify fragment ([motor] friction_* beyond Coulomb-viscous, the keys of
+hil.models.gear_friction.RICH_KEYS) from hil.identify.friction_fit's choice.
+
+The fragment always names the whole friction model, so that `run --params` never mixes it with richer terms
+left in the config: the richer model's estimates with 95 % intervals when the held-out data support it,
+else every richer term written as 0 (the Coulomb-viscous model) with the verdict as its source.
+"""
+
+from __future__ import annotations
+
+from hil.identify.friction_fit import ALPHA, RICH, FrictionChoice
+from hil.identify.report import Z95, Estimate
+
+__all__ = ["friction_estimates"]
+
+UNITS = {"stribeck": "N m", "stribeck_velocity": "rad/s"}
+
+
+def friction_estimates(choice: FrictionChoice) -> list[Estimate]:
+    """The [motor] rows of the chosen friction model (module docstring)."""
+    out = []
+    rich = choice.chosen == "stribeck-load"
+    held = (
+        f"held out: {choice.held_out_rich * 1e3:.3f} vs {choice.held_out_cv * 1e3:.3f} mrad Coulomb-viscous"
+    )
+    for name in RICH:
+        unit = UNITS.get(name, "1")
+        if rich:
+            fit = choice.rich
+            source = "torque" if name == "stribeck" else "ratio"
+            note = f"fit (Stribeck + load model; {held})" + (
+                "; scales with the assumed k_t/R" if source == "torque" else ""
+            )
+            out.append(Estimate(f"motor.friction_{name}", fit.params[name], Z95 * fit.sd(name), unit, note))
+        else:
+            value = 1.0 if name == "stribeck_velocity" else 0.0
+            out.append(
+                Estimate(f"motor.friction_{name}", value, 0.0, unit, f"fixed: Coulomb-viscous ({held})")
+            )
+    out.append(Estimate("motor.friction_stribeck_exponent", ALPHA, 0.0, "1", "fixed: identify's alpha"))
+    return out
