@@ -53,6 +53,9 @@ def register(subparsers: Any) -> None:
                    help="the torque scale: 'motor' = k_t/R of [motor] (datasheet stall torque, default), "
                    "'mass' = [model] mass weighed on a scale")  # fmt: skip
     p.add_argument("--joint", metavar="NAME", help="which [[joint]] (when the config has several)")
+    p.add_argument("--friction", choices=("auto", "coulomb-viscous", "stribeck-load"), default="auto",
+                   help="the friction model the fragment carries: 'auto' = the one the held-out data "
+                   "support (the richer only if its held-out RMS is 10 %% lower); or force one")  # fmt: skip
     p.set_defaults(func=handle)
 
 
@@ -138,6 +141,10 @@ def handle(args: argparse.Namespace) -> int:
                 result.exit_code or 1,
             )
         return result.exit_code or 1
+    if args.friction != "auto" and result.friction is not None:  # the user's choice over the rule's
+        result = dataclasses.replace(
+            result, friction=dataclasses.replace(result.friction, chosen=args.friction)
+        )
     ests = estimates(cfg, result, args.anchor)
     notes = warnings(ests, result)
     fragment = toml_fragment(cfg, result, ests, notes)
