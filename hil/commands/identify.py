@@ -170,6 +170,13 @@ def handle(args: argparse.Namespace) -> int:
                 "omega_rms": result.model_fit.rms_omega,
                 "variance_ratio": result.model_fit.s2,
             },
+            "friction": None
+            if result.friction is None
+            else {
+                "chosen": result.friction.chosen,
+                "held_out_rms_coulomb_viscous": result.friction.held_out_cv,
+                "held_out_rms_stribeck_load": result.friction.held_out_rich,
+            },
             "warnings": notes,
             "params": args.out,
             "figures": figures,
@@ -177,6 +184,8 @@ def handle(args: argparse.Namespace) -> int:
         _print_json(out, 0)
         return 0
     _print_table(ests, result)
+    if result.friction is not None:
+        print(result.friction.verdict())
     for w in notes:
         print(f"warning: {w}", file=sys.stderr)
     print(

@@ -43,7 +43,7 @@ from scipy.optimize import least_squares
 from scipy.sparse import csr_matrix
 
 from hil.identify.experiments import Trace
-from hil.identify.fit import SIGMA_THETA, TICK, ModelFit, Segments, _ffill, corrected_speed
+from hil.identify.fit import SIGMA_THETA, TICK, ModelFit, Segments, corrected_speed
 
 __all__ = ["FrictionChoice", "choose_friction", "fit_friction", "held_out_rms", "simulate", "windows"]
 
@@ -71,7 +71,7 @@ def windows(traces: Sequence[Trace], truncated: bool, period: float, length: int
             continue
         ok = np.isfinite(tr.theta) & np.isfinite(tr.dtheta)
         steps = np.append(np.diff(tr.t), period)
-        volts = _ffill(tr.voltage)
+        volts = _held(tr.voltage)
         om, sd = corrected_speed(np.nan_to_num(tr.dtheta), truncated)
         k = 0
         while k < ok.size:
@@ -101,6 +101,17 @@ def windows(traces: Sequence[Trace], truncated: bool, period: float, length: int
         raise ValueError("no data to fit the friction on: no breakaway, prbs, swing, rotation or ramp leg")
     cols = [np.stack([r[c] for r in rows]) for c in range(7)]
     return Segments(*cols, origin=tuple(origin))
+
+
+def _held(x: np.ndarray) -> np.ndarray:
+    """The supply reading held over missed reads (the first valid one before any; 12 V if none)."""
+    ok = np.isfinite(x)
+    if not ok.any():
+        return np.full(x.shape, 12.0)
+    idx = np.maximum.accumulate(np.where(ok, np.arange(x.size), 0))
+    out = x[idx]
+    out[: int(np.argmax(ok))] = x[int(np.argmax(ok))]
+    return out
 
 
 def split(seg: Segments) -> tuple[Segments, Segments]:

@@ -9,15 +9,17 @@ else every richer term written as 0 (the Coulomb-viscous model) with the verdict
 from __future__ import annotations
 
 from hil.identify.friction_fit import ALPHA, RICH, FrictionChoice
-from hil.identify.report import Z95, Estimate
 
-__all__ = ["friction_estimates"]
+__all__ = ["friction_rows"]
+
+Row = tuple[str, float, float, str, str]  # key, value, standard deviation, unit, source (report.Estimate)
 
 UNITS = {"stribeck": "N m", "stribeck_velocity": "rad/s"}
 
 
-def friction_estimates(choice: FrictionChoice) -> list[Estimate]:
-    """The [motor] rows of the chosen friction model (module docstring)."""
+def friction_rows(choice: FrictionChoice) -> list[Row]:
+    """The [motor] rows of the chosen friction model (module docstring); hil.identify.report makes them
+    Estimates (the 95 % half-width from the standard deviation)."""
     out = []
     rich = choice.chosen == "stribeck-load"
     held = (
@@ -31,11 +33,9 @@ def friction_estimates(choice: FrictionChoice) -> list[Estimate]:
             note = f"fit (Stribeck + load model; {held})" + (
                 "; scales with the assumed k_t/R" if source == "torque" else ""
             )
-            out.append(Estimate(f"motor.friction_{name}", fit.params[name], Z95 * fit.sd(name), unit, note))
+            out.append((f"motor.friction_{name}", fit.params[name], fit.sd(name), unit, note))
         else:
             value = 1.0 if name == "stribeck_velocity" else 0.0
-            out.append(
-                Estimate(f"motor.friction_{name}", value, 0.0, unit, f"fixed: Coulomb-viscous ({held})")
-            )
-    out.append(Estimate("motor.friction_stribeck_exponent", ALPHA, 0.0, "1", "fixed: identify's alpha"))
+            out.append((f"motor.friction_{name}", value, 0.0, unit, f"fixed: Coulomb-viscous ({held})"))
+    out.append(("motor.friction_stribeck_exponent", ALPHA, 0.0, "1", "fixed: identify's alpha"))
     return out

@@ -116,9 +116,9 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     add("model.rotor_inertia", lambda p: p["J"] - p["mgl"] * l / g, "kg m^2", torque)
     add("model.mount_angle", lambda p: math.remainder(p["mount"], 2 * math.pi), "rad")
     if choice is not None:
-        from hil.identify.friction_report import friction_estimates
+        from hil.identify.friction_report import friction_rows
 
-        out += friction_estimates(choice)
+        out += [Estimate(k, v, Z95 * sd, unit, src) for k, v, sd, unit, src in friction_rows(choice)]
     return out
 
 
