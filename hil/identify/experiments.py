@@ -66,8 +66,8 @@ class SequenceSpec:
     breakaway_step_s: float = field(default=0.4, metadata=rng(lo=0.05, hi=5.0, unit="s"))
     breakaway_max: float = field(default=0.08, metadata=rng(lo=0.005, hi=0.5, unit="duty"))
     leg_timeout_s: float = field(default=12.0, metadata=rng(lo=1.0, hi=60.0, unit="s"))
-    ramp_rate: float = field(default=0.06, metadata=rng(lo=0.0, hi=1.0, unit="duty/s"))
-    ramp_angle: float = field(default=0.5, metadata=rng(lo=0.1, hi=1.0))
+    ramp_rate: float = field(default=0.08, metadata=rng(lo=0.0, hi=1.0, unit="duty/s"))
+    ramp_angle: float = field(default=0.4, metadata=rng(lo=0.1, hi=1.0))
     seed: int = 14
 
 
@@ -257,13 +257,14 @@ def swing(rig: Rig, spec: SequenceSpec, rest: float, sign: float) -> list[Trace]
     return [up, free]
 
 
-RAMP_CREEP = 0.4  # [rad/s] a ramp holds its duty above this speed and backs off at three times it
+RAMP_CREEP = 0.6  # [rad/s] a ramp holds its duty above this speed and backs off at three times it
 
 
 def ramps(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
-    """Two triangular duty ramps (module docstring), at ramp_rate and at 3 ramp_rate, each turning at
+    """Two triangular duty ramps (module docstring): a full cycle at ramp_rate and the negative half at
+    3 ramp_rate, each turning at
     |q - rest| >= ramp_angle * release_angle (kept 0.3 rad inside the angle window) or at duty_max, and
-    ending when the duty is back to 0 after both turns; duty 0 (braking) rest between them.
+    ending when the duty is back to 0 after its turns; duty 0 (braking) rest between them.
 
     Quasi-static by construction, whatever the servo's torque per duty: the duty ramps only while the
     joint creeps (|dq| < RAMP_CREEP), holds above that and backs off at ten times the rate above three times
@@ -273,8 +274,9 @@ def ramps(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
     reach = spec.ramp_angle * spec.release_angle
     turn_hi, turn_lo = min(hi_w - 0.6, rest + reach), max(lo_w + 0.6, rest - reach)
     out = []
-    for i, rate in enumerate((spec.ramp_rate, 3.0 * spec.ramp_rate)):
-        state = {"duty": 0.0, "slope": rate, "turns": 0, "t": 0.0}
+    # (rate, first direction, turns): a full 0 -> + -> - -> 0 cycle, then the faster half 0 -> - -> 0
+    for i, (rate, first, need) in enumerate(((spec.ramp_rate, 1.0, 2), (3.0 * spec.ramp_rate, -1.0, 1))):
+        state = {"duty": 0.0, "slope": first * rate, "turns": 0, "t": 0.0}
 
         def policy(t: float, q: float, dq: float, st: dict = state, rate: float = rate) -> float:
             dt, st["t"] = t - st["t"], t
@@ -283,20 +285,21 @@ def ramps(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
                 st["duty"] -= math.copysign(10.0 * rate * dt, st["slope"])
             elif abs(dq) < RAMP_CREEP:
                 st["duty"] += st["slope"] * dt
-            up, down = st["slope"] > 0 and st["turns"] == 0, st["slope"] < 0 and st["turns"] == 1
-            if (up and (q >= turn_hi or st["duty"] >= spec.duty_max)) or (
-                down and (q <= turn_lo or st["duty"] <= -spec.duty_max)
+            up, d = st["slope"] > 0, st["duty"]
+            if (up and (q >= turn_hi or d >= spec.duty_max)) or (
+                not up and (q <= turn_lo or d <= -spec.duty_max)
             ):
                 st["slope"], st["turns"] = -st["slope"], st["turns"] + 1
             st["duty"] = _clip(st["duty"], spec)
             return st["duty"]
 
-        def done(_t: float, q: float, _dq: float, st: dict = state) -> bool:
+        def done(_t: float, q: float, _dq: float, st: dict = state, need: int = need) -> bool:
             past = q > turn_hi + 0.3 or q < turn_lo - 0.3
-            return past or (st["turns"] == 2 and st["duty"] >= 0.0)
+            back = st["turns"] == need and st["duty"] * st["slope"] >= 0.0  # back through duty 0
+            return past or back
 
         out.append(rig.leg(f"ramp {i + 1}", "ramp", 2.0 * spec.leg_timeout_s, policy, done))
-        out.append(rig.leg("rest", "rest", 0.5, lambda _t, _q, _dq: 0.0))
+        out.append(rig.leg("rest", "rest", 0.3, lambda _t, _q, _dq: 0.0))
     return out
 
 

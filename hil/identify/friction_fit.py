@@ -6,8 +6,11 @@ hil.identify.fit with the friction as a budget applied by clipping the stopping 
 arXiv 2410.08650; facts/actuator-models.md), semi-implicit Euler at a quarter of the loop period:
 
     tau_m = a (d V - k_e dq)  (0 with the bridge open),   tau_e = -m g l sin(q - mount)
-    tau_net = tau_m + tau_e - b dq,   tau_stop = J dq / h + tau_net
-    friction = -clip(tau_stop, -tau_fm, tau_fm),   dq += h (tau_net + friction) / J,   q += h dq
+    D = a k_e (driven) + b,   tau_stop = (J / h - D / 2) dq + a d V + tau_e
+    friction = -clip(tau_stop, -tau_fm, tau_fm),   dq <- (tau_stop + friction) / (J / h + D / 2),   q += h dq
+
+(the damping at the step's mean speed: trapezoidal, second order in it; a stopping torque within the
+budget ends the step at rest exactly)
 
 A joint whose stopping torque is within the budget stops exactly (no tanh creep), so unlike the tanh fit
 of hil.identify.fit every sample counts, the stuck ones included: sticking at the ramps' reversals and the
@@ -157,12 +160,14 @@ def _run(
         th_out[:, k], om_out[:, k] = th, om
         uk, kbk, h = u[:, k], kb[:, k], dt[:, k] / n_sub
         jh = j / h
+        half_d = 0.5 * (kbk + b)
         for _ in range(n_sub):
-            tau_m = uk - kbk * om
+            # the damping (back-EMF and viscous) at the step's mean speed (trapezoidal: explicit damping
+            # would bias the fitted b by the back-EMF's h/2 share), the budget clipping what would stop it
             tau_e = -mgl * sin(th - mount)
-            net = tau_m + tau_e - b * om
-            fm = _budget(p, tau_m, tau_e, om) if rich else fc
-            om = om + (net - clip(jh * om + net, -fm, fm)) / jh
+            fm = _budget(p, uk - kbk * om, tau_e, om) if rich else fc
+            stop = (jh - half_d) * om + uk + tau_e
+            om = (stop - clip(stop, -fm, fm)) / (jh + half_d)
             th = th + h * om
     return th_out, om_out
 
