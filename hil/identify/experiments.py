@@ -261,7 +261,7 @@ RAMP_CREEP = 0.6  # [rad/s] a ramp holds its duty above this speed and backs off
 
 
 def ramps(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
-    """Two triangular duty ramps (module docstring): a full cycle at ramp_rate and the negative half at
+    """Two triangular duty ramps (module docstring): a full cycle at ramp_rate and the positive half at
     3 ramp_rate, each turning at
     |q - rest| >= ramp_angle * release_angle (kept 0.3 rad inside the angle window) or at duty_max, and
     ending when the duty is back to 0 after its turns; duty 0 (braking) rest between them.
@@ -274,8 +274,9 @@ def ramps(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
     reach = spec.ramp_angle * spec.release_angle
     turn_hi, turn_lo = min(hi_w - 0.6, rest + reach), max(lo_w + 0.6, rest - reach)
     out = []
-    # (rate, first direction, turns): a full 0 -> + -> - -> 0 cycle, then the faster half 0 -> - -> 0
-    for i, (rate, first, need) in enumerate(((spec.ramp_rate, 1.0, 2), (3.0 * spec.ramp_rate, -1.0, 1))):
+    # (rate, first direction, turns): a full 0 -> + -> - -> 0 cycle, then the faster half 0 -> + -> 0 (the
+    # first ends with the joint on the negative side)
+    for i, (rate, first, need) in enumerate(((spec.ramp_rate, 1.0, 2), (3.0 * spec.ramp_rate, 1.0, 1))):
         state = {"duty": 0.0, "slope": first * rate, "turns": 0, "t": 0.0}
 
         def policy(t: float, q: float, dq: float, st: dict = state, rate: float = rate) -> float:
