@@ -29,11 +29,12 @@ Which terms, and why (what a position/velocity reading in PWM mode can tell apar
   the fit finds no direction in the data that the linear terms do not already explain.
 
 Held-out validation: the records are cut into windows of WINDOW samples, taken alternately for the fit
-and for validation (so both sets span every leg kind). The fit is multiple shooting on its windows (each
-window's initial state fitted with the globals). On the held-out windows the globals are frozen and only
-each window's initial state (two numbers per WINDOW samples, a nuisance both models get alike) is fitted;
-their position RMS is the held-out error. The richer model is chosen only when its held-out RMS is lower
-than the Coulomb-viscous one's by MARGIN (relative) and by at least a tenth of an encoder tick.
+and for validation (so both sets span every leg kind; at most MAX_WINDOWS each, evenly spread). The fit
+is multiple shooting on its windows (each window's initial state fitted with the globals). On the
+held-out windows the globals are frozen and only each window's initial state (two numbers per WINDOW
+samples, a nuisance both models get alike) is fitted; their position RMS is the held-out error. The
+richer model is chosen only when its held-out RMS is lower than the Coulomb-viscous one's by MARGIN
+(relative) and by at least a tenth of an encoder tick.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ RICH = ("stribeck", "stribeck_velocity", "load_motor", "load_external", "load_mo
 ALPHA = 1.0  # the Stribeck exponent, fixed (module docstring)
 N_SUB = 4  # Euler substeps per loop period
 WINDOW = 250  # samples per window
+MAX_WINDOWS = 40  # per set (fit, held out)
 MARGIN = 0.10  # the richer model must lower the held-out RMS by this fraction
 ABS_MARGIN = 0.1 * TICK  # ... and by at least this [rad]
 CV_ZERO = {"stribeck": 0.0, "stribeck_velocity": 1.0, "load_motor": 0.0, "load_external": 0.0,
@@ -127,7 +129,12 @@ def split(seg: Segments) -> tuple[Segments, Segments]:
     n = seg.duty.shape[0]
     if n < 2:
         raise ValueError("too little data to hold any out: record a longer sequence")
-    return take(np.arange(0, n, 2)), take(np.arange(1, n, 2))
+    fit, held = np.arange(0, n, 2), np.arange(1, n, 2)
+    # at most MAX_WINDOWS each, evenly spread over the sequence: the fits' cost stays bounded (about a
+    # minute of CPU) however long the legs ran, and every leg kind stays in both sets
+    fit = fit[np.unique(np.linspace(0, fit.size - 1, min(fit.size, MAX_WINDOWS)).round().astype(int))]
+    held = held[np.unique(np.linspace(0, held.size - 1, min(held.size, MAX_WINDOWS)).round().astype(int))]
+    return take(fit), take(held)
 
 
 def _budget(p: dict, tau_m: np.ndarray, tau_e: np.ndarray, om: np.ndarray) -> np.ndarray:
