@@ -33,7 +33,10 @@ def friction_rows(choice: FrictionChoice) -> list[Row]:
             note = f"fit (Stribeck + load model; {held})" + (
                 "; scales with the assumed k_t/R" if source == "torque" else ""
             )
-            out.append((f"motor.friction_{name}", fit.params[name], fit.sd(name), unit, note))
+            value = fit.params[name]
+            if name != "stribeck_velocity" and value < 1e-6:  # at its bound: absent, not estimated
+                note = f"constrained: 0, the term is absent (Stribeck + load model; {held})"
+            out.append((f"motor.friction_{name}", value, fit.sd(name), unit, note))
         else:
             value = 1.0 if name == "stribeck_velocity" else 0.0
             out.append((f"motor.friction_{name}", value, 0.0, unit, f"fixed: Coulomb-viscous ({held})"))
