@@ -154,6 +154,7 @@ class WatchdogTripped(BenchError):
         self.servo_id = servo_id
         self.gap_s = gap_s
         self.watchdog_s = watchdog_s
+        self.guess = ""  # the "held up on the way" inference, which a caller with a clock may refute
         if gap_s is not None and watchdog_s is not None and gap_s < watchdog_s:
             # the host kept its rhythm, so the silence happened on the way: say so rather than blame the loop
             why = (
@@ -161,6 +162,7 @@ class WatchdogTripped(BenchError):
                 f"{watchdog_s * 1e3:.0f} ms watchdog, so packets were held up on the way: a stalled USB "
                 f"adapter, a loaded machine or an emulator process that did not run)"
             )
+            self.guess = why
         elif gap_s is not None:
             why = f" (host silent for {gap_s * 1e3:.0f} ms: the control loop missed its deadlines)"
         else:
@@ -283,4 +285,17 @@ class ServoReset(BenchError):
         super().__init__(
             f"servo ID {servo_id} reset itself while armed (its Bus Watchdog reads 0 again; a brown-out "
             f"or a reboot): torque is off; check the supply under load (>= 11 V) and its wiring, then rerun"
+        )
+
+
+class TorqueSwitchedOff(BenchError):
+    """Torque Enable reads 0 on a servo this host armed, without a hardware error, a watchdog trip or a
+    reset: something else on the bus wrote Torque Enable 0."""
+
+    def __init__(self, servo_id: int) -> None:
+        self.servo_id = servo_id
+        super().__init__(
+            f"servo ID {servo_id}: torque switched off by another client (Torque Enable reads 0 while "
+            f"armed): another program on this bus (a second tbg-hil, Dynamixel Wizard, a ROS node) or a "
+            f"controller wired to it wrote Torque Enable 0; close it and run again"
         )

@@ -104,7 +104,6 @@ class EmulatedServo:
         self.model: FirmwareModel = model or FIRMWARE_MODELS[30]
         self.table: ControlTable = self.model.table if protocol == 2 else TABLES[1]
         self._current_unit = (self.model.current_unit or 0.0) if protocol == 2 else 0.0
-        self._i_goal = 0.0
         self.srl_addr = self.table["Status Return Level"].addr
         self._id_addr = self.table["ID"].addr
         self._rdt_addr = self.table["Return Delay Time"].addr
@@ -136,6 +135,15 @@ class EmulatedServo:
     def cache(self) -> FirmwareCache:  # the decoded registers the firmware loop runs on
         return self._c
 
+    @property
+    def brought_to(self) -> float:  # [s] the emulated time this servo's physics has been brought to
+        return self._t
+
+    @property
+    def current_unit(self) -> float:
+        """[A] per LSB of Goal/Present Current (the model's); 0.0 without current sensing (or on 1.0)."""
+        return self._current_unit
+
     # ---- lifecycle -------------------------------------------------------------------------------------
     def power_up(self) -> None:
         """Power-up / REBOOT: RAM to defaults, EEPROM kept, errors cleared, multi-turn count re-based."""
@@ -157,7 +165,7 @@ class EmulatedServo:
         else:
             self._set("Torque Limit", self._get("Max Torque"))
         self._refresh_cache()
-        self._refresh_present(self.physics.state)
+        refresh_present(self, self.physics.state)
         goal = self.table["Goal Position"]
         self._set(goal.name, min(max(self._get("Present Position"), goal.lo), goal.hi))
         self._refresh_cache()
@@ -171,7 +179,7 @@ class EmulatedServo:
     def clear_multi_turn(self) -> None:
         """CLEAR: the multi-turn count back into 0..4095."""
         self._rebase_turns()
-        self._refresh_present(self.physics.state)
+        refresh_present(self, self.physics.state)
         self.loop.reset(self._present_loop_pos(self.physics.state.theta))
 
     # ---- register access ---------------------------------------------------------------------------------
@@ -328,9 +336,6 @@ class EmulatedServo:
             self._t = t
         else:
             s = self.physics.state
-        self._refresh_present(s)
-
-    def _refresh_present(self, s: PhysicsState) -> None:
         refresh_present(self, s)
 
     def true_state(self) -> ServoTrueState:

@@ -17,7 +17,9 @@ which they become readable:
 
 A host at a baud rate no servo listens at gets no valid reply, as on a real bus (the servos' UARTs see
 framing errors). Instruction packets pass the fault injector (`sim_backend.faults`) before any servo
-hears them; each servo's supply follows `sim_backend.supply` when `[emulator.supply]` is set.
+hears them; each servo's supply follows `sim_backend.supply` when `[emulator.supply]` is set. On a
+`sim_backend.catchup.LaggingClock` a packet's catch-up integration is bounded: an emulator that cannot keep
+up with real time drops behind it (`clock.lag`) instead of making every transaction longer than the last.
 `bus.counters` counts received instruction packets and sent status packets per instruction name, so a
 test can prove what one control cycle costs on the wire.
 """
@@ -27,12 +29,13 @@ from __future__ import annotations
 import heapq
 import math
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import serial
 from dynamixel_sdk import PortHandler
 
+from sim_backend.catchup import LaggingClock
 from sim_backend.chain import ChainParams, ChainPlant
 from sim_backend.clock import Clock
 from sim_backend.control_table import code_from_baud
@@ -107,6 +110,10 @@ class EmulatedBus:
             self.set_supply(supply)
         self._last_rx = -math.inf
         self._rx_baud: int | None = None
+        self._t_caught = clock.now()  # every servo's physics is at least here (see _catch_up)
+        # True while a packet waits for the bus (the pty server's reader): an idle tick's catch-up stops at
+        # the end of its chunk and leaves the rest to the packet and the next tick, nothing dropped
+        self.yield_to: Callable[[], bool] | None = None
 
     def servo(self, servo_id: int) -> EmulatedServo:
         for s in self.servos:
@@ -132,18 +139,59 @@ class EmulatedBus:
 
     def tick(self, now: float | None = None) -> None:
         """Bring every servo's physics up to `now` (the pty server calls this while idle, so that a packet
-        never waits for a long catch-up integration)."""
-        now = self.clock.now() if now is None else now
+        never waits for a long catch-up integration), and on a LaggingClock on towards the host's time
+        within the same budget, paying the lag back (sim_backend.catchup)."""
+        now = self._catch_up(self.clock.now() if now is None else now, recover=True)
         self._run_delayed(now)
+        self._bring(now)
+
+    def _bring(self, t: float) -> None:
         for s in self.servos:
             if self._supplies:
-                self._power(s, now)
-            s.update(now)
+                self._power(s, t)
+            s.update(t)
+
+    def _catch_up(self, now: float, packet: bool = False, recover: bool = False) -> float:
+        """On a LaggingClock: every servo brought towards `now` in chunks until the host's time budget (a
+        received `packet`'s, or an idle tick's) is spent; with `recover`, on past `now` towards the host's
+        time (now + lag) while budget remains, the part reached taken off the lag. The time reached: now,
+        later by what was recovered, or earlier with the rest dropped into the clock's lag. Otherwise
+        `now`, the servos left to integrate it themselves."""
+        clock = self.clock
+        if not isinstance(clock, LaggingClock):
+            return now
+        goal = now + clock.lag if recover else now
+        # _t_caught moves only when every servo is brought (a servo at another baud hears no packet)
+        if goal - self._t_caught <= clock.chunk:
+            clock.recover(goal - now)
+            return goal
+        start = clock.host.now()
+        budget = clock.packet_budget if packet else clock.budget
+        yield_to = None if packet else self.yield_to
+        t = self._t_caught
+        while t < goal:
+            t = min(t + clock.chunk, goal)
+            self._bring(t)
+            if t < goal and yield_to is not None and yield_to():
+                self._t_caught = t  # the packet's own catch-up goes on from here: nothing is dropped
+                clock.recover(t - now)
+                return t
+            if t < goal and clock.host.now() - start > budget:
+                # never back behind a servo already brought further by a reader outside the bus (the
+                # emulator's Rerun monitor samples `true_state()`): the emulated time must not repeat
+                t = max(t, *(s.brought_to for s in self.servos))
+                break
+        if t < now:
+            clock.drop(now - t, armed=any(s.mem_get("Torque Enable") for s in self.servos))
+        else:
+            clock.recover(t - now)
+        self._t_caught = t
+        return t
 
     # ---- host -> servos ----------------------------------------------------------------------------------
     def receive(self, data: bytes, baud: int, t: float | None = None) -> None:
         """Bytes from the host, written at `baud`, finishing their write at `t` (default: now)."""
-        now = self.clock.now() if t is None else t
+        now = self._catch_up(self.clock.now() if t is None else t, packet=True)
         self._run_delayed(now)
         self._out.request(now)  # a late reply held for the next request lands in this transaction
         if baud != self._rx_baud or (self.wire_timing and now - self._last_rx > INTER_BYTE_TIMEOUT):

@@ -99,20 +99,44 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/sim_backend/test_physics.py",
             "tests/sim_backend/test_physics_timing.py",
             "tests/sim_backend/test_backlash_contact.py",
+            "tests/sim_backend/test_physics_equations.py",
+            "tests/sim_backend/test_physics_steps.py",
         ],
     ),
     "stepper": (
         "sim_backend/stepper.py",
         [
             "tests/sim_backend/test_backlash_contact.py",
+            "tests/sim_backend/test_bite_stepper.py",
             "tests/sim_backend/test_physics.py",
             "tests/sim_backend/test_physics_friction.py",
+            # under mutmut's trampoline these ran 1-70 s each (10 s of emulated hold at a fine step, the
+            # bam comparison's long drives, the fine-step reference) and every surviving contact and slide
+            # mutant ran them all; test_bite_stepper.py's closed forms, the breakaway, steady-speed and
+            # coulomb/stribeck drive cases check the same step (physics' selection keeps test_physics.py)
+            "--deselect",
+            "tests/sim_backend/test_physics.py::test_backlash_pendulum_matches_a_fine_step_reference",
+            "--deselect",
+            "tests/sim_backend/test_physics.py::test_one_call_and_many_uneven_calls_give_the_same_state",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_hold_against_gravity_on_the_bench_pendulum_matches_the_source_to_one_tick",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_with_backlash_a_joint_held_by_the_gear_friction_stays_within_a_tick_for_10_s",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_a_joint_at_rest_under_a_torque_below_the_budget_does_not_move_one_tick_in_10_s",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_each_term_drives_and_back_drives_like_bams_integration[quadratic]",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_each_term_drives_and_back_drives_like_bams_integration[directional]",
+            "--deselect",
+            "tests/sim_backend/test_physics_friction.py::test_each_term_drives_and_back_drives_like_bams_integration[load-dependent]",
         ],
     ),
     "coupled": (
         "sim_backend/coupled.py",
         [
             "tests/sim_backend/test_coupled_back_emf.py",
+            "tests/sim_backend/test_coupled_joints.py",
             "tests/hil/test_coupled_arm.py",
             "tests/sim_backend/test_physics_timing.py",
         ],
@@ -124,6 +148,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_schedule_and_turns.py",
             "tests/hil/test_feasibility_own_supply.py",
             "tests/hil/test_pendulum.py",
+            "tests/hil/test_pendulum_controller.py",
         ],
     ),
     "arm": (
@@ -132,17 +157,87 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/hil/test_arm_computed_torque.py",
             "tests/hil/test_arm_feasibility.py",
             "tests/hil/test_feasibility_own_supply.py",
+            "tests/hil/test_arm_controller.py",
         ],
     ),
     "rigid_body": (
         "hil/models/rigid_body.py",
         [
             "tests/hil/test_rigid_body.py",
+            "tests/hil/test_rigid_body_checks.py",
             "tests/hil/test_arm_computed_torque.py",
             "tests/hil/test_coupled_arm.py::test_closed_form_matches_pinocchio_at_random_states",
         ],
     ),
     "loop": ("hil/runtime/loop.py", ["tests/hil/test_loop_feedback.py"]),
+    "emu_servo": (
+        "sim_backend/servo.py",
+        [
+            "tests/sim_backend/test_sdk_protocol2.py",
+            "tests/sim_backend/test_sdk_protocol1.py",
+            "tests/sim_backend/test_servo_boundaries.py",
+            "tests/sim_backend/test_emanual_round2.py",
+            # 3 s of emulated wheel mode per run; test_p1_move_at_moving_speed_88 checks the same speed unit
+            "--deselect",
+            "tests/sim_backend/test_emanual_round2.py::test_p1_hold_then_wheel_runs_at_the_commanded_speed",
+        ],
+    ),
+    "faults": (
+        "sim_backend/faults.py",
+        [
+            "tests/sim_backend/test_fault_ranges.py",
+            "tests/sim_backend/test_faults.py",
+            "tests/sim_backend/test_host_faults.py",
+        ],
+    ),
+    "pacing": (
+        "hil/runtime/pacing.py",
+        ["tests/hil/test_loop_pacing.py", "tests/hil/test_pacing_stats.py", "tests/hil/test_bite_pacing.py"],
+    ),
+    "signals": (
+        "hil/runtime/signals.py",
+        ["tests/hil/test_signal_guard.py", "tests/hil/test_signal_requests.py"],
+    ),
+    # the bench tools: scan and doctor's checks
+    "scan": (
+        "drivers/scan.py",
+        [
+            "tests/drivers/test_scan.py",
+            "tests/drivers/test_scan_rates.py",
+            "tests/drivers/test_scan_helpers.py",
+            "tests/drivers/test_bite_scan.py",
+            # a pty served in real time (3 s a run, wall clock): every parse and sweep mutant ran it; the
+            # lock-step test_two_servos_with_one_id_are_reported_not_dropped checks the same conflict
+            "--deselect",
+            "tests/drivers/test_scan.py::test_cli_warns_of_an_id_conflict_on_a_pty",
+        ],
+    ),
+    "doctor": (
+        "hil/commands/doctor.py",
+        [
+            # lock step only: the two CLI tests on a pty of each file failed mutmut's clean run under load 15
+            "tests/drivers/test_doctor_lines.py::test_every_shipped_model_is_covered",
+            "tests/drivers/test_doctor_lines.py::test_each_doctor_line_shows_the_register_it_names",
+            "tests/drivers/test_doctor_verdicts.py::test_a_configured_servo_at_1_mbps_is_all_ok",
+            "tests/drivers/test_doctor_verdicts.py::test_below_1_mbps_the_fix_is_setup_at_3_mbps",
+            "tests/drivers/test_doctor_verdicts.py::test_return_delay_must_be_zero",
+            "tests/drivers/test_doctor_verdicts.py::test_status_return_level_1_or_2_answers_reads",
+            "tests/drivers/test_doctor_verdicts.py::test_the_operating_mode_note_names_what_configuring_sets",
+            "tests/drivers/test_doctor_verdicts.py::test_a_pwm_limit_of_zero_blocks_all_torque",
+            "tests/drivers/test_doctor_verdicts.py::test_a_tripped_watchdog_needs_configuring",
+            "tests/drivers/test_doctor_verdicts.py::test_a_homing_offset_or_the_reverse_bit_is_a_fix_by_setup",
+            "tests/drivers/test_doctor_verdicts.py::test_the_supply_must_be_inside_the_limits_and_the_rated_range",
+            "tests/drivers/test_doctor_verdicts.py::test_the_supply_is_judged_by_the_models_own_rated_range",
+            "tests/drivers/test_doctor_verdicts.py::test_the_temperature_must_be_10_degc_under_its_limit",
+            "tests/drivers/test_doctor_verdicts.py::test_a_latched_hardware_error_is_named_with_the_reboot_fix",
+            "tests/drivers/test_doctor_verdicts.py::test_a_model_this_tool_does_not_drive_is_one_fix_naming_the_models",
+            "tests/drivers/test_first_hour_round2.py::test_doctor_reads_true_values_when_replies_come_late",
+            "tests/drivers/test_first_hour_round2.py::test_doctor_reads_its_registers_in_one_block",
+            # the CLI (cmd_doctor, _latency_check, register) on a pty, default tier: exit codes, FIX lines
+            "tests/drivers/test_first_hour_round2.py::test_doctor_and_setup_refuse_two_servos_on_one_id",
+            "tests/drivers/test_first_hour_round2.py::test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setup",
+        ],
+    ),
 }
 
 

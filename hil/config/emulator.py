@@ -22,6 +22,7 @@ from typing import Any
 from hil.config.chain import chain_params
 from hil.config.schema import from_mapping
 from hil.errors import ConfigError
+from sim_backend.chain import load_chain_model
 from sim_backend.coupled import TwoLinkParams
 from sim_backend.faults import FaultConfig
 from sim_backend.firmware_models import FirmwareModel, firmware_model
@@ -77,14 +78,20 @@ def _load(d: Mapping[str, Any], where: str, prefix: str) -> PendulumLoad | Inert
 
 
 def plant_params(
-    d: Mapping[str, Any], where: str, prefix: str = "emulator.plant.", motor_base: MotorParams | None = None
+    d: Mapping[str, Any],
+    where: str,
+    prefix: str = "emulator.plant.",
+    motor_base: MotorParams | None = None,
+    backlash: float = 0.0,
 ) -> PhysicsParams:
     """`[emulator.plant]`: optional `preset` (a published fit, `sim_backend.presets`), subtables `motor`,
     `friction` and `pendulum` or `inertia`, and the scalars of `PhysicsParams` (step, ambient_temperature,
     thermal_resistance, thermal_time_constant).
     `where` names the file, `prefix` the section's dotted path for messages. Unknown keys and bad values
     raise `ConfigError` naming the dotted key. `motor_base`: the servo model's motor, which the keys of
-    `motor` override (default: MotorParams', the MX-28's)."""
+    `motor` override (default: MotorParams', the MX-28's). `backlash`: the servo model's datasheet play,
+    the default of `friction.backlash` (a preset's own 0 and the table's key win) where the joint has a
+    load side for the play to act on (a load inertia and a rotor; a bare rotor stays rigid)."""
     if not isinstance(d, Mapping):
         raise ConfigError(where, prefix.rstrip(".") or "<root>", d, "expected a table")
     try:
@@ -102,13 +109,32 @@ def plant_params(
     if motor_base is not None and isinstance(given, Mapping):
         given = {**dataclasses.asdict(motor_base), **given}
     motor = from_mapping(MotorParams, given, where, prefix + "motor.")
-    friction = from_mapping(FrictionParams, d.get("friction", {}), where, prefix + "friction.")
+    friction_raw = d.get("friction", {})
+    friction = from_mapping(FrictionParams, friction_raw, where, prefix + "friction.")
     load = _load(d, where, prefix)
     base = from_mapping(keys, {k: v for k, v in d.items() if k not in _PLANT_TABLES}, where, prefix)
     try:
-        return PhysicsParams(motor=motor, friction=friction, load=load, **vars(base))
+        plant = PhysicsParams(motor=motor, friction=friction, load=load, **vars(base))
     except ValueError as exc:
         raise ConfigError(where, prefix.rstrip(".") or "<root>", dict(d), str(exc)) from None
+    if backlash > 0.0 and "backlash" not in friction_raw and load.inertia > 0.0 and motor.rotor_inertia > 0.0:
+        return _with_play(plant, backlash, where, prefix)
+    return plant
+
+
+def _with_play(plant: PhysicsParams, backlash: float, where: str, prefix: str) -> PhysicsParams:
+    """`plant` with the servo model's datasheet backlash; a ConfigError naming `friction.backlash` if only
+    the play makes it unfit (the two-inertia model too stiff for the step)."""
+    try:
+        return dataclasses.replace(plant, friction=dataclasses.replace(plant.friction, backlash=backlash))
+    except ValueError as exc:
+        raise ConfigError(
+            where,
+            prefix + "friction.backlash",
+            backlash,
+            f"the servo's datasheet backlash (the default) does not fit this plant: {exc}; or set "
+            f"{prefix}friction.backlash = 0 for a rigid gear train",
+        ) from None
 
 
 def _model(name: Any, where: str, key: str) -> FirmwareModel:
@@ -129,10 +155,22 @@ def _models(rest: dict[str, Any], where: str, prefix: str, n_ids: int) -> tuple[
     return model, tuple(_model(m, where, f"{prefix}models[{k}]").name for k, m in enumerate(raw))
 
 
+def _friction_gives_backlash(plant_raw: Any) -> bool:
+    """Whether `[emulator.plant.friction] backlash` is given, by the table or by its preset (whose own 0
+    keeps a published fit as published): then it, not the servo models' datasheet play, is each joint's."""
+    if not isinstance(plant_raw, Mapping):
+        return False
+    friction = with_preset(plant_raw).get("friction", {})
+    return isinstance(friction, Mapping) and "backlash" in friction
+
+
 def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulator.") -> EmulatorConfig:
     """The `[emulator]` table (ids, protocol, baud, latency_ms, wire_timing, return_delay_us, theta0,
     `model` (every ID; sim_backend.firmware_models) or `models` (one per ID), `[emulator.faults]`,
-    `[emulator.firmware]`, `[emulator.plant]` (its `motor` keys override the model's own motor),
+    `[emulator.firmware]`, `[emulator.plant]` (its `motor` keys override the model's own motor; a single
+    joint's `friction.backlash` defaults to the model's datasheet play, `FirmwareModel.backlash`, and so
+    does each joint of a chain, as `[emulator.chain] backlash`, one play per joint, unless that key or
+    `friction.backlash` is given),
     `[emulator.arm]` (the coupled two-link arm, sim_backend.coupled.TwoLinkParams), `[emulator.chain]`
     (any URDF chain, hil.config.chain); see
     `sim_backend.EmulatorConfig`)."""
@@ -148,14 +186,33 @@ def emulator_config(table: Mapping[str, Any], where: str, prefix: str = "emulato
     skip = ("plant", "arm", "chain", "model", "models", "plants")
     base = from_mapping(_scalars(EmulatorConfig, skip), rest, where, prefix=prefix)
 
+    # The two-link closed form does not model backlash (it refuses it); a URDF chain takes each joint's
+    # datasheet play through ChainParams.backlash (below), not through the shared friction table, so that a
+    # plant table's load (the single joint's, which a chain does not have) never judges a chain's play.
+    coupled = arm_raw is not None or chain_raw is not None
+
     def plant_for(name: str) -> PhysicsParams:
-        motor = firmware_model(name).motor
-        return plant_params(plant_raw if plant_raw is not None else {}, where, prefix + "plant.", motor)
+        fm = firmware_model(name)
+        play = 0.0 if coupled else fm.backlash
+        return plant_params(
+            plant_raw if plant_raw is not None else {}, where, prefix + "plant.", fm.motor, play
+        )
 
     plants = tuple(plant_for(m) for m in models) if len(set(models)) > 1 else ()
+    if plants and arm_raw is not None:  # sim_backend.coupled drives both links with one motor
+        raise ConfigError(
+            where, prefix + "models", list(models), "[emulator.arm] (the two-link closed form) has one motor "
+            "for both joints: for servos of different models use [emulator.chain] (urdf = \"arm2\"), "
+            "each joint with its own motor",
+        )  # fmt: skip
     plant = plant_for(models[0] if models else model)
     arm = None if arm_raw is None else from_mapping(TwoLinkParams, arm_raw, where, prefix + "arm.")
     chain = None if chain_raw is None else chain_params(chain_raw, where, prefix + "chain.")
+    if chain is not None and "backlash" not in chain_raw and not _friction_gives_backlash(plant_raw):
+        n = len(ids) if isinstance(ids, list | tuple) else 1
+        plays = tuple(firmware_model(m).backlash for m in (models or (model,) * n))
+        if any(plays) and n == load_chain_model(chain).nq:  # else the IDs' count is the error to report
+            chain = dataclasses.replace(chain, backlash=plays)
     try:
         return EmulatorConfig(
             plant=plant, arm=arm, chain=chain, model=model, models=models, plants=plants, **vars(base)

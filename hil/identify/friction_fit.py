@@ -46,8 +46,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.sparse import csr_matrix
 
+from hil.identify.covariance import sandwich
 from hil.identify.experiments import Trace
-from hil.identify.fit import SIGMA_THETA, TICK, ModelFit, Segments, corrected_speed
+from hil.identify.fit import SIGMA_THETA, TICK, ModelFit, Segments, corrected_speed, neighbours
 
 __all__ = ["FrictionChoice", "choose_friction", "fit_friction", "held_out_rms", "simulate", "windows"]
 
@@ -189,8 +190,9 @@ def simulate(
 
 def _solve(
     seg: Segments, p0: dict[str, float], free: Sequence[str], lo: dict[str, float], hi: dict[str, float]
-) -> tuple[dict[str, float], np.ndarray, np.ndarray, np.ndarray, float]:
-    """Least squares of `free` and every window's initial state: (params, th0, om0, cov of free, s2).
+) -> tuple[dict[str, float], np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Least squares of `free` and every window's initial state: (params, th0, om0, cov of free (the
+    sandwich), its classic s^2 (J^T J)^-1, s2).
     The Jacobian is forward differences, all columns in one batched integration (the windows stacked once
     per perturbed global, plus once for every initial angle and once for every initial speed: a window's
     initial state moves only its own rows)."""
@@ -245,9 +247,13 @@ def _solve(
                         ftol=1e-6, xtol=1e-6, max_nfev=120)  # fmt: skip
     n_res = int(np.count_nonzero(w_th) + np.count_nonzero(w_om))
     s2 = float(2.0 * res.cost / max(1, n_res - z0.size))
-    cov = s2 * np.linalg.pinv((res.jac.T @ res.jac).toarray())[:n_g, :n_g]
+    cov_iid = s2 * np.linalg.pinv((res.jac.T @ res.jac).toarray())[:n_g, :n_g]
+    # the segment-cluster sandwich of hil.identify.covariance, as the main fit's: the residual is the servo's
+    # quantization, correlated inside a window, and s^2 (J^T J)^-1 alone was 2-5x too narrow (issue 24)
+    cluster = np.tile(np.repeat(np.arange(n_s), n_l), 2)
+    cov = sandwich(res.jac, res.fun, cluster, neighbours(seg), n_g) if n_g else cov_iid
     p, a, w = unpack(res.x)
-    return p, a.copy(), w.copy(), cov, s2
+    return p, a.copy(), w.copy(), cov, cov_iid, s2
 
 
 def _rms(p: dict[str, float], seg: Segments, th0: np.ndarray, om0: np.ndarray) -> tuple[float, float]:
@@ -277,10 +283,10 @@ def fit_friction(seg: Segments, guess: dict[str, float], fixed: Sequence[str], r
             {n: guess.get(n, RICH_GUESS[n] * (p0["coulomb"] if n == "stribeck" else 1.0)) for n in RICH}
         )
     free = tuple(n for n in BASE if n not in fixed) + (RICH if rich else ())
-    p, th0, om0, cov, s2 = _solve(seg, p0, free, LOWER, UPPER)
+    p, th0, om0, cov, cov_iid, s2 = _solve(seg, p0, free, LOWER, UPPER)
     rms_th, rms_om = _rms(p, seg, th0, om0)
     n_res = int(np.count_nonzero(seg.w_theta) + np.count_nonzero(seg.w_omega))
-    return ModelFit(p, free, cov, rms_th, rms_om, s2, n_res, seg, th0, om0)
+    return ModelFit(p, free, cov, rms_th, rms_om, s2, n_res, seg, th0, om0, cov_iid)
 
 
 def held_out_rms(p: dict[str, float], seg: Segments) -> float:

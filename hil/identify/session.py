@@ -3,6 +3,10 @@ the run's supervisor -> the supervisor's safe stop -> the fits (hil.identify.fit
 
 Every exit goes through `Supervisor.stop` (torque off, confirmed by reading back), as `run`'s does; the
 fits run only on a completed sequence, with torque already off.
+
+The experiments command duty, so the joint's servo is driven in PWM mode (Operating Mode 16) whatever its
+`actuation`: a current-mode servo (XM430, MX-64/106(2.0), XL330, XC330) is switched for the sequence, and
+the driver writes the mode it found back once torque off reads back (drivers/operating_mode.py).
 """
 
 from __future__ import annotations
@@ -89,19 +93,28 @@ def _connector(cfg: AppConfig, options: IdentifyOptions, joint: JointConfig, clo
     servo itself refuses more; and the in-process emulator's bus, if that is the backend."""
     from drivers.servo import ServoSettings
     from hil import wiring
+    from hil.wiring.servo_models import joint_servo
 
     use_hw = wiring.use_hardware(cfg, options.port, options.emulator, options.virtual_time)
-    motor = wiring.motor_model(cfg)
-    # identify writes raw duties (write_duty): PWM mode whatever the run's actuation
-    servos = [ServoSettings(id=joint.id, pwm_limit=options.spec.duty_max, actuation="pwm")]
+    motor = wiring.motor_model(cfg, joint)  # the identified joint's own servo model
+    servos = [
+        ServoSettings(
+            id=joint.id,
+            pwm_limit=options.spec.duty_max,
+            motor=motor,
+            model=joint_servo(joint).name,
+            actuation="pwm",
+            restore_mode=True,
+        )
+    ]
     if use_hw:
         port = options.port or cfg.experiment.port
         advice = wiring.low_latency_advice(port)
         if advice is not None:
             print(f"tbg-hil identify: {advice}", file=sys.stderr)
-        return (lambda: wiring.joint_group(port, cfg, motor, clock, servos)), None
+        return (lambda: wiring.joint_group(port, cfg, [motor], clock, servos)), None
     bus_emu = wiring.emulator_bus(cfg, clock)
-    return (lambda: wiring.joint_group(wiring.emulator_port(bus_emu), cfg, motor, clock, servos)), bus_emu
+    return (lambda: wiring.joint_group(wiring.emulator_port(bus_emu), cfg, [motor], clock, servos)), bus_emu
 
 
 def _setup(connect: Callable[[], Any], sup: Supervisor) -> tuple[Any, PingResult | None]:
@@ -149,6 +162,9 @@ def identify(
             record = None
         finally:
             outcome = sup.stop(group, reason, detail)
+    for note in getattr(group, "stop_log", ()):  # the Operating Mode not written back (torque not off)
+        if "Operating Mode" in note:
+            print(f"tbg-hil identify: warning: {note}", file=sys.stderr)
     result = IdentifyResult(
         reason, detail, outcome.stop, info, record, joint=joint, model=model, emulator=emulator
     )
@@ -162,7 +178,7 @@ def _fit(cfg: AppConfig, options: IdentifyOptions, result: IdentifyResult, perio
     assert record is not None and model is not None
     from hil.wiring import motor_model
 
-    motor = motor_model(cfg)
+    motor = motor_model(cfg, result.joint)
     vcheck = velocity_check(record.traces, period)
     guess = {
         "J": model.inertia,

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from drivers.errors import WatchdogTripped
 from drivers.state import JointGroup, JointStates
 from hil.clock import Clock
 from hil.config.app import LimitsConfig
@@ -32,6 +33,9 @@ from hil.runtime.supervisor import Outcome, Supervisor
 from hil.telemetry.schema import Phase
 
 SUPPLY_SAG = 0.15  # a fall of the measured supply past this fraction of its start value is warned
+# A stall: no cycle began for this long on the clock (and at least STALL_PERIODS periods). One that ended
+# within STALL_END_S of the loop's end explains a fault (a watchdog trip) found right after it.
+STALL_S, STALL_PERIODS, STALL_END_S = 0.02, 10, 0.25
 
 TorqueLimit = Callable[[JointStates], np.ndarray]  # the measured state -> torque clamp per joint [N m]
 
@@ -110,8 +114,11 @@ class Run:
         self.group: JointGroup | None = None
         self.events: list[tuple[float, str, str]] = []
         self.notes: list[str] = []
+        self.stop_notes: list[Callable[[], str | None]] = []  # asked after the stop: a warning, or None
         self.feasibility: list[dict[str, Any]] = []
         self.outcome: Outcome | None = None
+        self.end_reason: ExitReason | None = None  # the reason the run stopped with (None: not yet)
+        self.ended_by: BaseException | None = None  # the exception that ended it, if one did
 
     def _event(self, text: str, level: str = "info") -> None:
         t = self.clock.now()
@@ -132,6 +139,7 @@ class Run:
             except (StopRun, KeyboardInterrupt, Exception) as exc:  # every exit goes through the safe stop
                 sup.signals.stopping = True  # first: a second Ctrl-C here must not skip the next line
                 reason, detail = sup.classify(exc)
+                self.ended_by = exc
             finally:
                 sup.signals.stopping = True  # nor the stop (from here every signal is deferred)
                 reason, detail, summary = self._stop(reason, detail)
@@ -175,10 +183,10 @@ class Run:
         states = self._first_valid_read()
         plan = self.controller.on_activate(states)
         q, dq = self.controller.joint_coordinates(states)
-        self.cycles.append(
-            self.clock.now(), Phase.FIRST_READ, {"theta": q, "dtheta": dq, "voltage": states.voltage},
-            (time.perf_counter() - p, 0.0, 0.0),
-        )  # fmt: skip
+        first = {"theta": q, "dtheta": dq, "voltage": states.voltage}
+        if states.current is not None:
+            first["current"] = states.current
+        self.cycles.append(self.clock.now(), Phase.FIRST_READ, first, (time.perf_counter() - p, 0.0, 0.0))
         tau_max = self.torque_limit(states)
         sup.set_clamp(tau_max)
         clamp = ", ".join(f"{x:.3f}" for x in tau_max)
@@ -196,10 +204,14 @@ class Run:
             for note in notes:
                 self._event(note, "info")
                 self.notes.append(note)
-            return run_loop(group, self.controller, sup, self.pacer, self.clock, self.cycles, self.timing)
+            try:
+                return run_loop(group, self.controller, sup, self.pacer, self.clock, self.cycles, self.timing)
+            finally:
+                self.timing.t_end = self.clock.now()
 
     # -- the end --------------------------------------------------------------------------------------
     def _stop(self, reason: ExitReason, detail: str) -> tuple[ExitReason, str, dict[str, Any]]:
+        self.end_reason = reason
         self.outcome = self.supervisor.stop(self.group, reason, detail)
         stop = self.outcome.stop
         if stop is not None and not stop.confirmed:
@@ -208,6 +220,11 @@ class Run:
             else:
                 self._event("stop not read back (torque was never switched on by this run)", "info")
         self._supply_sag()  # its note belongs to the record
+        for ask in self.stop_notes:
+            text = ask()
+            if text:
+                self._note(text)
+        detail = self._stall(reason, detail)
         record = self.record()
         joints = joint_reports(record)  # the rows are final: their settling is computed once
         if reason is ExitReason.COMPLETED:  # the plan ran to its end: did it do what it promised?
@@ -267,6 +284,38 @@ class Run:
                     "check the power supply and its leads"
                 )
 
+    def _stall(self, reason: ExitReason, detail: str) -> str:
+        """A stall of the loop on the clock (no cycle began for STALL_PERIODS periods and at least STALL_S)
+        is noted; one that ran into the end of a faulted run is named in its detail. Outside the bus's read
+        and write (measured), the process was not running (SIGSTOP, a VM pause), which no bus fault
+        explains; inside one, a blocked adapter and a stopped process look alike: both are said."""
+        stall_s, at, io_s = self.timing.stall()
+        if stall_s < max(STALL_S, STALL_PERIODS * self.period):
+            return detail
+        missed = max(round(stall_s / self.period) - 1, 0)
+        head = (
+            f"the loop did not run for {stall_s * 1e3:.0f} ms from t = {at:.3f} s (on the clock, {missed} "
+            "deadlines missed)"
+        )
+        if stall_s - io_s >= STALL_S:
+            why = (
+                "the process was stalled (SIGSTOP, a VM pause, swapping, an overloaded machine), not the bus"
+            )
+        else:
+            why = (
+                f"{io_s * 1e3:.0f} ms of it inside one bus read or write: a stalled USB adapter (or the "
+                "in-process emulator's catch-up), or the process was stalled during it"
+            )
+        text = f"{head}: {why}"
+        self._note(text)
+        t_end = self.timing.t_end if self.timing.t_end is not None else self.clock.now()
+        if reason.is_fault and at + stall_s >= t_end - STALL_END_S:
+            # the driver judged the trip by its last gap between packets, which a stall between two of
+            # them (after a read, before the write) does not show: the clock's account replaces its guess
+            guess = _driver_guess(self.ended_by)
+            return f"{detail.replace(guess, '') if guess else detail}; {text}"
+        return detail
+
     def _note(self, text: str) -> None:
         self._event(text, "warn")
         self.notes.append(text)
@@ -294,4 +343,17 @@ class Run:
             feasibility=tuple(self.feasibility),
             notes=tuple(self.notes),
             events=tuple(self.events),
+            link_lost=self.end_reason in (None, ExitReason.COMM_LOST),
         )
+
+
+def _driver_guess(exc: BaseException | None) -> str:
+    """The driver's inference of where a watchdog trip's silence happened (WatchdogTripped.guess), found
+    on the exception that ended the run or the fault it was raised from; "" when there is none."""
+    seen = 0
+    while exc is not None and seen < 8:  # a StopRun raised from the driver's fault, at most a short chain
+        if isinstance(exc, WatchdogTripped):
+            return exc.guess
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return ""

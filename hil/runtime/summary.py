@@ -43,6 +43,7 @@ class RunRecord:
     feasibility: tuple[dict[str, Any], ...] = ()
     notes: tuple[str, ...] = ()
     events: tuple[tuple[float, str, str], ...] = ()
+    link_lost: bool = True  # the run ended because its reads failed (a NaN tail is then no evidence)
 
 
 def joint_reports(record: RunRecord) -> list[dict[str, Any]]:
@@ -63,6 +64,7 @@ def _joint_report(record: RunRecord, j: int) -> dict[str, Any]:
         record.period,
         cols=(i_t, i_q, i_dq),
         joint=j,
+        link_lost=record.link_lost,
     )
     main = reports.main_segment(segments)
     target = main["target"] if main else math.nan

@@ -113,6 +113,9 @@ class Supervisor:
         try:
             states = group.read()
         except PortError as exc:  # the adapter is gone (EIO/ENXIO): no retry brings it back
+            # a signal that came during the read is the user's stop, and likely the link's end too (a
+            # Ctrl-C that reached `tbg-hil emulate` as well): the reason agrees with the exit code
+            self.signals.check()
             raise StopRun(ExitReason.COMM_LOST, str(exc)) from exc
         except CommError as exc:
             return self._missed(str(exc))
@@ -135,6 +138,7 @@ class Supervisor:
         self.missed_reads += 1
         self._consecutive_missed += 1
         if self._consecutive_missed >= self.limits.max_missed_reads:
+            self.signals.check()  # a stop requested meanwhile comes first, as for a lost adapter
             raise StopRun(
                 ExitReason.COMM_LOST, f"{self._consecutive_missed} consecutive reads failed; last: {why}"
             )
@@ -168,6 +172,19 @@ class Supervisor:
                 who = f"joint {j + 1}: " if self.m > 1 else ""
                 return Verdict(out, clamped, (ExitReason.LIMIT, who + violation.describe()))
         return Verdict(out, clamped)
+
+    def confirm_armed(self, group: JointGroup, limit: str) -> None:
+        """Before a limit is named: a servo whose torque another client switched off falls and trips the
+        tracking limit first. The group's read of Torque Enable (`check_torque`, where it has one) names
+        that instead (StopRun, the limit in its detail); a servo still armed leaves the limit as it was."""
+        check = getattr(group, "check_torque", None)
+        if check is None:
+            return
+        try:
+            check()
+        except DriverError as exc:
+            reason, detail = classify(exc, armed=True)
+            raise StopRun(reason, f"{detail} (found when a limit tripped: {limit})") from exc
 
     def written(self, saturated: np.ndarray) -> None:
         """The driver's PWM saturation of the command just written (feeds the next cycle's clamp trip)."""
