@@ -18,8 +18,12 @@ breakaway steps is what the Stribeck and load terms are identified from.
 
 Which terms, and why (what a position/velocity reading in PWM mode can tell apart):
 - K_c and K_cs with omega_s: the budget at rest (breakaway steps, the ramps' reversals) against the one in
-  motion (swings, rotations); alpha is fixed at 1 (its effect trades against omega_s: the fit cannot pin
-  both over the speeds a bench pendulum reaches);
+  motion (swings, rotations); alpha, the decay's shape, is not fitted but chosen from ALPHAS (1, 2) on the
+  held-out data: fitted freely it trades against omega_s and the viscous term (tried on the plant of
+  tests/e2e/test_identify.py: alpha 0.52 at its bound, the drag 23 % low, intervals of +-500 %), while
+  held at 1 on that plant's Gaussian (alpha 2, the emulator's default shape) Stribeck peak the long
+  exp(-|w| / w_s) tail went into the viscous term (the drag 9.5 % high); BAM's fits have 0.84 (MX-64) and
+  1.14 (MX-106), and 8.7 for the XL330, whose near-step decay 2 stands closer to than 1;
 - K_lm, K_lms (motor side): in PWM mode tau_m is known from the duty, the supply and the speed, and the
   gearbox takes a fraction of it when driving (K_lm |tau_m| against the motion) that it gives back when
   braking: driving and braking legs (prbs, ramps, duty 0 shorts) separate K_lm from the torque scale;
@@ -56,14 +60,14 @@ KINDS = ("breakaway", "prbs", "swing", "rotation", "ramp")
 BASE = ("J", "b", "k_e", "coulomb", "mgl", "a", "mount")
 RICH = ("stribeck", "stribeck_velocity", "load_motor", "load_external", "load_motor_stribeck",
         "load_external_stribeck")  # fmt: skip
-ALPHA = 1.0  # the Stribeck exponent, fixed (module docstring)
+ALPHAS = (1.0, 2.0)  # the Stribeck exponents tried; the held-out data pick one (module docstring)
 N_SUB = 4  # Euler substeps per loop period
 WINDOW = 250  # samples per window
 MAX_WINDOWS = 40  # per set (fit, held out)
 MARGIN = 0.10  # the richer model must lower the held-out RMS by this fraction
 ABS_MARGIN = 0.1 * TICK  # ... and by at least this [rad]
-CV_ZERO = {"stribeck": 0.0, "stribeck_velocity": 1.0, "load_motor": 0.0, "load_external": 0.0,
-           "load_motor_stribeck": 0.0, "load_external_stribeck": 0.0}  # fmt: skip
+CV_ZERO = {"stribeck": 0.0, "stribeck_velocity": 1.0, "stribeck_exponent": 1.0, "load_motor": 0.0,
+           "load_external": 0.0, "load_motor_stribeck": 0.0, "load_external_stribeck": 0.0}  # fmt: skip
 
 
 def windows(traces: Sequence[Trace], truncated: bool, period: float, length: int = WINDOW) -> Segments:
@@ -139,8 +143,10 @@ def split(seg: Segments) -> tuple[Segments, Segments]:
 
 
 def _budget(p: dict, tau_m: np.ndarray, tau_e: np.ndarray, om: np.ndarray) -> np.ndarray:
-    """tau_fm of hil.models.gear_friction, vectorized (ALPHA = 1)."""
-    s = np.exp(-np.abs(om) / p["stribeck_velocity"])
+    """tau_fm of hil.models.gear_friction, vectorized (alpha p["stribeck_exponent"], 1 or 2)."""
+    x = np.abs(om) / p["stribeck_velocity"]
+    alpha = p["stribeck_exponent"]  # an array in the batched Jacobian, where every global is one
+    s = np.exp(-x) if np.all(alpha == 1.0) else np.exp(-(x**alpha))
     return (
         p["coulomb"]
         + s * (p["stribeck"] + np.abs(p["load_external_stribeck"] * tau_e - p["load_motor_stribeck"] * tau_m))
@@ -274,10 +280,13 @@ RICH_GUESS = {"stribeck": 0.5, "stribeck_velocity": 1.0, "load_motor": 0.05, "lo
               "load_motor_stribeck": 0.05, "load_external_stribeck": 0.02}  # fmt: skip
 
 
-def fit_friction(seg: Segments, guess: dict[str, float], fixed: Sequence[str], rich: bool) -> ModelFit:
+def fit_friction(
+    seg: Segments, guess: dict[str, float], fixed: Sequence[str], rich: bool, alpha: float = 1.0
+) -> ModelFit:
     """The joint model with the Coulomb-viscous budget (`rich` False: the RICH terms held at zero) or the
-    richer one, fitted on `seg` by multiple shooting; `fixed` as in hil.identify.fit (the anchor)."""
-    p0 = {**CV_ZERO, **guess}
+    richer one with the Stribeck exponent `alpha`, fitted on `seg` by multiple shooting; `fixed` as in
+    hil.identify.fit (the anchor)."""
+    p0 = {**CV_ZERO, **guess, "stribeck_exponent": alpha}
     if rich:  # start the richer terms from scale-free guesses: Stribeck as a share of the Coulomb level
         p0.update(
             {n: guess.get(n, RICH_GUESS[n] * (p0["coulomb"] if n == "stribeck" else 1.0)) for n in RICH}
@@ -330,8 +339,12 @@ def choose_friction(
     """Fit both models on alternate windows, score both on the others, pick by the margin rule."""
     fit_seg, held = split(windows(traces, truncated, period))
     cv = fit_friction(fit_seg, guess, fixed, rich=False)
-    rich = fit_friction(fit_seg, cv.params, fixed, rich=True)
-    r_cv, r_rich = held_out_rms(cv.params, held), held_out_rms(rich.params, held)
+    r_cv = held_out_rms(cv.params, held)
+    # one richer fit per Stribeck exponent, the held-out data's best kept (module docstring)
+    fits = [fit_friction(fit_seg, cv.params, fixed, rich=True, alpha=a) for a in ALPHAS]
+    scores = [held_out_rms(f.params, held) for f in fits]
+    k = min(range(len(fits)), key=scores.__getitem__)
+    rich, r_rich = fits[k], scores[k]
     better = r_rich <= (1.0 - MARGIN) * r_cv and r_cv - r_rich >= ABS_MARGIN
     chosen = "stribeck-load" if better else "coulomb-viscous"
     return FrictionChoice(cv, rich, r_cv, r_rich, chosen, fit_seg.duty.shape[0], held.duty.shape[0])

@@ -8,7 +8,7 @@ else every richer term written as 0 (the Coulomb-viscous model) with the verdict
 
 from __future__ import annotations
 
-from hil.identify.friction_fit import ALPHA, RICH, FrictionChoice
+from hil.identify.friction_fit import ALPHAS, RICH, FrictionChoice
 
 __all__ = ["friction_rows"]
 
@@ -40,5 +40,12 @@ def friction_rows(choice: FrictionChoice) -> list[Row]:
         else:
             value = 1.0 if name == "stribeck_velocity" else 0.0
             out.append((f"motor.friction_{name}", value, 0.0, unit, f"fixed: Coulomb-viscous ({held})"))
-    out.append(("motor.friction_stribeck_exponent", ALPHA, 0.0, "1", "fixed: identify's alpha"))
+    alpha = choice.rich.params["stribeck_exponent"] if rich else 1.0
+    tried = " or ".join(f"{a:g}" for a in ALPHAS)
+    note = (
+        f"chosen: alpha {tried}, the held-out data's best ({held})"
+        if rich
+        else f"fixed: Coulomb-viscous ({held})"
+    )
+    out.append(("motor.friction_stribeck_exponent", alpha, 0.0, "1", note))
     return out

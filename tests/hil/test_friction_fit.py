@@ -84,8 +84,9 @@ PWM_TORQUE = V / 885 * PLANT.motor.k_t / PLANT.motor.resistance  # one Goal PWM 
 
 
 def _friction(p: dict[str, float], tau_m: np.ndarray, tau_e: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """The whole friction the joint feels moving at w: BAM's budget (alpha = 1) plus the viscous b |w|."""
-    s = np.exp(-np.abs(w) / p["stribeck_velocity"])
+    """The whole friction the joint feels moving at w: BAM's budget (the plant's alpha 1, a fit's own) plus
+    the viscous b |w|."""
+    s = np.exp(-((np.abs(w) / p["stribeck_velocity"]) ** p.get("stribeck_exponent", 1.0)))
     motor = np.abs(p["load_external"] * tau_e - p["load_motor"] * tau_m)
     stribeck = s * np.abs(p["load_external_stribeck"] * tau_e - p["load_motor_stribeck"] * tau_m)
     return p["coulomb"] + s * p["stribeck"] + motor + stribeck + p["b"] * np.abs(w)
