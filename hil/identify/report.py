@@ -118,8 +118,18 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     if choice is not None:
         from hil.identify.friction_report import friction_rows
 
-        out += [Estimate(k, v, Z95 * sd, unit, src) for k, v, sd, unit, src in friction_rows(choice)]
+        for k, v, sd, unit, src in friction_rows(choice):
+            hw = Z95 * sd
+            if v > 0 and hw / v > WARN_REL and src.startswith("fit"):
+                # no warning: the richer terms trade against each other over a bench pendulum's readings
+                # (K_c against K_cs, b against the decay), and what the data pin is the budget they sum to,
+                # which the held-out check judged (hil.identify.friction_fit); a longer run would not help
+                src += f"; poorly determined alone (+-{100 * hw / v:.0f} %): only the budget it adds to is"
+            out.append(Estimate(k, v, hw, unit, src))
     return out
+
+
+RICH_FRICTION = ("motor.friction_stribeck", "motor.friction_load_")  # the richer model's terms (prefixes)
 
 
 def warnings(ests: list[Estimate], result: Any) -> list[str]:
@@ -131,7 +141,7 @@ def warnings(ests: list[Estimate], result: Any) -> list[str]:
             continue
         if e.value <= 0:
             out.append(f"{e.key} = {e.value:.4g} {e.unit} is not physical: the model does not fit this rig")
-        elif e.relative > WARN_REL:
+        elif e.relative > WARN_REL and not e.key.startswith(RICH_FRICTION):  # their note says it
             out.append(
                 f"{e.key} is poorly determined: +-{100 * e.relative:.0f} % (95 %); "
                 "repeat with a larger --max-duty or longer swings"
