@@ -9,6 +9,13 @@ at q_2 ~ pi (issue 27: the run then tripped joint 2's angle limit, reading 3.151
 Afterwards a second connection reads every servo's Torque Enable (0) and Present Position: joint 1 (its axis
 vertical: gravity does not turn it) still within 1e-2 rad of its reach pose; joints 2-4, no longer held,
 sag under gravity as a real OMX does with its torque off, so at least one of them has left the reach pose.
+Until 2026-12-22 an expected failure: the emulator fell 0.3-2 s behind real time (its idle ticks waited
+1 ms after each 1 ms of integration, and the chain with its play cost about 0.6 ms of CPU per emulated
+ms), and the driver's reply wait was a busy spin beside it. Measured since (`held_steps = 2`, ticks every
+1 ms, reads that wait, the emulated servos at Return Delay 0 as the README's first hour sets real ones):
+this test 4 of 4 beside two CPU burners and 5 of 5 beside one; the same run by hand 3 of 3 quiet
+(settling 1.905-1.910 s, 9-39 of ~600 deadlines missed). With the default 500 us return delay one run of
+12 missed (a SYNC READ of four then took 2.2 ms of the 5 ms cycle).
 """
 
 from __future__ import annotations
@@ -47,15 +54,6 @@ def _read(bus: Bus, dxl: int, name: str) -> int:
     raise AssertionError("unreachable")
 
 
-@pytest.mark.xfail(
-    reason="issue 27: the 3.151 rad angle-limit trip is fixed (the arm fell before it was armed; "
-    "tests/sim_backend/test_chain_rest.py); not yet seen passing: at load 10-13 on the shared 2-core VM a "
-    "READ round trip to `emulate --config configs/omx.toml` measured p50 7-11 ms at rest and 11-20 ms armed "
-    "(p99 28-60 ms) against the driver's ~13 ms reply timeout on a pty, so the set-up of four servos loses "
-    "comm (also at experiment.rate_hz=125), and the emulator falls behind real time (it says so on stderr); "
-    "to be judged alone on a quiet machine",
-    strict=False,
-)
 def test_omx_on_a_pty_completes_and_ends_with_torque_off(tmp_path: Path) -> None:
     emu = subprocess.Popen(
         [*TBG_HIL, "emulate", "--config", str(CONFIG)],
