@@ -47,6 +47,11 @@ def _plant(name: str) -> list[str]:
         f"emulator.plant.friction.coulomb={t['coulomb']}",
         f"emulator.plant.motor.k_e={t['k_e']}",
         f"emulator.plant.motor.rotor_inertia={t['rotor']}",
+        # identify's model has no gear play (as tests/e2e/test_identify.py's rig): with the XM430's and
+        # MX-64's datasheet play, the configs' default since issue 22, it warns of unmodelled dynamics
+        # (residual 72-200 x the quantization's) and its Coulomb friction is 7-13 % low; that warning is
+        # test_identify_on_a_servo_with_play_warns_of_unmodelled_dynamics's
+        "emulator.plant.friction.backlash=0",
         "experiment.realtime=false",
     ]
 
@@ -143,3 +148,15 @@ def test_run_with_the_identified_params_completes_in_current_mode(identified: di
     summary = json.loads(out.splitlines()[-1])
     assert code == 0 and summary["exit_reason"] == "completed", (summary["detail"], err)
     assert summary["settled_within_tau_s"] and summary["settling_time"] <= summary["tau_s"]
+
+
+def test_identify_on_a_servo_with_play_warns_of_unmodelled_dynamics() -> None:
+    """The XM430 config's own plant, its datasheet 0.25 deg play on: identify's rigid model cannot explain
+    the gear's free travel, and the report says so rather than passing its numbers off as a fit."""
+    config = str(ROOT / "configs" / "xm430.toml")
+    code, out, err = _cli(
+        ["identify", config, "--emulator", "--virtual-time", "--json", "experiment.realtime=false"]
+    )
+    assert code == 0, err
+    warnings = json.loads(out)["warnings"]
+    assert any("unmodelled dynamics" in w for w in warnings), warnings
