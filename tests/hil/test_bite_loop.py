@@ -20,6 +20,7 @@ from hil.clock import VirtualClock
 from hil.config.app import load_config, with_overrides
 from hil.runtime.record import CycleLog
 from hil.wiring.experiment import RunOptions, build_experiment
+from tests.hil.test_loop_feedback import on_cycle, raise_at_cycle
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -86,15 +87,7 @@ def test_the_cycle_a_controller_fault_ends_is_timed_with_its_own_read_and_comput
     cycle (finite, >= 0, far below a second: a sum of two readings would be the machine's uptime), and it
     wrote and logged nothing (0, not NaN)."""
     exp = _experiment()
-    real, calls = exp.run.controller.update, []
-
-    def update(t: float, states: Any) -> Any:
-        calls.append(t)
-        if len(calls) == 100:
-            raise ZeroDivisionError("boom at cycle 100")
-        return real(t, states)
-
-    exp.run.controller.update = update  # type: ignore[method-assign]
+    raise_at_cycle(exp, 100)
     assert exp.execute().reason.name == "CONTROL_ERROR"
     phases = _last_cycles_costs(exp)
     assert phases.shape[0] == 100
@@ -106,15 +99,7 @@ def test_the_read_that_ends_the_run_and_each_missed_read_are_timed() -> None:
     """The servo muted after cycle 100: each missed read's row has its read cost and a finite log cost;
     the read that raised COMM_LOST (no row) is timed with its read only."""
     exp = _experiment()
-    real, calls = exp.run.controller.update, []
-
-    def update(t: float, states: Any) -> Any:
-        calls.append(t)
-        if len(calls) == 100:
-            exp.emulator.faults.mute(1)
-        return real(t, states)
-
-    exp.run.controller.update = update  # type: ignore[method-assign]
+    on_cycle(exp, 100, lambda: exp.emulator.faults.mute(1))
     assert exp.execute().reason.name == "COMM_LOST"
     phases = _last_cycles_costs(exp)
     assert np.all(np.isfinite(phases)) and np.all((phases >= 0.0) & (phases < 0.5))

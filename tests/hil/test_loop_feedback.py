@@ -70,6 +70,30 @@ def _phase_costs_are_this_cycles(stats: Any, cycles: int) -> None:
 
 # torque_max 0 (the servo's capability at rest): the PWM limit clips part of the move below the clamp;
 # 0.25 N m: the clamp clips part of it and the PWM never saturates
+def on_cycle(exp: Any, n: int, act: Any) -> list[float]:
+    """`act()` runs at the controller's n-th update, before it (a fault injected mid-run); the times of
+    its updates, as they come."""
+    real, calls = exp.run.controller.update, []
+
+    def update(t: float, states: Any) -> Any:
+        calls.append(t)
+        if len(calls) == n:
+            act()
+        return real(t, states)
+
+    exp.run.controller.update = update  # type: ignore[method-assign]
+    return calls
+
+
+def raise_at_cycle(exp: Any, n: int) -> list[float]:
+    """The experiment's controller raises ZeroDivisionError at its n-th update (a controller fault)."""
+
+    def boom() -> None:
+        raise ZeroDivisionError(f"boom at cycle {n}")
+
+    return on_cycle(exp, n, boom)
+
+
 @pytest.mark.parametrize("torque_max", [0.0, 0.25])
 def test_the_supervisor_and_the_controller_are_told_what_the_driver_wrote(torque_max: float) -> None:
     cfg = load_config(ROOT / "configs" / "pendulum.toml")
@@ -131,15 +155,7 @@ def test_a_controller_that_raises_stops_the_run_as_a_control_error_naming_it() -
     cfg = load_config(ROOT / "configs" / "pendulum.toml")
     cfg = with_overrides(cfg, experiment={"hold_s": 0.2, "realtime": False})
     exp = build_experiment(cfg, RunOptions(virtual_time=True, duration=0.5), clock=VirtualClock())
-    real, calls = exp.run.controller.update, []
-
-    def update(t: float, states: Any) -> Any:
-        calls.append(t)
-        if len(calls) == 100:
-            raise ZeroDivisionError("boom at cycle 100")
-        return real(t, states)
-
-    exp.run.controller.update = update  # type: ignore[method-assign]
+    calls = raise_at_cycle(exp, 100)
     result = exp.execute()
     assert result.reason.name == "CONTROL_ERROR"
     assert result.detail == "ZeroDivisionError in the controller: boom at cycle 100"
@@ -154,15 +170,7 @@ def test_a_missed_read_is_a_row_without_a_command_in_the_current_phase() -> None
     cfg = load_config(ROOT / "configs" / "pendulum.toml")
     cfg = with_overrides(cfg, experiment={"hold_s": 0.2, "realtime": False})
     exp = build_experiment(cfg, RunOptions(virtual_time=True, duration=0.5), clock=VirtualClock())
-    real, calls = exp.run.controller.update, []
-
-    def update(t: float, states: Any) -> Any:
-        calls.append(t)
-        if len(calls) == 100:
-            exp.emulator.faults.mute(1)
-        return real(t, states)
-
-    exp.run.controller.update = update  # type: ignore[method-assign]
+    on_cycle(exp, 100, lambda: exp.emulator.faults.mute(1))
     result = exp.execute()
     assert result.reason.name == "COMM_LOST"
     rows, col = result.rows, {name: i for i, name in enumerate(result.columns)}
