@@ -134,10 +134,10 @@ class PtyServer:
         self._wake = threading.Event()  # a reply was queued: the serving loop re-plans its wait
         self._stopping = False
         self._reader: threading.Thread | None = None
-        self._rx_waiting = False  # bytes read, not yet handed to the bus: an idle tick yields to them
-        self._rx_idle = threading.Event()  # set once the bytes read are on the bus
+        # cleared while bytes read wait to be handed to the bus: an idle tick yields to them
+        self._rx_idle = threading.Event()
         self._rx_idle.set()
-        bus.yield_to = lambda: self._rx_waiting
+        bus.yield_to = lambda: not self._rx_idle.is_set()
         if link:
             p = Path(link)
             # only an old symlink is replaced; a file or directory there makes symlink_to raise
@@ -165,7 +165,6 @@ class PtyServer:
             if self._stopping or not data:
                 return
             self._rx_idle.clear()
-            self._rx_waiting = True
             try:
                 nxt = self.on_bytes(data, tty_baud(self._slave), t_rx)
             finally:
@@ -190,7 +189,6 @@ class PtyServer:
         bytes have arrived by now, so they arrive no later than now; a server that keeps up never clamps
         (its stamp is always earlier)."""
         with self._lock:
-            self._rx_waiting = False
             self.bus.receive(data, baud, min(t_rx, self.bus.clock.now()))
             return self.bus.next_ready_time()
 
@@ -215,7 +213,7 @@ class PtyServer:
         next_tick = wall()
         try:
             while not stop() and not self.bus.faults.port_closed:
-                if self._rx_waiting:  # a yielding tick hands the lock over: CPython's is not fair
+                if not self._rx_idle.is_set():  # a yielding tick hands the lock over: CPython's is unfair
                     self._rx_idle.wait(IDLE_TICK_S)
                     continue
                 self._wake.clear()  # before looking: a reply queued from here on wakes the wait below
