@@ -194,16 +194,18 @@ class Run:
         self.feasibility = list(plan.checks)
         sup.approve(plan)
         sup.signals.check()
-        self.pacer.wait()
-        sup.enable(group)
-        self.pacer.start()  # the deadline grid starts after arming (enable's verified writes take ms)
-        self._event("armed: torque on at Goal PWM 0")
-        for warning in self.spec.arm_warnings:
-            self._event(warning, "warn")
+        # Hardened before torque goes on: its full garbage collection and CPU migration took 25-65 ms here
+        # (more on a loaded host), which after arming is silence on the bus that the watchdog counts.
         with realtime_hardening(self.spec.realtime, self.spec.cpu) as notes:
             for note in notes:
                 self._event(note, "info")
                 self.notes.append(note)
+            self.pacer.wait()
+            sup.enable(group)
+            self.pacer.start()  # the deadline grid starts after arming (enable's verified writes take ms)
+            self._event("armed: torque on at Goal PWM 0")
+            for warning in self.spec.arm_warnings:
+                self._event(warning, "warn")
             try:
                 return run_loop(group, self.controller, sup, self.pacer, self.clock, self.cycles, self.timing)
             finally:
