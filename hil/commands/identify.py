@@ -53,6 +53,9 @@ def register(subparsers: Any) -> None:
                    help="the torque scale: 'motor' = k_t/R of [motor] (datasheet stall torque, default), "
                    "'mass' = [model] mass weighed on a scale")  # fmt: skip
     p.add_argument("--joint", metavar="NAME", help="which [[joint]] (when the config has several)")
+    p.add_argument("--friction", choices=("auto", "coulomb-viscous", "stribeck-load"), default="auto",
+                   help="the friction model the fragment carries: 'auto' = the one the held-out data "
+                   "support (the richer only if its held-out RMS is 10 %% lower); or force one")  # fmt: skip
     p.set_defaults(func=handle)
 
 
@@ -138,6 +141,10 @@ def handle(args: argparse.Namespace) -> int:
                 result.exit_code or 1,
             )
         return result.exit_code or 1
+    if args.friction != "auto" and result.friction is not None:  # the user's choice over the rule's
+        result = dataclasses.replace(
+            result, friction=dataclasses.replace(result.friction, chosen=args.friction)
+        )
     ests = estimates(cfg, result, args.anchor)
     notes = warnings(ests, result)
     fragment = toml_fragment(cfg, result, ests, notes)
@@ -163,6 +170,13 @@ def handle(args: argparse.Namespace) -> int:
                 "omega_rms": result.model_fit.rms_omega,
                 "variance_ratio": result.model_fit.s2,
             },
+            "friction": None
+            if result.friction is None
+            else {
+                "chosen": result.friction.chosen,
+                "held_out_rms_coulomb_viscous": result.friction.held_out_cv,
+                "held_out_rms_stribeck_load": result.friction.held_out_rich,
+            },
             "warnings": notes,
             "params": args.out,
             "figures": figures,
@@ -170,6 +184,8 @@ def handle(args: argparse.Namespace) -> int:
         _print_json(out, 0)
         return 0
     _print_table(ests, result)
+    if result.friction is not None:
+        print(result.friction.verdict())
     for w in notes:
         print(f"warning: {w}", file=sys.stderr)
     print(

@@ -128,10 +128,11 @@ def reference_demand(
     q, dq = theta_d + e_ref[:, 0], e_ref[:, 1]
     tau = computed_torque(model, q, dq, u_ff)
     if friction is not None:
+        load = tau - model.inertia * u_ff  # b dq + m g l sin q: the load-dependent budget's tau_e = -load
         tau = tau + np.array(
             [
-                friction.torque(float(w), float(e1), float(w), float(v))
-                for w, e1, v in zip(dq, e_ref[:, 0], u_ff, strict=True)
+                friction.torque(float(w), float(e1), float(w), float(v), float(t), -float(ld))
+                for w, e1, v, t, ld in zip(dq, e_ref[:, 0], u_ff, tau, load, strict=True)
             ]
         )
     duty = np.array(

@@ -153,8 +153,9 @@ class PendulumController:
             e_ref, _u_ff = law.reference(t) if self._uses_ref else self._zero_ref
             demand = computed_torque_scalar(self.models[j], float(q[j]), float(dq[j]), v)
             fr = self.friction[j]
-            if fr is not None:
-                demand += fr.torque(float(e_ref[1]), float(e[0]), float(dq[j]), v)
+            if fr is not None:  # the load's torque -(b dq + m g l sin q) for a load-dependent budget
+                load = demand - self.models[j].inertia * v
+                demand += fr.torque(float(e_ref[1]), float(e[0]), float(dq[j]), v, demand, -load)
             tau[j], v_out[j] = demand, v
             ref_q[j], ref_dq[j] = self._target[j] + float(e_ref[0]), float(e_ref[1])
         telemetry = {"theta_ref": ref_q, "dtheta_ref": ref_dq, "e1": q - self._target, "e2": dq, "v": v_out}

@@ -11,6 +11,11 @@ bridge open):
 - swing (both directions): driven up to the release angle, then torque off (the MX-28's bridge opens:
   no back-EMF braking, unlike Goal PWM 0, which shorts the winding): the free decay gives m g l / J, the
   joint's viscous damping b / J and the Coulomb level;
+- ramps: slow triangular duty ramps 0 -> + -> - -> 0 at two slopes, turning where the joint reaches
+  ramp_angle * release_angle from hanging (or at duty_max): the joint creeps through zero speed, sticks at
+  every reversal and breaks away again, under a load (gravity) and a drive that both change along the
+  ramp: the budget at rest and at low speed, and its dependence on the motor's and the load's torque,
+  which the richer friction model needs (hil.identify.friction_fit);
 - rotation: constant duties over the top in both directions (over the speed range the duty bound
   allows), ending in one more free swing: k_e (the driven damping), Coulomb and viscous friction, and
   gravity over the whole turn; the velocity check uses these long monotonic runs.
@@ -61,6 +66,8 @@ class SequenceSpec:
     breakaway_step_s: float = field(default=0.4, metadata=rng(lo=0.05, hi=5.0, unit="s"))
     breakaway_max: float = field(default=0.08, metadata=rng(lo=0.005, hi=0.5, unit="duty"))
     leg_timeout_s: float = field(default=12.0, metadata=rng(lo=1.0, hi=60.0, unit="s"))
+    ramp_rate: float = field(default=0.08, metadata=rng(lo=0.0, hi=1.0, unit="duty/s"))
+    ramp_angle: float = field(default=0.4, metadata=rng(lo=0.1, hi=1.0))
     seed: int = 14
 
 
@@ -250,6 +257,53 @@ def swing(rig: Rig, spec: SequenceSpec, rest: float, sign: float) -> list[Trace]
     return [up, free]
 
 
+RAMP_CREEP = 0.6  # [rad/s] a ramp holds its duty above this speed and backs off at three times it
+
+
+def ramps(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
+    """Two triangular duty ramps (module docstring): a full cycle at ramp_rate and the positive half at
+    3 ramp_rate, each turning at
+    |q - rest| >= ramp_angle * release_angle (kept 0.3 rad inside the angle window) or at duty_max, and
+    ending when the duty is back to 0 after its turns; duty 0 (braking) rest between them.
+
+    Quasi-static by construction, whatever the servo's torque per duty: the duty ramps only while the
+    joint creeps (|dq| < RAMP_CREEP), holds above that and backs off at ten times the rate above three times
+    it (a breakaway through a Stribeck drop would otherwise fling it); a joint 0.3 rad past a turn ends
+    the leg (duty 0 brakes it)."""
+    lo_w, hi_w = rig.sup.limits.angle_window
+    reach = spec.ramp_angle * spec.release_angle
+    turn_hi, turn_lo = min(hi_w - 0.6, rest + reach), max(lo_w + 0.6, rest - reach)
+    out = []
+    # (rate, first direction, turns): a full 0 -> + -> - -> 0 cycle, then the faster half 0 -> + -> 0 (the
+    # first ends with the joint on the negative side)
+    for i, (rate, first, need) in enumerate(((spec.ramp_rate, 1.0, 2), (3.0 * spec.ramp_rate, 1.0, 1))):
+        state = {"duty": 0.0, "slope": first * rate, "turns": 0, "t": 0.0}
+
+        def policy(t: float, q: float, dq: float, st: dict = state, rate: float = rate) -> float:
+            dt, st["t"] = t - st["t"], t
+            toward = dq * math.copysign(1.0, st["slope"])
+            if toward >= 3.0 * RAMP_CREEP:
+                st["duty"] -= math.copysign(10.0 * rate * dt, st["slope"])
+            elif abs(dq) < RAMP_CREEP:
+                st["duty"] += st["slope"] * dt
+            up, d = st["slope"] > 0, st["duty"]
+            if (up and (q >= turn_hi or d >= spec.duty_max)) or (
+                not up and (q <= turn_lo or d <= -spec.duty_max)
+            ):
+                st["slope"], st["turns"] = -st["slope"], st["turns"] + 1
+            st["duty"] = _clip(st["duty"], spec)
+            return st["duty"]
+
+        def done(_t: float, q: float, _dq: float, st: dict = state, need: int = need) -> bool:
+            past = q > turn_hi + 0.3 or q < turn_lo - 0.3
+            back = st["turns"] == need and st["duty"] * st["slope"] >= 0.0  # back through duty 0
+            return past or back
+
+        out.append(rig.leg(f"ramp {i + 1}", "ramp", 2.0 * spec.leg_timeout_s, policy, done))
+        out.append(rig.leg("rest", "rest", 0.3, lambda _t, _q, _dq: 0.0))
+    return out
+
+
 def rotations(rig: Rig, spec: SequenceSpec, rest: float) -> list[Trace]:
     """Over the top and back at duty_max, then once more at 0.65 duty_max ending one turn on, released
     about release_angle short of hanging (a last free decay). Turn-around angles keep 0.6 rad inside
@@ -286,6 +340,8 @@ def run_sequence(rig: Rig, spec: SequenceSpec) -> SequenceRecord:
     if spec.prbs_s > 0:
         traces.append(prbs(rig, spec))
         traces.append(rig.leg("rest", "rest", 0.3, lambda _t, _q, _dq: None))
+    if spec.ramp_rate > 0:
+        traces += ramps(rig, spec, rest)
     for sign in (1.0, -1.0):
         traces += swing(rig, spec, rest, sign)
     traces += rotations(rig, spec, rest)

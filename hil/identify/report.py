@@ -72,6 +72,9 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     from hil.wiring.experiment import motor_model
 
     fit, model, motor = result.model_fit, result.model, motor_model(cfg, result.joint)
+    choice = getattr(result, "friction", None)  # hil.identify.friction_fit: the richer model if supported
+    if choice is not None and choice.chosen == "stribeck-load":
+        fit = choice.rich
     g, l, fv, kt = model.gravity, model.length, motor.friction_viscous, motor.k_t
     out = []
 
@@ -112,7 +115,21 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
         add("model.damping", lambda p: (p["b"] - fv) / l**2, "kg/s", torque)
     add("model.rotor_inertia", lambda p: p["J"] - p["mgl"] * l / g, "kg m^2", torque)
     add("model.mount_angle", lambda p: math.remainder(p["mount"], 2 * math.pi), "rad")
+    if choice is not None:
+        from hil.identify.friction_report import friction_rows
+
+        for k, v, sd, unit, src in friction_rows(choice):
+            hw = Z95 * sd
+            if v > 0 and hw / v > WARN_REL and src.startswith("fit"):
+                # no warning: the richer terms trade against each other over a bench pendulum's readings
+                # (K_c against K_cs, b against the decay), and what the data pin is the budget they sum to,
+                # which the held-out check judged (hil.identify.friction_fit); a longer run would not help
+                src += f"; poorly determined alone (+-{100 * hw / v:.0f} %): only the budget it adds to is"
+            out.append(Estimate(k, v, hw, unit, src))
     return out
+
+
+RICH_FRICTION = ("motor.friction_stribeck", "motor.friction_load_")  # the richer model's terms (prefixes)
 
 
 def warnings(ests: list[Estimate], result: Any) -> list[str]:
@@ -124,7 +141,7 @@ def warnings(ests: list[Estimate], result: Any) -> list[str]:
             continue
         if e.value <= 0:
             out.append(f"{e.key} = {e.value:.4g} {e.unit} is not physical: the model does not fit this rig")
-        elif e.relative > WARN_REL:
+        elif e.relative > WARN_REL and not e.key.startswith(RICH_FRICTION):  # their note says it
             out.append(
                 f"{e.key} is poorly determined: +-{100 * e.relative:.0f} % (95 %); "
                 "repeat with a larger --max-duty or longer swings"
@@ -163,6 +180,8 @@ def toml_fragment(
     ]
     if result.stiction is not None and math.isfinite(result.stiction.value):
         lines.append(f"# breakaway (static friction) {result.stiction.value:.4f} N m (not in the model)")
+    if getattr(result, "friction", None) is not None:
+        lines.append(f"# {result.friction.verdict()}")
     if result.velocity is not None:
         lines.append(
             f"# Present Velocity reads {result.velocity.offset_lsb:+.2f} LSB on average against the position"

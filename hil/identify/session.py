@@ -25,6 +25,7 @@ from hil.config.app import AppConfig, JointConfig
 from hil.errors import UserError
 from hil.identify.experiments import Rig, SequenceRecord, SequenceSpec, run_sequence
 from hil.identify.fit import ModelFit, Stiction, VelocityCheck, fit_model, stiction, velocity_check
+from hil.identify.friction_fit import FrictionChoice, choose_friction
 from hil.models.pendulum import PendulumParams
 from hil.runtime.connect import open_group
 from hil.runtime.limits import joint_limits
@@ -60,6 +61,7 @@ class IdentifyResult:
     velocity: VelocityCheck | None = None
     model_fit: ModelFit | None = None
     stiction: Stiction | None = None
+    friction: FrictionChoice | None = None  # Coulomb-viscous against the richer model, held out
     joint: JointConfig | None = None
     model: PendulumParams | None = None
     emulator: Any = None
@@ -195,6 +197,10 @@ def _fit(cfg: AppConfig, options: IdentifyOptions, result: IdentifyResult, perio
         return dataclasses.replace(
             result, reason=ExitReason.CONTROL_ERROR, detail=f"fit failed: {exc}", velocity=vcheck
         )
+    try:  # the main fit's estimates start both friction fits (hil.identify.friction_fit)
+        choice = choose_friction(record.traces, truncated, mf.params, fixed, period)
+    except ValueError:
+        choice = None  # too little data to hold any out: the Coulomb-viscous fit alone, as before
     return dataclasses.replace(
-        result, velocity=vcheck, model_fit=mf, stiction=stiction(record.breakaway, mf.params)
+        result, velocity=vcheck, model_fit=mf, stiction=stiction(record.breakaway, mf.params), friction=choice
     )

@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hil.models.gear_friction import GearFriction
+
 G_STANDARD = 9.80665  # m/s^2
 
 
@@ -97,7 +99,10 @@ class FrictionCompensation:
     K_f = [11, 1.1] 0.05 rad behind at t_f. The missing back_emf (estimate - reading) is added, the
     estimate being the reference velocity clipped into that interval (or its middle in regulation).
     deadband [rad]: in regulation no compensation once |e1| is below it; rest_speed [rad/s]: below this
-    reading the joint counts as at rest (two LSBs)."""
+    reading the joint counts as at rest (two LSBs). gear: the richer friction budget (Stribeck, directional
+    load-dependent: hil.models.gear_friction, its K_c = coulomb), None for Coulomb-viscous: the Coulomb
+    term c sign(w) becomes the push that budget needs at the motor torque it implies (`GearFriction.push`),
+    which needs the computed torque tau_ct and the load's torque tau_e of `torque`."""
 
     coulomb: float = 0.0
     viscous: float = 0.0
@@ -105,6 +110,7 @@ class FrictionCompensation:
     back_emf: float = 0.0
     velocity_lsb: float = 0.0
     rest_speed: float = 0.05
+    gear: GearFriction | None = None
 
     def speed_interval(self, dq: float) -> tuple[float, float]:
         """Where the true speed lies given the reading dq: [dq, dq + lsb] (mirrored for dq < 0), the
@@ -116,7 +122,17 @@ class FrictionCompensation:
             return dq - lsb, dq
         return -lsb, lsb
 
-    def torque(self, dq_ref: float, e1: float, dq: float, v: float) -> float:
+    def friction(self, w: float, sigma: float, tau_ct: float = 0.0, tau_e: float = 0.0) -> float:
+        """tau_f for motion in direction sigma at speed w: c sigma + b_f w (Coulomb-viscous), or the
+        richer budget's push at tau_ct + b_f w and tau_e (`gear`) + b_f w."""
+        visc = self.viscous * w
+        if self.gear is None:
+            return math.copysign(self.coulomb, sigma) + visc
+        return self.gear.push(math.copysign(1.0, sigma), tau_ct + visc, tau_e, w) + visc
+
+    def torque(
+        self, dq_ref: float, e1: float, dq: float, v: float, tau_ct: float = 0.0, tau_e: float = 0.0
+    ) -> float:
         """The torque to add to the computed torque (27) [N m].
 
         Tracking (dq_ref != 0): tau_f(dq_ref) = c sign(dq_ref) + b dq_ref, plus back_emf times (speed
@@ -124,17 +140,19 @@ class FrictionCompensation:
         (dq_ref == 0: t >= t_f, where H(t) e_i = 0 by (19), or a law without a reference): |e1| <
         deadband: 0, the static friction holds the target (no limit cycle); moving (|dq| >= rest_speed):
         tau_f(dq) and the back-EMF correction to the middle of the interval, both opposing real losses;
-        at rest: c sign(v), breaking the stiction in the direction the feedback asks for."""
+        at rest: c sign(v), breaking the stiction in the direction the feedback asks for. With `gear`, each
+        c sign(.) is the richer budget's push (`friction`) at the computed torque tau_ct (27) and the load's
+        torque tau_e = -(b dq + m g l sin q)."""
         if dq_ref != 0.0:
             lo, hi = self.speed_interval(dq)
             speed = lo if dq_ref < lo else (hi if dq_ref > hi else dq_ref)
-            return math.copysign(self.coulomb, dq_ref) + self.viscous * dq_ref + self.back_emf * (speed - dq)
+            return self.friction(dq_ref, dq_ref, tau_ct, tau_e) + self.back_emf * (speed - dq)
         if abs(e1) < self.deadband:
             return 0.0
         if abs(dq) >= self.rest_speed:
             half = math.copysign(0.5 * self.velocity_lsb, dq)
-            return math.copysign(self.coulomb, dq) + self.viscous * dq + self.back_emf * half
-        return math.copysign(self.coulomb, v) if v != 0.0 else 0.0
+            return self.friction(dq, dq, tau_ct, tau_e) + self.back_emf * half
+        return self.friction(0.0, v, tau_ct, tau_e) if v != 0.0 else 0.0
 
 
 def computed_torque(p: PendulumParams, q: ArrayLike, dq: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:

@@ -46,7 +46,7 @@ from hil.models.pendulum import FrictionCompensation, PendulumParams
 from hil.runtime.run import Run, RunResult, RunSpec
 from hil.telemetry import MultiSink, NullSink, Phase, RunRecorder
 from hil.wiring.group import emulator_connect, emulator_lag_note, joint_group
-from hil.wiring.servo_models import capability, is_current_mode, joint_motor, one_joint
+from hil.wiring.servo_models import capability, gear_friction, is_current_mode, joint_motor, one_joint
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,8 +129,9 @@ def driver_motor_models(cfg: AppConfig) -> tuple[MotorModel, ...]:
 
 
 def friction_compensation(cfg: AppConfig, joint: JointConfig | None = None) -> FrictionCompensation | None:
-    """The joint's loop feed-forward (mode "reference") from [motor]'s identified friction, else None; its
-    back-EMF correction is the joint's own motor's (none in current mode)."""
+    """The joint's loop feed-forward (mode "reference") from [motor]'s identified friction (Coulomb-viscous,
+    or with the richer terms of hil.models.gear_friction when [motor] has any), else None; its back-EMF
+    correction is the joint's own motor's (none in current mode)."""
     ctrl = cfg.controller
     if ctrl.friction_compensation != "reference":
         return None
@@ -138,12 +139,14 @@ def friction_compensation(cfg: AppConfig, joint: JointConfig | None = None) -> F
 
     joint = one_joint(cfg, joint)
     motor = motor_model(cfg, joint)
+    gear = gear_friction(cfg, motor)  # [motor]'s richer terms (identify's fragment), if any
     return FrictionCompensation(
         motor.friction_coulomb,
         motor.friction_viscous,
         ctrl.friction_deadband,
         back_emf=0.0 if is_current_mode(cfg, joint) else motor.damping,  # current mode: no back-EMF term
         velocity_lsb=RAD_S_PER_P2_VEL if ctrl.velocity_truncated else 0.0,
+        gear=gear if gear.rich else None,
     )
 
 

@@ -21,6 +21,7 @@ from drivers.motor_model import MotorModel
 from drivers.settings import ServoSettings
 from hil.config.app import AppConfig, JointConfig
 from hil.config.schema import from_mapping
+from hil.models.gear_friction import RICH_KEYS, GearFriction
 
 
 def joint_servo(joint: JointConfig) -> ServoModel:
@@ -31,9 +32,21 @@ def joint_servo(joint: JointConfig) -> ServoModel:
 
 
 def motor_for(cfg: AppConfig, model: ServoModel) -> MotorModel:
-    """`model`'s default motor model with `[motor]`'s keys on top."""
+    """`model`'s default motor model with `[motor]`'s keys on top (the richer friction keys,
+    hil.models.gear_friction.RICH_KEYS, are the controller's, not the driver's: `gear_friction`)."""
     base = dataclasses.asdict(model.motor_model())
-    return from_mapping(MotorModel, {**base, **(cfg.motor or {})}, cfg.source, prefix="motor.")
+    own = {k: v for k, v in (cfg.motor or {}).items() if k not in RICH_KEYS}
+    return from_mapping(MotorModel, {**base, **own}, cfg.source, prefix="motor.")
+
+
+def gear_friction(cfg: AppConfig, motor: MotorModel) -> GearFriction:
+    """The controller's friction budget: `[motor]` friction_coulomb with the richer terms (RICH_KEYS; all
+    absent: Coulomb only), validated like the rest of [motor]."""
+    rich = {RICH_KEYS[k]: v for k, v in (cfg.motor or {}).items() if k in RICH_KEYS}
+    # each field is its [motor] key without "friction_": errors name the key as written
+    return from_mapping(
+        GearFriction, {"coulomb": motor.friction_coulomb, **rich}, cfg.source, "motor.friction_"
+    )
 
 
 def one_joint(cfg: AppConfig, joint: JointConfig | None) -> JointConfig:

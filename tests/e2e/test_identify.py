@@ -116,8 +116,11 @@ def test_sigint_in_the_middle_of_identification_ends_in_a_safe_stop(monkeypatch:
     emulator: list[Any] = []
 
     def hook(n: int) -> None:
-        if n == 25_000:  # in the first over-the-top turn: torque on, the joint moving at about 1 rad/s
-            seen.append((clock.now(), emulator[0].servo(1).true_state()))
+        if n < 25_000 or seen:  # from 25 s on, the first cycle driving the joint at over 0.3 rad/s
+            return
+        state = emulator[0].servo(1).true_state()
+        if state.torque_enable and abs(state.omega) > 0.3:
+            seen.append((clock.now(), state))
             signal.raise_signal(signal.SIGINT)
 
     connector = session._connector

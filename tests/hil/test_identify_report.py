@@ -34,6 +34,20 @@ def test_a_wide_interval_or_an_unphysical_value_is_warned_about_but_fixed_values
     assert any("velocity check" in w for w in warnings(ests[:1], _result(runs=0)))
 
 
+def test_a_richer_friction_term_s_wide_interval_is_no_warning_but_the_coulomb_level_s_is() -> None:
+    """The Stribeck and load terms trade against each other over a bench pendulum's readings: a wide
+    interval on one of them is the model's nature, not a rig to re-run (their note says so, see
+    hil.identify.report.estimates); the Coulomb level, which the simpler model has too, still warns."""
+    ests = [
+        Estimate("motor.friction_stribeck", 0.013, 0.003, "N m", "fit (Stribeck + load model)"),  # 22 %
+        Estimate("motor.friction_load_motor_stribeck", 0.01, 0.2, "1", "fit (Stribeck + load model)"),
+        Estimate("motor.friction_coulomb", 0.04, 0.008, "N m", "fit"),  # 20 %
+    ]
+    out = warnings(ests, _result())
+    assert out == ["motor.friction_coulomb is poorly determined: +-20 % (95 %); repeat with a larger "
+                   "--max-duty or longer swings"]  # fmt: skip
+
+
 def test_the_fragment_becomes_overrides_that_the_config_validates(tmp_path: Path) -> None:
     frag = tmp_path / "p.toml"
     frag.write_text(
