@@ -131,17 +131,25 @@ def corrected_speed(v: np.ndarray, truncated: bool) -> tuple[np.ndarray, np.ndar
 
 
 def make_segments(
-    traces: Sequence[Trace], truncated: bool, period: float, length: int = 250, min_len: int = 40
+    traces: Sequence[Trace],
+    truncated: bool,
+    period: float,
+    length: int = 250,
+    min_len: int = 40,
+    kinds: Sequence[str] = FIT_KINDS,
+    keep_rest: bool = False,
 ) -> Segments:
-    """Windows of up to `length` fitted samples; a window ends at rest, at a missed read and at a gap of
+    """Windows of up to `length` fitted samples of the legs of `kinds`; a window ends at rest (unless
+    `keep_rest`: hil.identify.friction_fit fits the stuck samples too), at a missed read and at a gap of
     more than 20 periods. Shorter gaps (overruns skip deadlines) are steps of their own length: the duty
-    written at a sample is held until the next one."""
+    written at a sample is held until the next one. Padded with zero weight to `length`."""
     rows: list[tuple[np.ndarray, ...]] = []
     origin: list[tuple[int, int]] = []
     for i, tr in enumerate(traces):
-        if tr.kind not in FIT_KINDS or tr.t.size < min_len:
+        if tr.kind not in kinds or tr.t.size < min_len:
             continue
-        ok = np.isfinite(tr.theta) & ~_at_rest(tr.dtheta, tr.theta)
+        ok = np.isfinite(tr.theta)
+        ok &= np.isfinite(tr.dtheta) if keep_rest else ~_at_rest(tr.dtheta, tr.theta)
         steps = np.append(np.diff(tr.t), period)
         on_time = steps < 20.0 * period
         volts = _ffill(tr.voltage)
@@ -172,7 +180,8 @@ def make_segments(
                 origin.append((i, k))
             k = j + 1
     if not rows:
-        raise ValueError("no moving data to fit: the joint never moved (check power and the duty bound)")
+        what = "data to fit the friction on: no leg of " + ", ".join(kinds) if keep_rest else "moving data"
+        raise ValueError(f"no {what} to fit: the joint never moved (check power and the duty bound)")
     cols = [np.stack([r[c] for r in rows]) for c in range(7)]
     return Segments(*cols, origin=tuple(origin))
 

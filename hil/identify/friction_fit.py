@@ -52,7 +52,7 @@ from scipy.sparse import csr_matrix
 
 from hil.identify.covariance import sandwich
 from hil.identify.experiments import Trace
-from hil.identify.fit import SIGMA_THETA, TICK, ModelFit, Segments, corrected_speed, neighbours
+from hil.identify.fit import TICK, ModelFit, Segments, make_segments, neighbours
 
 __all__ = ["FrictionChoice", "choose_friction", "fit_friction", "held_out_rms", "simulate", "windows"]
 
@@ -73,55 +73,8 @@ CV_ZERO = {"stribeck": 0.0, "stribeck_velocity": 1.0, "stribeck_exponent": 1.0, 
 def windows(traces: Sequence[Trace], truncated: bool, period: float, length: int = WINDOW) -> Segments:
     """Consecutive windows of `length` samples (the last of a leg at least length / 4, padded with zero
     weight) of every leg of KINDS, the stuck samples included; a window ends at a missed read or a gap of
-    more than 20 periods."""
-    rows: list[tuple[np.ndarray, ...]] = []
-    origin: list[tuple[int, int]] = []
-    for i, tr in enumerate(traces):
-        if tr.kind not in KINDS:
-            continue
-        ok = np.isfinite(tr.theta) & np.isfinite(tr.dtheta)
-        steps = np.append(np.diff(tr.t), period)
-        volts = _held(tr.voltage)
-        om, sd = corrected_speed(np.nan_to_num(tr.dtheta), truncated)
-        k = 0
-        while k < ok.size:
-            if not ok[k]:
-                k += 1
-                continue
-            j = k
-            while j + 1 < ok.size and ok[j + 1] and steps[j] < 20.0 * period and j + 1 - k < length:
-                j += 1
-            n = j - k + 1
-            if n >= max(20, length // 4):
-                sl, pad = slice(k, j + 1), length - n
-                rows.append(
-                    (
-                        np.pad(tr.duty[sl], (0, pad), mode="edge"),
-                        np.pad(volts[sl], (0, pad), mode="edge"),
-                        np.pad(tr.theta[sl], (0, pad), mode="edge"),
-                        np.pad(om[sl], (0, pad), mode="edge"),
-                        np.pad(np.full(n, 1.0 / SIGMA_THETA), (0, pad)),
-                        np.pad(1.0 / sd[sl], (0, pad)),
-                        np.pad(steps[sl], (0, pad), constant_values=period),
-                    )
-                )
-                origin.append((i, k))
-            k = j + 1
-    if not rows:
-        raise ValueError("no data to fit the friction on: no breakaway, prbs, swing, rotation or ramp leg")
-    cols = [np.stack([r[c] for r in rows]) for c in range(7)]
-    return Segments(*cols, origin=tuple(origin))
-
-
-def _held(x: np.ndarray) -> np.ndarray:
-    """The supply reading held over missed reads (the first valid one before any; 12 V if none)."""
-    ok = np.isfinite(x)
-    if not ok.any():
-        return np.full(x.shape, 12.0)
-    idx = np.maximum.accumulate(np.where(ok, np.arange(x.size), 0))
-    out = x[idx]
-    out[: int(np.argmax(ok))] = x[int(np.argmax(ok))]
-    return out
+    more than 20 periods (hil.identify.fit.make_segments)."""
+    return make_segments(traces, truncated, period, length, max(20, length // 4), KINDS, keep_rest=True)
 
 
 def split(seg: Segments) -> tuple[Segments, Segments]:
