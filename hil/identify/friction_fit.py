@@ -1,9 +1,20 @@
-"""Which friction model the data support: a Coulomb-viscous fit and a richer one (Stribeck and directional
-load-dependent, hil.models.gear_friction), each judged on held-out data.
+"""Which friction model the data support: the main fit's Coulomb-viscous model (hil.identify.fit) or a
+richer one (Stribeck and directional load-dependent, hil.models.gear_friction) fitted on the main fit's
+rigid body, each judged on held-out data.
 
-Both fits share one simulator, so that the friction terms are the only difference: the joint model of
-hil.identify.fit with the friction as a budget applied by clipping the stopping torque (BAM's integration,
-arXiv 2410.08650; facts/actuator-models.md), semi-implicit Euler at a quarter of the loop period:
+The richer fit holds the rigid body (RIGID: J, b, k_e, m g l, a, mount) at the main fit's estimates and
+frees only the Coulomb level and the richer terms. Fitted together with the rigid body, the Stribeck and
+load terms trade against the viscous term and the inertia (on tests/e2e/test_identify.py's plant under
+--anchor mass the drag came out 19 % low, where the main fit, whose intervals hil.identify.covariance
+checks, is within 5 %). So identify's rigid body is always the main fit's, and the fragment's friction is
+fitted to that rigid body: the file is one consistent model whichever friction it carries. The price: on
+a plant with motor-side load friction (K_lm) the main fit takes the lost drive as a heavier joint (J and m
+g l up by about 1 / (1 - K_lm) under the motor anchor), which the richer terms cannot undo.
+
+Both models are scored with one simulator, so that the friction terms are the only difference: the joint
+model of hil.identify.fit with the friction as a budget applied by clipping the stopping torque (BAM's
+integration, arXiv 2410.08650; facts/actuator-models.md), semi-implicit Euler at a quarter of the loop
+period:
 
     tau_m = a (d V - k_e dq)  (0 with the bridge open),   tau_e = -m g l sin(q - mount)
     D = a k_e (driven) + b,   tau_stop = (J / h - D / 2) dq + a d V + tau_e
@@ -12,33 +23,34 @@ arXiv 2410.08650; facts/actuator-models.md), semi-implicit Euler at a quarter of
 (the damping at the step's mean speed: trapezoidal, second order in it; a stopping torque within the
 budget ends the step at rest exactly)
 
-A joint whose stopping torque is within the budget stops exactly (no tanh creep), so unlike the tanh fit
-of hil.identify.fit every sample counts, the stuck ones included: sticking at the ramps' reversals and the
+A joint whose stopping torque is within the budget stops exactly (no tanh creep), so every sample counts,
+the stuck ones included (the main fit leaves them out): sticking at the ramps' reversals and the
 breakaway steps is what the Stribeck and load terms are identified from.
 
 Which terms, and why (what a position/velocity reading in PWM mode can tell apart):
 - K_c and K_cs with omega_s: the budget at rest (breakaway steps, the ramps' reversals) against the one in
   motion (swings, rotations); alpha, the decay's shape, is not fitted but chosen from ALPHAS (1, 2) on the
-  held-out data: fitted freely it trades against omega_s and the viscous term (tried on the plant of
-  tests/e2e/test_identify.py: alpha 0.52 at its bound, the drag 23 % low, intervals of +-500 %), while
-  held at 1 on that plant's Gaussian (alpha 2, the emulator's default shape) Stribeck peak the long
-  exp(-|w| / w_s) tail went into the viscous term (the drag 9.5 % high); BAM's fits have 0.84 (MX-64) and
-  1.14 (MX-106), and 8.7 for the XL330, whose near-step decay 2 stands closer to than 1;
+  held-out data: fitted freely it trades against omega_s (and, with the rigid body free, against the
+  viscous term: alpha 0.52 at its bound and intervals of +-500 % on tests/e2e/test_identify.py's plant);
+  BAM's fits have 0.84 (MX-64) and 1.14 (MX-106), and 8.7 for the XL330, whose near-step decay 2 stands
+  closer to than 1;
 - K_lm, K_lms (motor side): in PWM mode tau_m is known from the duty, the supply and the speed, and the
   gearbox takes a fraction of it when driving (K_lm |tau_m| against the motion) that it gives back when
-  braking: driving and braking legs (prbs, ramps, duty 0 shorts) separate K_lm from the torque scale;
+  braking: driving and braking legs (prbs, ramps, duty 0 shorts) tell the two apart. With the rigid body
+  held, whose J and m g l already took the drive lost when driving, the fit's K_lm is what the braking
+  legs show beyond that, not the gearbox's own coefficient;
 - K_le, K_les (load side): with the bridge open tau_m = 0, so the free swings' friction is K_c + K_le |m g
   l sin q|: a decay whose friction grows with the angle;
 - not BAM's quadratic terms: at bench torques K_q tau^2 is ~0.01 N m, only while the torques oppose, and
   the fit finds no direction in the data that the linear terms do not already explain.
 
 Held-out validation: the records are cut into windows of WINDOW samples, taken alternately for the fit
-and for validation (so both sets span every leg kind; at most MAX_WINDOWS each, evenly spread). The fit
-is multiple shooting on its windows (each window's initial state fitted with the globals). On the
-held-out windows the globals are frozen and only each window's initial state (two numbers per WINDOW
-samples, a nuisance both models get alike) is fitted; their position RMS is the held-out error. The
-richer model is chosen only when its held-out RMS is lower than the Coulomb-viscous one's by MARGIN
-(relative) and by at least a tenth of an encoder tick.
+and for validation (so both sets span every leg kind; at most MAX_WINDOWS each, evenly spread). The richer
+fit is multiple shooting on its windows (each window's initial state fitted with the friction terms). On
+the held-out windows both models' globals are frozen and only each window's initial state (two numbers
+per WINDOW samples, a nuisance both models get alike) is fitted; their position RMS is the held-out
+error. The richer model is chosen only when its held-out RMS is lower than the Coulomb-viscous one's by
+MARGIN (relative) and by at least a tenth of an encoder tick.
 """
 
 from __future__ import annotations
@@ -54,10 +66,19 @@ from hil.identify.covariance import sandwich
 from hil.identify.experiments import Trace
 from hil.identify.fit import TICK, ModelFit, Segments, make_segments, neighbours
 
-__all__ = ["FrictionChoice", "choose_friction", "fit_friction", "held_out_rms", "simulate", "windows"]
+__all__ = [
+    "RIGID",
+    "FrictionChoice",
+    "choose_friction",
+    "fit_friction",
+    "held_out_rms",
+    "simulate",
+    "split",
+    "windows",
+]
 
 KINDS = ("breakaway", "prbs", "swing", "rotation", "ramp")
-BASE = ("J", "b", "k_e", "coulomb", "mgl", "a", "mount")
+RIGID = ("J", "b", "k_e", "mgl", "a", "mount")  # held at the main fit's values in the richer fit
 RICH = ("stribeck", "stribeck_velocity", "load_motor", "load_external", "load_motor_stribeck",
         "load_external_stribeck")  # fmt: skip
 ALPHAS = (1.0, 2.0)  # the Stribeck exponents tried; the held-out data pick one (module docstring)
@@ -233,18 +254,14 @@ RICH_GUESS = {"stribeck": 0.5, "stribeck_velocity": 1.0, "load_motor": 0.05, "lo
               "load_motor_stribeck": 0.05, "load_external_stribeck": 0.02}  # fmt: skip
 
 
-def fit_friction(
-    seg: Segments, guess: dict[str, float], fixed: Sequence[str], rich: bool, alpha: float = 1.0
-) -> ModelFit:
-    """The joint model with the Coulomb-viscous budget (`rich` False: the RICH terms held at zero) or the
-    richer one with the Stribeck exponent `alpha`, fitted on `seg` by multiple shooting; `fixed` as in
-    hil.identify.fit (the anchor)."""
-    p0 = {**CV_ZERO, **guess, "stribeck_exponent": alpha}
-    if rich:  # start the richer terms from scale-free guesses: Stribeck as a share of the Coulomb level
-        p0.update(
-            {n: guess.get(n, RICH_GUESS[n] * (p0["coulomb"] if n == "stribeck" else 1.0)) for n in RICH}
-        )
-    free = tuple(n for n in BASE if n not in fixed) + (RICH if rich else ())
+def fit_friction(seg: Segments, rigid: dict[str, float], alpha: float = 1.0) -> ModelFit:
+    """The richer budget with the Stribeck exponent `alpha`, fitted on `seg` by multiple shooting with the
+    rigid body (RIGID) held at `rigid`, the main fit's estimates: only the Coulomb level and RICH are free,
+    started from scale-free guesses (the Stribeck peak as a share of the main fit's Coulomb level). The
+    covariance is the friction terms' given that rigid body."""
+    p0 = {**CV_ZERO, **{n: rigid[n] for n in (*RIGID, "coulomb")}, "stribeck_exponent": alpha}
+    p0.update({n: RICH_GUESS[n] * (rigid["coulomb"] if n == "stribeck" else 1.0) for n in RICH})
+    free = ("coulomb", *RICH)
     p, th0, om0, cov, cov_iid, s2 = _solve(seg, p0, free, LOWER, UPPER)
     rms_th, rms_om = _rms(p, seg, th0, om0)
     n_res = int(np.count_nonzero(seg.w_theta) + np.count_nonzero(seg.w_omega))
@@ -260,20 +277,17 @@ def held_out_rms(p: dict[str, float], seg: Segments) -> float:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class FrictionChoice:
-    """Both fits, their held-out position RMS [rad] and the model the data support ("coulomb-viscous" or
-    "stribeck-load"), with the windows used for each."""
+    """The Coulomb-viscous model (`cv`: the main fit's estimates, hil.identify.fit, the richer terms at 0)
+    and the richer friction fitted on its rigid body, their held-out position RMS [rad] and the model the
+    data support ("coulomb-viscous" or "stribeck-load"), with the windows used for each."""
 
-    cv: ModelFit
+    cv: dict[str, float]
     rich: ModelFit
     held_out_cv: float
     held_out_rich: float
     chosen: str
     n_fit: int
     n_held_out: int
-
-    @property
-    def best(self) -> ModelFit:
-        return self.rich if self.chosen == "stribeck-load" else self.cv
 
     def verdict(self) -> str:
         """One line for the report: the numbers and the rule."""
@@ -287,14 +301,15 @@ class FrictionChoice:
 
 
 def choose_friction(
-    traces: Sequence[Trace], truncated: bool, guess: dict[str, float], fixed: Sequence[str], period: float
+    traces: Sequence[Trace], truncated: bool, main: dict[str, float], period: float
 ) -> FrictionChoice:
-    """Fit both models on alternate windows, score both on the others, pick by the margin rule."""
+    """The main fit's Coulomb-viscous model (`main`: its estimates, RIGID and the Coulomb level) against the
+    richer friction on its rigid body (one fit per exponent in ALPHAS, on alternate windows), both scored
+    on the others; pick by the margin rule."""
     fit_seg, held = split(windows(traces, truncated, period))
-    cv = fit_friction(fit_seg, guess, fixed, rich=False)
-    r_cv = held_out_rms(cv.params, held)
-    # one richer fit per Stribeck exponent, the held-out data's best kept (module docstring)
-    fits = [fit_friction(fit_seg, cv.params, fixed, rich=True, alpha=a) for a in ALPHAS]
+    cv = {**CV_ZERO, **{n: main[n] for n in (*RIGID, "coulomb")}}
+    r_cv = held_out_rms(cv, held)
+    fits = [fit_friction(fit_seg, main, alpha=a) for a in ALPHAS]
     scores = [held_out_rms(f.params, held) for f in fits]
     k = min(range(len(fits)), key=scores.__getitem__)
     rich, r_rich = fits[k], scores[k]

@@ -3,7 +3,9 @@ hil.models.gear_friction.RICH_KEYS) from hil.identify.friction_fit's choice.
 
 The fragment always names the whole friction model, so that `run --params` never mixes it with richer terms
 left in the config: the richer model's estimates with 95 % intervals when the held-out data support it,
-else every richer term written as 0 (the Coulomb-viscous model) with the verdict as its source.
+else every richer term written as 0 (the Coulomb-viscous model) with the verdict as its source. The richer
+terms were fitted on the main fit's rigid body (hil.identify.friction_fit), which the fragment carries
+whichever model is chosen; their intervals are given that rigid body.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ def friction_rows(choice: FrictionChoice) -> list[Row]:
         if rich:
             fit = choice.rich
             source = "torque" if name == "stribeck" else "ratio"
-            note = f"fit (Stribeck + load model; {held})" + (
+            note = f"fit (Stribeck + load model on the main fit's rigid body; {held})" + (
                 "; scales with the assumed k_t/R" if source == "torque" else ""
             )
             value = fit.params[name]

@@ -7,6 +7,11 @@ m = m g l / (g l); rotor_inertia = J - m l^2; damping k = (b - friction_viscous)
 viscous friction is kept from the config: at the joint it is indistinguishable from the drag; when the
 fitted b is below it, the whole b goes to friction_viscous and k = 0, so no negative drag is written);
 R = k_t / a; mount_angle wrapped to (-pi, pi].
+
+Every one of these comes from the main fit (result.model_fit), with its interval, whichever friction model
+hil.identify.friction_fit chose: the richer friction is fitted on that rigid body, not with it. Only the
+friction rows follow the choice: friction_coulomb from the richer fit when it is chosen, and the friction_*
+terms beyond Coulomb-viscous (hil.identify.friction_report).
 """
 
 from __future__ import annotations
@@ -73,13 +78,14 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
 
     fit, model, motor = result.model_fit, result.model, motor_model(cfg, result.joint)
     choice = getattr(result, "friction", None)  # hil.identify.friction_fit: the richer model if supported
-    if choice is not None and choice.chosen == "stribeck-load":
-        fit = choice.rich
+    rich = choice is not None and choice.chosen == "stribeck-load"
     g, l, fv, kt = model.gravity, model.length, motor.friction_viscous, motor.k_t
     out = []
 
-    def add(key: str, f: Callable[[dict[str, float]], float], unit: str, source: str = "fit") -> None:
-        value, hw = _propagate(fit, f)
+    def add(
+        key: str, f: Callable[[dict[str, float]], float], unit: str, source: str = "fit", of: Any = fit
+    ) -> None:
+        value, hw = _propagate(of, f)
         out.append(Estimate(key, value, hw, unit, source))
 
     scale = "fixed: datasheet stall torque k_t/R" if anchor == "motor" else "fixed: [model] mass (weighed)"
@@ -94,7 +100,11 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
         out.append(Estimate("motor.R", motor.R, 0.0, "ohm", scale))
     else:
         add("motor.R", lambda p: kt / p["a"], "ohm")
-    add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque)
+    if rich:  # the richer model's Coulomb level, fitted with its terms on the main fit's rigid body
+        given = "; its interval given the main fit's rigid body (Stribeck + load model)"
+        add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque + given, of=choice.rich)
+    else:
+        add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque)
     b, b_hw = _propagate(fit, lambda p: p["b"])
     drag_free = b < fv  # the joint's whole viscous term is below the config's gear share: no room for a drag
     if drag_free:
@@ -122,8 +132,8 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
             hw = Z95 * sd
             if v > 0 and hw / v > WARN_REL and src.startswith("fit"):
                 # no warning: the richer terms trade against each other over a bench pendulum's readings
-                # (K_c against K_cs, b against the decay), and what the data pin is the budget they sum to,
-                # which the held-out check judged (hil.identify.friction_fit); a longer run would not help
+                # (K_c against K_cs, the Stribeck decay against the load terms), and what the data pin is
+                # the budget they sum to, which the held-out check judged (hil.identify.friction_fit)
                 src += f"; poorly determined alone (+-{100 * hw / v:.0f} %): only the budget it adds to is"
             out.append(Estimate(k, v, hw, unit, src))
     return out

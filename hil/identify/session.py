@@ -197,8 +197,8 @@ def _fit(cfg: AppConfig, options: IdentifyOptions, result: IdentifyResult, perio
         return dataclasses.replace(
             result, reason=ExitReason.CONTROL_ERROR, detail=f"fit failed: {exc}", velocity=vcheck
         )
-    try:  # the main fit's estimates start both friction fits (hil.identify.friction_fit)
-        choice = choose_friction(record.traces, truncated, mf.params, fixed, period)
+    try:  # the richer friction on the main fit's rigid body, against its Coulomb-viscous model
+        choice = choose_friction(record.traces, truncated, mf.params, period)
     except ValueError:
         choice = None  # too little data to hold any out: the Coulomb-viscous fit alone, as before
     return dataclasses.replace(
