@@ -7,6 +7,11 @@ m = m g l / (g l); rotor_inertia = J - m l^2; damping k = (b - friction_viscous)
 viscous friction is kept from the config: at the joint it is indistinguishable from the drag; when the
 fitted b is below it, the whole b goes to friction_viscous and k = 0, so no negative drag is written);
 R = k_t / a; mount_angle wrapped to (-pi, pi].
+
+Every one of these comes from the main fit (result.model_fit), with its interval, whichever friction model
+hil.identify.friction_fit chose: the richer friction is fitted on that rigid body, not with it. Only the
+friction rows follow the choice: friction_coulomb from the richer fit when it is chosen, and the friction_*
+terms beyond Coulomb-viscous (hil.identify.friction_report).
 """
 
 from __future__ import annotations
@@ -72,11 +77,15 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
     from hil.wiring.experiment import motor_model
 
     fit, model, motor = result.model_fit, result.model, motor_model(cfg, result.joint)
+    choice = getattr(result, "friction", None)  # hil.identify.friction_fit: the richer model if supported
+    rich = choice is not None and choice.chosen == "stribeck-load"
     g, l, fv, kt = model.gravity, model.length, motor.friction_viscous, motor.k_t
     out = []
 
-    def add(key: str, f: Callable[[dict[str, float]], float], unit: str, source: str = "fit") -> None:
-        value, hw = _propagate(fit, f)
+    def add(
+        key: str, f: Callable[[dict[str, float]], float], unit: str, source: str = "fit", of: Any = fit
+    ) -> None:
+        value, hw = _propagate(of, f)
         out.append(Estimate(key, value, hw, unit, source))
 
     scale = "fixed: datasheet stall torque k_t/R" if anchor == "motor" else "fixed: [model] mass (weighed)"
@@ -91,7 +100,11 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
         out.append(Estimate("motor.R", motor.R, 0.0, "ohm", scale))
     else:
         add("motor.R", lambda p: kt / p["a"], "ohm")
-    add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque)
+    if rich:  # the richer model's Coulomb level, fitted with its terms on the main fit's rigid body
+        given = "; its interval given the main fit's rigid body (Stribeck + load model)"
+        add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque + given, of=choice.rich)
+    else:
+        add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque)
     b, b_hw = _propagate(fit, lambda p: p["b"])
     drag_free = b < fv  # the joint's whole viscous term is below the config's gear share: no room for a drag
     if drag_free:
@@ -112,7 +125,21 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
         add("model.damping", lambda p: (p["b"] - fv) / l**2, "kg/s", torque)
     add("model.rotor_inertia", lambda p: p["J"] - p["mgl"] * l / g, "kg m^2", torque)
     add("model.mount_angle", lambda p: math.remainder(p["mount"], 2 * math.pi), "rad")
+    if choice is not None:
+        from hil.identify.friction_report import friction_rows
+
+        for k, v, sd, unit, src in friction_rows(choice):
+            hw = Z95 * sd
+            if v > 0 and hw / v > WARN_REL and src.startswith("fit"):
+                # no warning: the richer terms trade against each other over a bench pendulum's readings
+                # (K_c against K_cs, the Stribeck decay against the load terms), and what the data pin is
+                # the budget they sum to, which the held-out check judged (hil.identify.friction_fit)
+                src += f"; poorly determined alone (+-{100 * hw / v:.0f} %): only the budget it adds to is"
+            out.append(Estimate(k, v, hw, unit, src))
     return out
+
+
+RICH_FRICTION = ("motor.friction_stribeck", "motor.friction_load_")  # the richer model's terms (prefixes)
 
 
 def warnings(ests: list[Estimate], result: Any) -> list[str]:
@@ -124,7 +151,7 @@ def warnings(ests: list[Estimate], result: Any) -> list[str]:
             continue
         if e.value <= 0:
             out.append(f"{e.key} = {e.value:.4g} {e.unit} is not physical: the model does not fit this rig")
-        elif e.relative > WARN_REL:
+        elif e.relative > WARN_REL and not e.key.startswith(RICH_FRICTION):  # their note says it
             out.append(
                 f"{e.key} is poorly determined: +-{100 * e.relative:.0f} % (95 %); "
                 "repeat with a larger --max-duty or longer swings"
@@ -163,6 +190,8 @@ def toml_fragment(
     ]
     if result.stiction is not None and math.isfinite(result.stiction.value):
         lines.append(f"# breakaway (static friction) {result.stiction.value:.4f} N m (not in the model)")
+    if getattr(result, "friction", None) is not None:
+        lines.append(f"# {result.friction.verdict()}")
     if result.velocity is not None:
         lines.append(
             f"# Present Velocity reads {result.velocity.offset_lsb:+.2f} LSB on average against the position"
