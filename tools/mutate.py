@@ -220,9 +220,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "identify_fit": (
-        # one test, 14 s plain (a recorded reference plant refitted): too slow to score per mutant yet
+        # round 6: simulate against DOP853 interval by interval, the windows, the parameter mapping on a
+        # 0.7 s noise-free record, stiction by hand (not test_identify_fit.py's 14 s quantized refit)
         "hil/identify/fit.py",
-        ["tests/hil/test_identify_fit.py", "tests/hil/test_identify_velocity.py"],
+        ["tests/hil/test_bite_identify_fit.py", "tests/hil/test_identify_velocity.py"],
     ),
     "identify_experiments": (
         # Trace and the experiment sequences: reached only through test_identify_fit.py's recording and

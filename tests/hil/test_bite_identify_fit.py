@@ -1,0 +1,275 @@
+"""hil.identify.fit's pieces, each against a computation written here (issue 28, round 6).
+
+- `simulate`: the joint model of the fit (J ddq = a (d V - k_e dq) - b dq - c sign(dq) - m g l sin(q -
+  mount), the drive and its back-EMF gone with the bridge open) integrated here by scipy's DOP853, one
+  sample interval at a time with the duty held, the Coulomb friction's stops found by an event and the
+  stick / slide rule applied there: driven, open, a step of twice the period, a start from rest that
+  slides, one that sticks, and a reversal against the drive;
+- `make_segments`: where the windows start and end (length, missed reads, gaps, rest, the kinds and the
+  minimum length), their padding and weights, the speed correction and the supply's forward fill;
+- `fit_model`'s parameter mapping: noise-free records (from the same DOP853 integration) give back the
+  plant, with each anchor held at its guess, zero variance and the free names in `GLOBALS` order;
+- `stiction`: the friction at each breakaway step's end and the bisection's resolution, by hand.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from hil.identify.experiments import BreakawayStep, Trace
+from hil.identify.fit import (
+    GLOBALS,
+    Segments,
+    corrected_speed,
+    fit_model,
+    make_segments,
+    neighbours,
+    simulate,
+    stiction,
+)
+
+TICK = 2 * math.pi / 4096  # Present Position, e-manual MX-28(2.0)
+LSB = 0.229 * 2 * math.pi / 60  # Present Velocity, 0.229 rpm
+P = {"J": 0.0089, "b": 0.0086, "k_e": 2.3, "coulomb": 0.04, "mgl": 0.255, "a": 0.208, "mount": 0.05}
+V = 12.0
+
+
+def _interval(y: np.ndarray, h: float, duty: float, volts: float, p: dict[str, float]) -> np.ndarray:
+    """One sample interval of the model with the duty held (NaN: bridge open), by DOP853; the speed's
+    zero is an event, and there the joint sticks while |drive - gravity| <= c, else slides toward it."""
+    j, c = p["J"], p["coulomb"]
+    open_ = math.isnan(duty)
+    drive = 0.0 if open_ else p["a"] * duty * volts
+    damp = p["b"] + (0.0 if open_ else p["a"] * p["k_e"])
+    t, y = 0.0, np.array(y, dtype=float)
+    while t < h:
+        net = drive - p["mgl"] * math.sin(y[0] - p["mount"])
+        s = math.copysign(1.0, y[1]) if y[1] != 0.0 else (0.0 if abs(net) <= c else math.copysign(1.0, net))
+        if s == 0.0:
+            return y  # stuck: nothing changes while the torque stays inside the friction
+        if y[1] == 0.0:
+            y[1] = 1e-15 * s  # leave rest in the direction of the net torque
+
+        def rhs(_t: float, x: np.ndarray, s: float = s) -> list[float]:
+            grav = p["mgl"] * math.sin(x[0] - p["mount"])
+            return [x[1], (drive - damp * x[1] - c * s - grav) / j]
+
+        def stop(_t: float, x: np.ndarray) -> float:
+            return x[1]
+
+        stop.terminal = True  # type: ignore[attr-defined]
+        sol = solve_ivp(rhs, (t, h), y, method="DOP853", rtol=1e-12, atol=1e-14, events=stop)
+        y, t = sol.y[:, -1].copy(), float(sol.t[-1])
+        if sol.status == 1:
+            y[1] = 0.0
+    return y
+
+
+def _reference(seg: Segments, s: int, th0: float, om0: float, p: dict[str, float]) -> np.ndarray:
+    n_l = seg.duty.shape[1]
+    out = np.empty((2, n_l))
+    y = np.array([th0, om0])
+    for k in range(n_l):
+        out[:, k] = y
+        y = _interval(y, float(seg.dt[s, k]), float(seg.duty[s, k]), float(seg.volts[s, k]), p)
+    return out
+
+
+def _segments(duty: list[np.ndarray], dt: list[np.ndarray]) -> Segments:
+    d, h = np.stack(duty), np.stack(dt)
+    z = np.zeros_like(h)
+    return Segments(d, np.full(d.shape, V), z, z, z + 1, z + 1, h, tuple((i, 0) for i in range(len(d))))
+
+
+N_L = 80
+
+
+@pytest.mark.parametrize(
+    ("name", "duty", "dt", "th0", "om0"),
+    [
+        ("driven", np.full(N_L, 0.25), np.full(N_L, 1e-3), 0.4, 1.5),
+        ("open", np.full(N_L, np.nan), np.full(N_L, 1e-3), 1.2, -2.0),
+        (
+            "late cycles",
+            np.r_[np.full(40, -0.2), np.full(40, -0.3)],
+            np.r_[np.full(40, 1e-3), np.full(40, 2e-3)],
+            -0.3,
+            -1.0,
+        ),
+        ("slides from rest", np.full(N_L, np.nan), np.full(N_L, 1e-3), 1.0, 0.0),
+        ("sticks at rest", np.full(N_L, 0.02), np.full(N_L, 1e-3), 0.1, 0.0),
+        ("reverses against the drive", np.full(N_L, -0.3), np.full(N_L, 1e-3), 0.2, 0.6),
+        ("reverses open", np.full(N_L, np.nan), np.full(N_L, 1e-3), 0.05 + 0.3, 0.6),
+    ],
+)
+def test_simulate_is_the_joint_model_integrated_interval_by_interval(
+    name: str, duty: np.ndarray, dt: np.ndarray, th0: float, om0: float
+) -> None:
+    seg = _segments([duty, -duty], [dt, dt])
+    th, om = simulate(P, seg, np.array([th0, -th0 + 2 * P["mount"]]), np.array([om0, -om0]))
+    # RK4 at 1-2 ms: ~1e-9 rad. A reversal's step is split at its Euler-predicted stop (fit.simulate's
+    # docstring), not the true one: measured 1.1e-5 rad here; the friction's sign wrong on either side
+    # of the stop for one step is 1e-2 rad/s, 5e-4 rad by the end of the segment
+    atol = (3e-5, 3e-3) if name.startswith("reverses") else (2e-6, 3e-4)
+    for s in (0, 1):  # the mirror image about the mount as the second segment
+        ref = _reference(seg, s, [th0, -th0 + 2 * P["mount"]][s], [om0, -om0][s], P)
+        np.testing.assert_allclose(th[s], ref[0], atol=atol[0], rtol=0, err_msg=f"{name} theta")
+        np.testing.assert_allclose(om[s], ref[1], atol=atol[1], rtol=0, err_msg=f"{name} omega")
+    if name == "sticks at rest":
+        assert np.all(th[0] == th0) and np.all(om[0] == 0.0)
+    if name.startswith("reverses"):
+        assert np.sign(om[0, -1]) == -np.sign(om0)  # the case does reverse
+
+
+def _moving(n: int, kind: str = "swing", period: float = 1e-3, speed: float = 1.0) -> Trace:
+    t = np.arange(n) * period
+    theta = np.round(speed * t / TICK) * TICK
+    return Trace(kind, kind, t, np.full(n, 0.1), theta, np.full(n, speed), np.full(n, V))
+
+
+def test_windows_are_cut_at_the_length_and_follow_each_other() -> None:
+    seg = make_segments([_moving(600)], True, 1e-3, length=250, min_len=40)
+    assert seg.origin == ((0, 0), (0, 250), (0, 500))
+    assert seg.duty.shape == (3, 250)
+    assert np.count_nonzero(seg.w_theta, axis=1).tolist() == [250, 250, 100]
+    assert neighbours(seg) == [(0, 1), (1, 2)]
+    # the last window is padded with its last sample and weight 0, its steps with the period
+    assert np.all(seg.theta[2, 100:] == seg.theta[2, 99])
+    assert np.all(seg.w_omega[2, 100:] == 0.0) and np.all(seg.dt[2] == pytest.approx(1e-3))
+    np.testing.assert_array_equal(seg.theta[1, :10], _moving(600).theta[250:260])
+
+
+def test_a_missed_read_a_gap_and_a_stop_end_a_window() -> None:
+    tr = _moving(700)
+    theta, t, v = tr.theta.copy(), tr.t.copy(), tr.dtheta.copy()
+    theta[100] = np.nan  # a missed read
+    t[301:] += 0.05  # 50 periods of nothing after sample 300
+    v[480:560], theta[480:560] = 0.0, theta[480]  # at rest, stuck: stiction acts there
+    gapped = Trace("swing", "swing", t, tr.duty, theta, v, tr.voltage)
+    seg = make_segments([gapped], False, 1e-3, length=250, min_len=40)
+    starts = [k for _i, k in seg.origin]
+    n_fit = np.count_nonzero(seg.w_theta, axis=1).tolist()
+    # [0, 100) | 101..300 (the gap follows 300) | 301 up to where the rest begins: a sample is at rest
+    # when the 31 around it read zero speed within a tick, i.e. 480 + 15 .. 559 - 15 | from 545 on
+    assert starts == [0, 101, 301, 545]
+    assert n_fit == [100, 200, 495 - 301, 700 - 545]
+    assert (0, 1) not in neighbours(seg) and (2, 3) not in neighbours(seg)
+
+
+def test_only_the_fitted_kinds_of_enough_samples_are_windows() -> None:
+    traces = [
+        _moving(300, "breakaway"),
+        _moving(300, "rest"),
+        _moving(39, "prbs"),
+        _moving(40, "prbs"),
+        _moving(60, "rotation"),
+    ]
+    seg = make_segments(traces, True, 1e-3, length=250, min_len=40)
+    assert seg.origin == ((3, 0), (4, 0))
+    with pytest.raises(ValueError, match="no moving data to fit"):
+        make_segments(traces[:3], True, 1e-3, length=250, min_len=40)
+
+
+def test_weights_speed_correction_and_the_supply_forward_filled() -> None:
+    tr = _moving(100, speed=2 * LSB)
+    v = tr.dtheta.copy()
+    v[50:] = -3 * LSB  # sign change (still moving: the theta ramp keeps it off rest)
+    volts = np.full(100, np.nan)
+    volts[10], volts[60] = 11.5, 10.8
+    seg = make_segments([Trace("swing", "swing", tr.t, tr.duty, tr.theta, v, volts)], True, 1e-3, 250, 40)
+    np.testing.assert_allclose(seg.w_theta[0, :100], math.sqrt(12) / TICK)
+    np.testing.assert_allclose(seg.w_omega[0, :100], math.sqrt(12) / LSB)
+    np.testing.assert_allclose(seg.omega[0, :50], 2.5 * LSB)
+    np.testing.assert_allclose(seg.omega[0, 50:100], -3.5 * LSB)
+    np.testing.assert_array_equal(seg.volts[0, :100], np.r_[np.full(60, 11.5), np.full(40, 10.8)])
+    plain = make_segments([Trace("swing", "swing", tr.t, tr.duty, tr.theta, v, volts)], False, 1e-3, 250, 40)
+    np.testing.assert_array_equal(plain.omega[0, :100], v)
+    unread = Trace("swing", "swing", tr.t, tr.duty, tr.theta, v, np.full(100, np.nan))
+    no_supply = make_segments([unread], True, 1e-3, 250, 40)
+    assert np.all(no_supply.volts == 12.0)  # nothing read: the nominal supply
+
+
+def test_a_truncated_zero_reading_stands_for_the_open_interval_of_one_lsb() -> None:
+    v = np.array([0.0, LSB, -2 * LSB])
+    om, sd = corrected_speed(v, True)
+    np.testing.assert_allclose(om, [0.0, 1.5 * LSB, -2.5 * LSB])
+    np.testing.assert_allclose(sd, [LSB / math.sqrt(3), LSB / math.sqrt(12), LSB / math.sqrt(12)])
+    om, sd = corrected_speed(v, False)
+    np.testing.assert_array_equal(om, v)
+    np.testing.assert_allclose(sd, LSB / math.sqrt(12))
+    assert om is not v
+
+
+TRUTH = {"J": 0.0089, "b": 0.0086, "k_e": 2.3, "coulomb": 0.04, "mgl": 0.255, "a": 0.208, "mount": 0.05}
+
+
+def _exact(duty: float, n: int, th0: float, om0: float, kind: str) -> Trace:
+    """A record of the plant TRUTH by the DOP853 reference, read exactly (no quantization)."""
+    seg = _segments([np.full(n, duty)], [np.full(n, 1e-3)])
+    ref = _reference(seg, 0, th0, om0, TRUTH)
+    t = np.arange(n) * 1e-3
+    return Trace(kind, kind, t, np.full(n, duty), ref[0], ref[1], np.full(n, V))
+
+
+@pytest.fixture(scope="module")
+def exact() -> list[Trace]:
+    return [_exact(np.nan, 300, 1.3, 0.0, "swing"), _exact(0.3, 250, 0.0, 0.5, "rotation"),
+            _exact(-0.2, 150, 0.5, 3.0, "prbs")]  # fmt: skip
+
+
+@pytest.mark.parametrize("anchor", ["a", "mgl"])
+def test_noise_free_records_give_back_the_plant_with_the_anchor_held(exact: list[Trace], anchor: str) -> None:
+    guess = {k: v * (1.0 if k in (anchor, "mount") else 1.3) for k, v in TRUTH.items()}
+    guess["mount"] = 0.0
+    fit = fit_model(exact, False, guess, (anchor,), 1e-3)
+    assert fit.free == tuple(n for n in GLOBALS if n != anchor)
+    assert fit.params[anchor] == TRUTH[anchor] and fit.sd(anchor) == 0.0
+    for name, value in TRUTH.items():
+        assert fit.params[name] == pytest.approx(value, rel=1e-3, abs=1e-5), name
+    assert fit.cov.shape == (6, 6) and fit.cov_iid.shape == (6, 6)
+    assert len(fit.segments.origin) == 4  # 300 = 250 + 50, 250, 150
+    assert all(fit.sd(n) >= 0.0 for n in fit.free)
+    assert fit.rms_theta < 1e-5 and fit.rms_omega < 1e-3
+    assert fit.n_residuals == 2 * 700
+    # the fitted initial states are the records' own
+    for s, (i, k) in enumerate(fit.segments.origin):
+        assert fit.th0[s] == pytest.approx(exact[i].theta[k], abs=1e-6)
+        assert fit.om0[s] == pytest.approx(exact[i].dtheta[k], abs=1e-3)
+
+
+def _step(duty: float, theta_end: float, speed_end: float, moved: bool, volts: float = 11.0) -> BreakawayStep:
+    return BreakawayStep(duty, 0.0, theta_end, speed_end, volts, moved)
+
+
+def test_stiction_is_the_largest_friction_at_a_steps_end() -> None:
+    p = dict(TRUTH)
+    steps = [
+        _step(0.08, 0.10, 0.2, True),
+        _step(0.04, 0.02, 0.0, False),
+        _step(0.06, 0.05, 0.01, True),
+        _step(-0.05, -0.01, -0.3, False, volts=11.4),  # speed away from the duty: no back-EMF credit
+        _step(-0.07, -0.08, 0.05, True, volts=11.4),
+    ]
+    damping = p["a"] * p["k_e"] + p["b"]
+    by_hand = []
+    for s in steps:
+        sign = 1.0 if s.duty > 0 else -1.0
+        push = sign * (p["a"] * s.duty * s.voltage - p["mgl"] * math.sin(s.theta_end - p["mount"]))
+        by_hand.append(push - damping * max(s.speed_end, 0.0))
+    out = stiction(steps, p)
+    assert out.value == pytest.approx(max(by_hand), rel=1e-12)
+    # the finest bracket: |duty| 0.04 .. 0.08 sorted, smallest gap 0.01; at the first step's supply
+    assert out.half_width == pytest.approx(0.5 * p["a"] * 11.0 * 0.01, rel=1e-9)
+
+
+def test_stiction_with_one_duty_and_with_nothing_moved() -> None:
+    p = dict(TRUTH)
+    one = stiction([_step(0.05, 0.0, 0.0, True), _step(-0.05, 0.0, 0.0, True)], p)
+    assert one.half_width == pytest.approx(0.5 * p["a"] * 11.0 * 0.05)
+    assert one.value == pytest.approx(p["a"] * 0.05 * 11.0 + p["mgl"] * math.sin(p["mount"]))
+    none = stiction([_step(0.05, 0.0, 0.0, False)], p)
+    assert math.isnan(none.value) and math.isnan(none.half_width)
