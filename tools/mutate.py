@@ -226,10 +226,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ["tests/hil/test_bite_identify_fit.py", "tests/hil/test_identify_velocity.py"],
     ),
     "identify_experiments": (
-        # Trace and the experiment sequences: reached only through test_identify_fit.py's recording and
-        # the e2e identify runs (tests/e2e/test_identify*.py, minutes): no fast selection yet
+        # round 6: the Rig's rows and each sequence's duty / time profile and stop angles against the spec,
+        # on the emulator in virtual time (the long legs cut short by a recorder, their stop kept)
         "hil/identify/experiments.py",
-        ["tests/hil/test_identify_fit.py"],
+        ["tests/hil/test_bite_identify_experiments.py"],
     ),
     "run": (
         # virtual-time runs of the shipped pendulum (0.5-0.9 s of emulated time each, ~2 s plain)
