@@ -223,7 +223,14 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         # round 6: simulate against DOP853 interval by interval, the windows, the parameter mapping on a
         # 0.7 s noise-free record, stiction by hand (not test_identify_fit.py's 14 s quantized refit)
         "hil/identify/fit.py",
-        ["tests/hil/test_bite_identify_fit.py", "tests/hil/test_identify_velocity.py"],
+        [
+            "tests/hil/test_bite_identify_fit.py",
+            "tests/hil/test_identify_velocity.py",
+            # 4-6 s each, for every one of fit_model's 217 mutants: the few-free fits (0.2-0.7 s) check
+            # the same mapping, residuals and windows
+            "--deselect",
+            "tests/hil/test_bite_identify_fit.py::test_noise_free_records_give_back_the_plant_with_the_anchor_held",
+        ],
     ),
     "identify_experiments": (
         # round 6: the Rig's rows and each sequence's duty / time profile and stop angles against the spec,

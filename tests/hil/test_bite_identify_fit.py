@@ -221,6 +221,46 @@ def exact() -> list[Trace]:
             _exact(-0.2, 150, 0.5, 3.0, "prbs")]  # fmt: skip
 
 
+@pytest.mark.parametrize("free", [("b",), ("J", "mount"), ("k_e", "coulomb"), ("mgl", "a")])
+def test_the_free_parameters_are_fitted_and_the_fixed_ones_kept(free: tuple[str, ...]) -> None:
+    """A few free at a time (0.2-0.5 s each: the selection's fit test; the two anchors' 6-parameter
+    fits below take 4-5 s each)."""
+    traces = [_exact(np.nan, 250, 1.3, 0.0, "swing"), _exact(0.3, 250, 0.0, 0.5, "rotation")]
+    guess = {k: v * (1.2 if k in free else 1.0) + (0.01 if k == "mount" and k in free else 0.0)
+             for k, v in TRUTH.items()}  # fmt: skip
+    fixed = tuple(n for n in GLOBALS if n not in free)
+    fit = fit_model(traces, False, guess, fixed, 1e-3)
+    assert fit.free == free
+    for name in fixed:
+        assert fit.params[name] == guess[name] and fit.sd(name) == 0.0
+    for name in free:
+        assert fit.params[name] == pytest.approx(TRUTH[name], rel=1e-6, abs=1e-8), name
+    assert fit.cov.shape == fit.cov_iid.shape == (len(free), len(free))
+    for i, name in enumerate(free):
+        assert fit.sd(name) == pytest.approx(math.sqrt(max(fit.cov[i, i], 0.0)), rel=1e-12)
+    # the residuals at the fitted point, by hand from the windows and the fitted initial states
+    seg = fit.segments
+    th, om = simulate(fit.params, seg, fit.th0, fit.om0)
+    r = np.concatenate([((th - seg.theta) * seg.w_theta).ravel(), ((om - seg.omega) * seg.w_omega).ravel()])
+    n_res = 2 * 500
+    assert fit.n_residuals == n_res and len(seg.origin) == 2
+    assert fit.s2 == pytest.approx(float(r @ r) / (n_res - len(free) - 2 * 2), rel=1e-6)
+    assert fit.rms_theta == pytest.approx(float(np.sqrt(np.mean((th - seg.theta)[:, :250] ** 2))), rel=1e-9)
+    assert fit.rms_omega == pytest.approx(float(np.sqrt(np.mean((om - seg.omega)[:, :250] ** 2))), rel=1e-9)
+    assert fit.rms_theta < 1e-8
+    for s, (i, k) in enumerate(seg.origin):
+        assert fit.th0[s] == pytest.approx(traces[i].theta[k], abs=1e-8)
+        assert fit.om0[s] == pytest.approx(traces[i].dtheta[k], abs=1e-6)
+
+
+def test_the_fit_uses_the_speed_correction_it_is_told() -> None:
+    traces = [_exact(np.nan, 250, 1.3, 0.0, "swing"), _exact(0.3, 250, 0.0, 0.5, "rotation")]
+    fixed = tuple(n for n in GLOBALS if n != "b")
+    fit = fit_model(traces, True, dict(TRUTH), fixed, 1e-3)
+    np.testing.assert_array_equal(fit.segments.omega, make_segments(traces, True, 1e-3).omega)
+    np.testing.assert_array_equal(fit.segments.w_omega, make_segments(traces, True, 1e-3).w_omega)
+
+
 @pytest.mark.parametrize("anchor", ["a", "mgl"])
 def test_noise_free_records_give_back_the_plant_with_the_anchor_held(exact: list[Trace], anchor: str) -> None:
     guess = {k: v * (1.0 if k in (anchor, "mount") else 1.3) for k, v in TRUTH.items()}
@@ -230,15 +270,8 @@ def test_noise_free_records_give_back_the_plant_with_the_anchor_held(exact: list
     assert fit.params[anchor] == TRUTH[anchor] and fit.sd(anchor) == 0.0
     for name, value in TRUTH.items():
         assert fit.params[name] == pytest.approx(value, rel=1e-3, abs=1e-5), name
-    assert fit.cov.shape == (6, 6) and fit.cov_iid.shape == (6, 6)
     assert len(fit.segments.origin) == 4  # 300 = 250 + 50, 250, 150
-    assert all(fit.sd(n) >= 0.0 for n in fit.free)
     assert fit.rms_theta < 1e-5 and fit.rms_omega < 1e-3
-    assert fit.n_residuals == 2 * 700
-    # the fitted initial states are the records' own
-    for s, (i, k) in enumerate(fit.segments.origin):
-        assert fit.th0[s] == pytest.approx(exact[i].theta[k], abs=1e-6)
-        assert fit.om0[s] == pytest.approx(exact[i].dtheta[k], abs=1e-3)
 
 
 def _step(duty: float, theta_end: float, speed_end: float, moved: bool, volts: float = 11.0) -> BreakawayStep:
@@ -249,7 +282,7 @@ def test_stiction_is_the_largest_friction_at_a_steps_end() -> None:
     p = dict(TRUTH)
     steps = [
         _step(0.08, 0.10, 0.2, True),
-        _step(0.04, 0.02, 0.0, False),
+        _step(0.04, 0.02, 0.0, False, volts=11.2),
         _step(0.06, 0.05, 0.01, True),
         _step(-0.05, -0.01, -0.3, False, volts=11.4),  # speed away from the duty: no back-EMF credit
         _step(-0.07, -0.08, 0.05, True, volts=11.4),
@@ -271,5 +304,41 @@ def test_stiction_with_one_duty_and_with_nothing_moved() -> None:
     one = stiction([_step(0.05, 0.0, 0.0, True), _step(-0.05, 0.0, 0.0, True)], p)
     assert one.half_width == pytest.approx(0.5 * p["a"] * 11.0 * 0.05)
     assert one.value == pytest.approx(p["a"] * 0.05 * 11.0 + p["mgl"] * math.sin(p["mount"]))
+    single = stiction([_step(-0.03, 0.0, 0.0, True, volts=10.0)], p)
+    assert single.half_width == pytest.approx(0.5 * p["a"] * 10.0 * 0.03)
     none = stiction([_step(0.05, 0.0, 0.0, False)], p)
     assert math.isnan(none.value) and math.isnan(none.half_width)
+
+
+def _pieces(pieces: list[tuple[int, float, float]], late_at: int = -1) -> Trace:
+    """Runs of `n` samples read at `reading` [LSB] while the joint turns at `true` [LSB]/s (a NaN angle
+    for true = NaN); 1 ms apart but one step of 3 ms at sample `late_at`."""
+    dt = np.full(sum(n for n, *_ in pieces), 1e-3)
+    if late_at >= 0:
+        dt[late_at] = 3e-3
+    t = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
+    theta, v, k = np.empty(t.size), np.empty(t.size), 0
+    for n, reading, true in pieces:
+        theta[k : k + n] = true * LSB * (t[k : k + n] - t[k])
+        v[k : k + n] = reading * LSB
+        k += n
+    return Trace("rotation", "rotation", t, np.full(t.size, 0.3), theta, v, np.full(t.size, V))
+
+
+def test_the_velocity_offset_is_the_reading_against_the_angle_over_each_long_run() -> None:
+    from hil.identify.fit import velocity_check
+
+    one = _pieces([(600, 3, 3.5), (1, 3, math.nan), (800, -4, -4.25), (100, 1, 1.0), (300, 5, 9.0)], 100)
+    two = _pieces([(600, 2, 2.0), (600, -2, -2.5), (499, 3, 8.0)])
+    check = velocity_check([one, two], 1e-3)
+    # by hand: (reading - true) x duration toward the motion, over the runs of >= 500 samples, >= 2 LSB
+    runs = [(-0.5, 0.601), (-0.25, 0.799), (0.0, 0.599), (-0.5, 0.599)]
+    want = sum(o * d for o, d in runs) / sum(d for _o, d in runs)
+    assert check.runs == 4
+    assert check.seconds == pytest.approx(sum(d for _o, d in runs), abs=1e-9)
+    assert check.offset_lsb == pytest.approx(want, rel=1e-9)
+    assert check.truncated  # -0.39 LSB: nearer -0.5 than 0
+    near_zero = velocity_check([_pieces([(600, 3, 3.2), (600, -3, -3.1)])], 1e-3)
+    assert near_zero.offset_lsb == pytest.approx(-0.15, rel=1e-9) and not near_zero.truncated
+    short = velocity_check([_pieces([(600, 3, 3.5)])], 1e-3, min_run_s=0.601)
+    assert short.runs == 0 and math.isnan(short.offset_lsb) and short.seconds == 0.0
