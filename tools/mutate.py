@@ -239,9 +239,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ["tests/hil/test_bite_identify_experiments.py"],
     ),
     "run": (
-        # virtual-time runs of the shipped pendulum (0.5-0.9 s of emulated time each, ~2 s plain)
+        # round 6: the built run's pieces (recording size, supply sag, stall note, driver's guess, exit
+        # codes, a recording failed at the flush) and one 50 ms virtual-time run (not whole moves)
         "hil/runtime/run.py",
-        ["tests/hil/test_bite_loop.py", "tests/hil/test_loop_feedback.py"],
+        ["tests/hil/test_bite_run.py"],
     ),
     "setup": (
         # setup's checks live in hil/commands/hardware.py (cmd_setup, _locate_for_setup, restore_replies,
