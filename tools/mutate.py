@@ -230,6 +230,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             # the same mapping, residuals and windows
             "--deselect",
             "tests/hil/test_bite_identify_fit.py::test_noise_free_records_give_back_the_plant_with_the_anchor_held",
+            # two of the four few-free fits: b alone and the anchor swapped (mgl, a free) check the mapping
+            "--deselect",
+            "tests/hil/test_bite_identify_fit.py::test_the_free_parameters_are_fitted_and_the_fixed_ones_kept[free1]",
+            "--deselect",
+            "tests/hil/test_bite_identify_fit.py::test_the_free_parameters_are_fitted_and_the_fixed_ones_kept[free2]",
         ],
     ),
     "identify_experiments": (
