@@ -250,16 +250,12 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ["tests/hil/test_bite_run.py"],
     ),
     "setup": (
-        # setup's checks live in hil/commands/hardware.py (cmd_setup, _locate_for_setup, restore_replies,
-        # _verify, read_block, _factory_frame); reached only through the CLI on a pty (default tier)
+        # hil/commands/hardware.py: setup (cmd_setup, _locate_for_setup, restore_replies, _verify,
+        # read_block, _factory_frame), scan's table, the argument checks. Round 6: in process through the
+        # emulator's SDK port (lock step, ~0.1 s a setup), not the CLI on a pty (test_pty_cli.py and
+        # test_first_hour_round2.py keep those, in real time)
         "hil/commands/hardware.py",
-        [
-            "tests/drivers/test_pty_cli.py::test_setup_changes_id_and_baud_and_verifies",
-            "tests/drivers/test_pty_cli.py::test_setup_refuses_an_id_in_use",
-            "tests/drivers/test_pty_cli.py::test_doctor_and_setup_know_other_models",
-            "tests/drivers/test_first_hour_round2.py::test_doctor_and_setup_refuse_two_servos_on_one_id",
-            "tests/drivers/test_first_hour_round2.py::test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setup",
-        ],
+        ["tests/drivers/test_bite_setup.py"],
     ),
     # the bench tools: scan and doctor's checks
     "scan": (
