@@ -160,6 +160,31 @@ def test_a_missed_read_a_gap_and_a_stop_end_a_window() -> None:
     assert (0, 1) not in neighbours(seg) and (2, 3) not in neighbours(seg)
 
 
+def _with(tr: Trace, v: np.ndarray, theta: np.ndarray) -> Trace:
+    return Trace(tr.name, tr.kind, tr.t, tr.duty, theta, v, tr.voltage)
+
+
+def test_rest_is_31_zero_readings_within_a_tick_and_nothing_else() -> None:
+    tr = _moving(200)
+    # from the first sample: one moving reading, then 30 zero ones (one short of a rest window)
+    v, theta = tr.dtheta.copy(), tr.theta.copy()
+    v[1:31], theta[1:31] = 0.0, theta[1]
+    seg = make_segments([_with(tr, v, theta)], True, 1e-3, 250, 40)
+    assert seg.origin == ((0, 0),) and np.count_nonzero(seg.w_theta) == 200
+    # zero readings while the angle creeps a tick every 10 samples (truncation below 1 LSB): moving
+    v, theta = tr.dtheta.copy(), tr.theta.copy()
+    v[50:130] = 0.0
+    theta[50:130] = theta[50] + np.floor(np.arange(80) / 10) * TICK
+    seg = make_segments([_with(tr, v, theta)], True, 1e-3, 250, 40)
+    assert seg.origin == ((0, 0),) and np.count_nonzero(seg.w_theta) == 200
+    # a missed speed reading inside 40 zero ones: the windows around it are not all zero
+    v, theta = tr.dtheta.copy(), tr.theta.copy()
+    v[50:90], theta[50:90] = 0.0, theta[50]
+    v[70] = np.nan
+    seg = make_segments([_with(tr, v, theta)], True, 1e-3, 250, 40)
+    assert np.count_nonzero(seg.w_theta) == 200
+
+
 def test_only_the_fitted_kinds_of_enough_samples_are_windows() -> None:
     traces = [
         _moving(300, "breakaway"),
@@ -253,6 +278,36 @@ def test_the_free_parameters_are_fitted_and_the_fixed_ones_kept(free: tuple[str,
         assert fit.om0[s] == pytest.approx(traces[i].dtheta[k], abs=1e-6)
 
 
+def test_the_classic_covariance_is_the_dense_jacobians_at_the_optimum() -> None:
+    """cov_iid / s2 = (J^T J)^-1 over the globals, J by central differences of the residuals written
+    here (every entry, no sparsity pattern): a pattern that leaves out a segment's rows or its initial
+    state's columns gives another J, and another interval."""
+    traces = [_exact(np.nan, 250, 1.3, 0.0, "swing"), _exact(0.3, 250, 0.0, 0.5, "rotation")]
+    free = ("b", "mgl")
+    guess = {k: v * (1.1 if k in free else 1.0) for k, v in TRUTH.items()}
+    fit = fit_model(traces, False, guess, tuple(n for n in GLOBALS if n not in free), 1e-3)
+    seg = fit.segments
+
+    def residuals(z: np.ndarray) -> np.ndarray:
+        p = {**fit.params, **dict(zip(free, z[:2], strict=True))}
+        th, om = simulate(p, seg, z[2:4], z[4:6])
+        return np.concatenate(
+            [((th - seg.theta) * seg.w_theta).ravel(), ((om - seg.omega) * seg.w_omega).ravel()]
+        )
+
+    z = np.r_[[fit.params[n] for n in free], fit.th0, fit.om0]
+    jac = np.empty((residuals(z).size, z.size))
+    for i in range(z.size):
+        h = 1e-6 * max(abs(z[i]), 1e-2)
+        up, dn = z.copy(), z.copy()
+        up[i] += h
+        dn[i] -= h
+        jac[:, i] = (residuals(up) - residuals(dn)) / (2 * h)
+    want = np.linalg.inv(jac.T @ jac)[:2, :2]
+    # least_squares' own one-sided differences, through the friction's stops: 0.5 % off these
+    np.testing.assert_allclose(fit.cov_iid / fit.s2, want, rtol=2e-2)
+
+
 def test_the_fit_uses_the_speed_correction_it_is_told() -> None:
     traces = [_exact(np.nan, 250, 1.3, 0.0, "swing"), _exact(0.3, 250, 0.0, 0.5, "rotation")]
     fixed = tuple(n for n in GLOBALS if n != "b")
@@ -319,7 +374,7 @@ def _pieces(pieces: list[tuple[int, float, float]], late_at: int = -1) -> Trace:
     t = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
     theta, v, k = np.empty(t.size), np.empty(t.size), 0
     for n, reading, true in pieces:
-        theta[k : k + n] = true * LSB * (t[k : k + n] - t[k])
+        theta[k : k + n] = 0.7 + k * 1e-4 + true * LSB * (t[k : k + n] - t[k])  # each run from its own angle
         v[k : k + n] = reading * LSB
         k += n
     return Trace("rotation", "rotation", t, np.full(t.size, 0.3), theta, v, np.full(t.size, V))
@@ -342,3 +397,7 @@ def test_the_velocity_offset_is_the_reading_against_the_angle_over_each_long_run
     assert near_zero.offset_lsb == pytest.approx(-0.15, rel=1e-9) and not near_zero.truncated
     short = velocity_check([_pieces([(600, 3, 3.5)])], 1e-3, min_run_s=0.601)
     assert short.runs == 0 and math.isnan(short.offset_lsb) and short.seconds == 0.0
+    assert short.truncated is True  # no verdict: assume the MX-28's truncation
+    n_min = int(0.25 / 1e-3)  # a run of exactly n_min samples counts, one fewer does not
+    edge = velocity_check([_pieces([(n_min, 3, 3.5), (1, 0, math.nan), (n_min - 1, 3, 3.0)])], 1e-3, 0.25)
+    assert edge.runs == 1 and edge.offset_lsb == pytest.approx(-0.5, rel=1e-9)
