@@ -185,6 +185,27 @@ def test_rest_is_31_zero_readings_within_a_tick_and_nothing_else() -> None:
     assert np.count_nonzero(seg.w_theta) == 200
 
 
+def test_the_default_window_is_250_samples_and_at_least_40() -> None:
+    seg = make_segments([_moving(600), _moving(40, "prbs"), _moving(39, "rotation")], True, 1e-3)
+    assert seg.origin == ((0, 0), (0, 250), (0, 500), (1, 0)) and seg.duty.shape == (4, 250)
+
+
+def test_a_gap_of_20_periods_ends_a_window_and_a_late_cycle_is_a_step_of_its_own_length() -> None:
+    # period 0.5 s (exact in binary): the steps compared with 20 periods are exact
+    base = _moving(200, period=0.5)
+    for gap, cut in ((10.0, True), (9.5, False), (10.25, True)):
+        t = base.t.copy()
+        t[100:] += gap - 0.5  # the step from sample 99 to 100 is `gap`
+        t[150:] += 1.0  # a late cycle: the step from 149 to 150 is 1.5 s, three periods
+        seg = make_segments([Trace("swing", "swing", t, base.duty, base.theta, base.dtheta, base.voltage)],
+                            True, 0.5, 250, 40)  # fmt: skip
+        assert seg.origin == (((0, 0), (0, 100)) if cut else ((0, 0),)), gap
+        steps = np.append(np.diff(t), 0.5)
+        flat = seg.dt[np.nonzero(seg.w_theta)]
+        np.testing.assert_array_equal(flat, steps)  # each sample's own step, the last one a period
+        assert seg.dt.shape == seg.duty.shape
+
+
 def test_only_the_fitted_kinds_of_enough_samples_are_windows() -> None:
     traces = [
         _moving(300, "breakaway"),
@@ -195,7 +216,9 @@ def test_only_the_fitted_kinds_of_enough_samples_are_windows() -> None:
     ]
     seg = make_segments(traces, True, 1e-3, length=250, min_len=40)
     assert seg.origin == ((3, 0), (4, 0))
-    with pytest.raises(ValueError, match="no moving data to fit"):
+    with pytest.raises(
+        ValueError, match=r"^no moving data to fit: the joint never moved \(check power and the duty bound\)$"
+    ):
         make_segments(traces[:3], True, 1e-3, length=250, min_len=40)
 
 
@@ -250,7 +273,7 @@ def exact() -> list[Trace]:
 def test_the_free_parameters_are_fitted_and_the_fixed_ones_kept(free: tuple[str, ...]) -> None:
     """A few free at a time (0.2-0.5 s each: the selection's fit test; the two anchors' 6-parameter
     fits below take 4-5 s each)."""
-    traces = [_exact(np.nan, 250, 1.3, 0.0, "swing"), _exact(0.3, 250, 0.0, 0.5, "rotation")]
+    traces = [_exact(np.nan, 300, 1.3, 0.0, "swing"), _exact(0.3, 250, 0.0, 0.5, "rotation")]
     guess = {k: v * (1.2 if k in free else 1.0) + (0.01 if k == "mount" and k in free else 0.0)
              for k, v in TRUTH.items()}  # fmt: skip
     fixed = tuple(n for n in GLOBALS if n not in free)
@@ -267,11 +290,16 @@ def test_the_free_parameters_are_fitted_and_the_fixed_ones_kept(free: tuple[str,
     seg = fit.segments
     th, om = simulate(fit.params, seg, fit.th0, fit.om0)
     r = np.concatenate([((th - seg.theta) * seg.w_theta).ravel(), ((om - seg.omega) * seg.w_omega).ravel()])
-    n_res = 2 * 500
-    assert fit.n_residuals == n_res and len(seg.origin) == 2
-    assert fit.s2 == pytest.approx(float(r @ r) / (n_res - len(free) - 2 * 2), rel=1e-6)
-    assert fit.rms_theta == pytest.approx(float(np.sqrt(np.mean((th - seg.theta)[:, :250] ** 2))), rel=1e-9)
-    assert fit.rms_omega == pytest.approx(float(np.sqrt(np.mean((om - seg.omega)[:, :250] ** 2))), rel=1e-9)
+    n_res = 2 * 550  # 250 + 50 (padded to 250 with weight 0) + 250 samples, both channels
+    assert fit.n_residuals == n_res and len(seg.origin) == 3
+    # abs=0: the residuals of noise-free records are tiny, below approx's default absolute tolerance
+    assert fit.s2 == pytest.approx(float(r @ r) / (n_res - len(free) - 2 * 3), rel=1e-6, abs=0)
+    fitted = seg.w_theta > 0
+    assert np.count_nonzero(fitted) == 550
+    rms_th = float(np.sqrt(np.mean((th - seg.theta)[fitted] ** 2)))
+    rms_om = float(np.sqrt(np.mean((om - seg.omega)[fitted] ** 2)))
+    assert fit.rms_theta == pytest.approx(rms_th, rel=1e-9, abs=0)
+    assert fit.rms_omega == pytest.approx(rms_om, rel=1e-9, abs=0)
     assert fit.rms_theta < 1e-8
     for s, (i, k) in enumerate(seg.origin):
         assert fit.th0[s] == pytest.approx(traces[i].theta[k], abs=1e-8)
@@ -401,3 +429,49 @@ def test_the_velocity_offset_is_the_reading_against_the_angle_over_each_long_run
     n_min = int(0.25 / 1e-3)  # a run of exactly n_min samples counts, one fewer does not
     edge = velocity_check([_pieces([(n_min, 3, 3.5), (1, 0, math.nan), (n_min - 1, 3, 3.0)])], 1e-3, 0.25)
     assert edge.runs == 1 and edge.offset_lsb == pytest.approx(-0.5, rel=1e-9)
+
+
+def _ode(x: float, w: float, h: float, uf: float, dk: float, mgl: float) -> tuple[float, float]:
+    """ddx = uf - dk dx - mgl sin(x) over h, by DOP853 (uf held)."""
+    sol = solve_ivp(lambda _t, y: [y[1], uf - dk * y[1] - mgl * math.sin(y[0])], (0.0, h), [x, w],
+                    method="DOP853", rtol=1e-13, atol=1e-15)  # fmt: skip
+    return float(sol.y[0, -1]), float(sol.y[1, -1])
+
+
+def test_the_scalar_rk4_step_is_the_ode_to_rk4_accuracy() -> None:
+    from hil.identify.fit import _rk4
+
+    for args in [(0.3, 2.0, 1e-3, 5.0, 4.0, 28.0), (-1.0, -0.5, 2e-3, -3.0, 1.0, 50.0)]:
+        got, want = _rk4(*args), _ode(*args)
+        assert got == pytest.approx(want, abs=1e-10)  # RK4 at 1-2 ms: < 1e-11; a wrong stage: 1e-5
+
+
+def test_a_step_with_a_stop_is_split_at_the_euler_predicted_stop_then_sticks_or_slides() -> None:
+    """fit._turn per unit inertia: moving at w, the step is cut where w + t a1 = 0 (a1 the acceleration
+    at its start, friction against w), the rest of it from rest: stuck while |u - mgl sin x| <= c, else
+    sliding with the friction against the net torque. The reference: the exact ODE (DOP853) over each
+    part, the cut where the rule puts it."""
+    from hil.identify.fit import _turn
+
+    h, dk, mgl = 1e-3, 4.0, 28.0
+    for x, w, u, c in [(0.2, 1.0, -2000.0, 50.0), (0.2, -0.3, 900.0, 5.0), (0.1, 1.0, -1500.0, 300.0)]:
+        f = -c if w > 0 else c
+        a1 = u + f - dk * w - mgl * math.sin(x)
+        frac = -w / (h * a1)
+        assert 0.0 < frac < 1.0
+        x1, _ = _ode(x, w, frac * h, u + f, dk, mgl)
+        net = u - mgl * math.sin(x1)
+        if abs(net) <= c:
+            want = (x1, 0.0)
+        else:
+            want = _ode(x1, 0.0, (1 - frac) * h, u - math.copysign(c, net), dk, mgl)
+        got = _turn(x, w, h, u, dk, c, mgl)
+        assert got == pytest.approx(want, abs=1e-10), (x, w, u, c)
+    # from rest: stuck at exactly the friction level, sliding (toward the net torque) just above it
+    assert _turn(0.0, 0.0, h, 3.0, dk, 3.0, mgl) == (0.0, 0.0)
+    assert _turn(0.0, 0.0, h, 0.5, dk, 0.2, mgl) == pytest.approx(_ode(0.0, 0.0, h, 0.3, dk, mgl), abs=1e-12)
+    assert _turn(0.0, 0.0, h, -0.5, dk, 0.2, mgl) == pytest.approx(
+        _ode(0.0, 0.0, h, -0.3, dk, mgl), abs=1e-12
+    )
+    # no acceleration at the start (a1 = 0: u = c against w > 0, no damping or gravity): no stop inside
+    assert _turn(0.0, 1.0, h, 2.0, 0.0, 2.0, 0.0) == pytest.approx((h, 0.0), abs=1e-15)
