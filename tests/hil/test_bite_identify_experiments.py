@@ -57,6 +57,7 @@ def _rig(spec: SequenceSpec, window: tuple[float, float] | None = None) -> tuple
     calls: list[int] = []
     rig = Rig(group, sup, clock, cfg.experiment.rate_hz, 0.0, calls.append)
     rig.start()
+    rig.emulator = emu  # type: ignore[attr-defined]  # the test's handle on the bus (faults)
     return rig, emu.servos[0], calls
 
 
@@ -118,7 +119,7 @@ def test_prbs_is_plus_minus_its_amplitude_switching_at_the_seeded_bits() -> None
 
 
 def test_breakaway_bisects_each_direction_between_the_steps_at_rest() -> None:
-    spec = SequenceSpec(breakaway_steps=3, breakaway_step_s=0.1, breakaway_max=0.08, duty_max=0.06)
+    spec = SequenceSpec(breakaway_steps=3, breakaway_step_s=0.15, breakaway_max=0.08, duty_max=0.025)
     rig, _servo, _ = _rig(spec)
     legs = Legs(rig)
     traces, steps = breakaway(rig, spec)
@@ -126,7 +127,7 @@ def test_breakaway_bisects_each_direction_between_the_steps_at_rest() -> None:
     assert [t.name for t in traces] == [n for n, *_ in names]
     tried = [s for s in names if s[1] == "breakaway"]
     assert [n for n, *_ in tried] == [f"breakaway {d}{i}" for d in "+-" for i in range(3)]
-    assert all(d == 0.1 for *_, d in tried)
+    assert all(d == 0.15 for *_, d in tried)
     # after each step (but a first step that moved nothing: that direction ends), 0.2 s at duty 0,
     # the winding shorted, so that the next starts from rest
     assert len(steps) == 6
@@ -141,7 +142,7 @@ def test_breakaway_bisects_each_direction_between_the_steps_at_rest() -> None:
             assert entry[2] == 0.2 and entry[3](0.0, 0.0, 0.0) == 0.0
     assert len(steps) == 6
     for sign, part in ((1.0, steps[:3]), (-1.0, steps[3:])):
-        lo, hi = 0.0, 0.06  # the first try: min(breakaway_max, duty_max)
+        lo, hi = 0.0, 0.025  # the first try: min(breakaway_max, duty_max)
         for i, s in enumerate(part):
             d = hi if i == 0 else 0.5 * (lo + hi)
             assert s.duty == pytest.approx(sign * d, abs=1e-12)
@@ -151,9 +152,12 @@ def test_breakaway_bisects_each_direction_between_the_steps_at_rest() -> None:
         assert (s.theta0, s.theta_end, s.voltage) == (tr.theta[0], tr.theta[-1], tr.voltage[0])
         moved = sign * (tr.theta[-1] - tr.theta[0]) > 1.5 * TICK or np.max(np.abs(tr.dtheta)) >= 2 * LSB
         assert s.moved == moved
-        # the speed over the last 0.1 s toward the duty: the whole 0.1 s step here, 99 intervals of 1 ms
-        assert s.speed_end == pytest.approx(sign * (tr.theta[-1] - tr.theta[0]) / (tr.t[-1] - tr.t[0]))
-    assert any(s.moved for s in steps) and not all(s.moved for s in steps)
+        # the speed over the step's last 0.1 s (100 intervals of 1 ms) toward the duty
+        n = tr.t.size
+        speed = sign * (tr.theta[-1] - tr.theta[n - 101]) / (tr.t[-1] - tr.t[n - 101])
+        assert s.speed_end == pytest.approx(speed, rel=1e-12, abs=1e-12)
+    # a step that did not move, then another one bisected above it (the bracket's lower end used)
+    assert any(not a.moved and i % 3 < 2 for i, a in enumerate(steps))
 
 
 def test_breakaway_stops_a_direction_that_nothing_moves() -> None:
@@ -170,7 +174,13 @@ def test_a_swing_drives_to_its_release_angle_inside_the_window_then_opens_the_br
 ) -> None:
     spec = SequenceSpec(duty_max=0.5, release_angle=0.3, swing_s=0.5, leg_timeout_s=2.0)
     rig, servo, _ = _rig(spec, window)
+    legs = Legs(rig)
     up, free = swing(rig, spec, 0.0, sign)  # the window is 0.3 rad nearer than rest + release_angle
+    at = window[1] - 0.3 if sign > 0 else window[0] + 0.3  # 0.3 rad inside the window
+    assert at == pytest.approx(target)
+    until = legs.log[0][4]
+    assert until(0.0, at, 0.0) and until(0.0, at + sign * 0.5, 0.0) and not until(0.0, at - sign * 1e-9, 0.0)
+    assert legs.log[0][2] == 2.0 and legs.log[1][2] == 0.5 and legs.log[1][4] is None
     assert (up.name, free.name) == (
         f"swing {'+' if sign > 0 else '-'} drive",
         f"swing {'+' if sign > 0 else '-'} free",
@@ -187,7 +197,7 @@ def test_the_rotations_turn_at_the_window_and_end_in_a_free_swing() -> None:
     rest = 0.1
     for window, (hi, lo, end) in [
         ((-1.6, 7.9), (rest + 2 * math.pi + 0.8, rest - 0.8, rest + 2 * math.pi - 1.0)),
-        ((-0.5, 2.0), (1.4, 0.1, 1.4)),
+        ((-0.5, 2.0), (2.0 - 0.6, -0.5 + 0.6, 2.0 - 0.6)),  # 0.6 rad inside the window
     ]:
         rig, _servo, _ = _rig(spec, window)
         legs = Legs(rig, cap=0.02)
@@ -199,14 +209,17 @@ def test_the_rotations_turn_at_the_window_and_end_in_a_free_swing() -> None:
         assert duties == [0.4, -0.4, pytest.approx(0.26), None]
         for i, (at, s) in enumerate([(hi, 1.0), (lo, -1.0), (end, 1.0)]):
             until = legs.log[i][4]
-            assert until(0.0, at + s * 1e-9, 0.0) and not until(0.0, at - s * 1e-6, 0.0), (window, i)
+            assert until(0.0, at, 0.0) and until(0.0, at + s, 0.0), (window, i)  # at the angle: stop
+            assert not until(0.0, at - s * 1e-6, 0.0), (window, i)
         assert legs.log[3][4] is None
         np.testing.assert_allclose(out[0].duty, 0.4, atol=PWM_STEP)
 
 
 def test_the_whole_sequence_in_order_with_torque_off_at_the_end() -> None:
     for prbs_s in (0.1, 0.0):
-        spec = SequenceSpec(prbs_s=prbs_s, breakaway_steps=1, breakaway_step_s=0.05, swing_s=0.5)
+        spec = SequenceSpec(
+            prbs_s=prbs_s, breakaway_steps=1, breakaway_step_s=0.05, swing_s=0.5, release_angle=0.8
+        )
         rig, servo, _ = _rig(spec)
         rig.mount = 0.02
         legs = Legs(rig, cap=0.03)
@@ -229,9 +242,26 @@ def test_the_whole_sequence_in_order_with_torque_off_at_the_end() -> None:
         first = rec.traces[0].theta
         assert rec.rest_angle == pytest.approx(float(np.median(first[np.isfinite(first)])))
         # the swings and rotations are planned from the rest angle minus the mount
-        until = legs.log[names.index("swing + drive")][4]
-        target = rec.rest_angle - 0.02 + spec.release_angle
-        assert until(0.0, target + 1e-9, 0.0) and not until(0.0, target - 1e-6, 0.0)
+        kinds = ["rest", *["breakaway" if n.startswith("breakaway") else "rest" for n in b]]
+        kinds += ["prbs", "rest"] if prbs_s else []
+        assert [t.kind for t in rec.traces] == [*kinds, *["swing"] * 4, *["rotation"] * 3, "swing"]
+        for name, sign in (("swing + drive", 1.0), ("swing - drive", -1.0)):
+            until = legs.log[names.index(name)][4]
+            target = rec.rest_angle - 0.02 + sign * 0.8
+            assert until(0.0, target + sign * 1e-9, 0.0) and not until(0.0, target - sign * 1e-6, 0.0)
         assert rec.duration == pytest.approx(rig.clock.now() - t_start, abs=1e-9)
         assert len(rec.breakaway) == 2
         assert not servo.true_state().torque_enable and not rig.armed
+
+
+def test_a_torque_off_the_servo_does_not_confirm_stops_the_run_as_a_hardware_error() -> None:
+    rig, _servo, _ = _rig(SequenceSpec())
+    rig.leg("drive", "prbs", 0.01, lambda _t, _q, _dq: 0.1)
+    assert rig.armed and rig.sup.armed
+    rig.emulator.faults.mute(1)  # type: ignore[attr-defined]
+    with pytest.raises(StopRun) as e:
+        rig.torque_off()
+    assert e.value.reason is ExitReason.HARDWARE_ERROR
+    assert str(e.value.detail).startswith("torque off not confirmed: ") and len(e.value.detail) > 27
+    assert not rig.armed and not rig.sup.armed
+    rig.torque_off()  # nothing armed: nothing to do, no second stop
