@@ -302,9 +302,9 @@ MODULES: dict[str, tuple[str, list[str]]] = {
 }
 
 
-# Entries without a fast selection yet (each a run's or a recording's worth of seconds per mutant): run
-# by name, not by `all`, whose 20-minute budget they would exceed on their own (docs/testing.md, Round 5).
-NOT_IN_ALL = ("identify_fit", "identify_experiments", "run", "setup")
+# Entries below 90 % detected (docs/testing.md, Round 6): run by name, not by `all`, until their selections
+# kill enough (run: 64 %, setup: 58 %, each about a minute of CPU; docs/mutation/run.md, setup.md).
+NOT_IN_ALL = ("run", "setup")
 
 
 def _configure(name: str) -> None:
