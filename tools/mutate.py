@@ -220,32 +220,42 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "identify_fit": (
-        # one test, 14 s plain (a recorded reference plant refitted): too slow to score per mutant yet
+        # round 6: simulate against DOP853 interval by interval, the windows, the parameter mapping on a
+        # 0.7 s noise-free record, stiction by hand (not test_identify_fit.py's 14 s quantized refit)
         "hil/identify/fit.py",
-        ["tests/hil/test_identify_fit.py", "tests/hil/test_identify_velocity.py"],
+        [
+            "tests/hil/test_bite_identify_fit.py",
+            "tests/hil/test_identify_velocity.py",
+            # 4-6 s each, for every one of fit_model's 217 mutants: the few-free fits (0.2-0.7 s) check
+            # the same mapping, residuals and windows
+            "--deselect",
+            "tests/hil/test_bite_identify_fit.py::test_noise_free_records_give_back_the_plant_with_the_anchor_held",
+            # two of the four few-free fits: b alone and the anchor swapped (mgl, a free) check the mapping
+            "--deselect",
+            "tests/hil/test_bite_identify_fit.py::test_the_free_parameters_are_fitted_and_the_fixed_ones_kept[free1]",
+            "--deselect",
+            "tests/hil/test_bite_identify_fit.py::test_the_free_parameters_are_fitted_and_the_fixed_ones_kept[free2]",
+        ],
     ),
     "identify_experiments": (
-        # Trace and the experiment sequences: reached only through test_identify_fit.py's recording and
-        # the e2e identify runs (tests/e2e/test_identify*.py, minutes): no fast selection yet
+        # round 6: the Rig's rows and each sequence's duty / time profile and stop angles against the spec,
+        # on the emulator in virtual time (the long legs cut short by a recorder, their stop kept)
         "hil/identify/experiments.py",
-        ["tests/hil/test_identify_fit.py"],
+        ["tests/hil/test_bite_identify_experiments.py"],
     ),
     "run": (
-        # virtual-time runs of the shipped pendulum (0.5-0.9 s of emulated time each, ~2 s plain)
+        # round 6: the built run's pieces (recording size, supply sag, stall note, driver's guess, exit
+        # codes, a recording failed at the flush) and one 50 ms virtual-time run (not whole moves)
         "hil/runtime/run.py",
-        ["tests/hil/test_bite_loop.py", "tests/hil/test_loop_feedback.py"],
+        ["tests/hil/test_bite_run.py"],
     ),
     "setup": (
-        # setup's checks live in hil/commands/hardware.py (cmd_setup, _locate_for_setup, restore_replies,
-        # _verify, read_block, _factory_frame); reached only through the CLI on a pty (default tier)
+        # hil/commands/hardware.py: setup (cmd_setup, _locate_for_setup, restore_replies, _verify,
+        # read_block, _factory_frame), scan's table, the argument checks. Round 6: in process through the
+        # emulator's SDK port (lock step, ~0.1 s a setup), not the CLI on a pty (test_pty_cli.py and
+        # test_first_hour_round2.py keep those, in real time)
         "hil/commands/hardware.py",
-        [
-            "tests/drivers/test_pty_cli.py::test_setup_changes_id_and_baud_and_verifies",
-            "tests/drivers/test_pty_cli.py::test_setup_refuses_an_id_in_use",
-            "tests/drivers/test_pty_cli.py::test_doctor_and_setup_know_other_models",
-            "tests/drivers/test_first_hour_round2.py::test_doctor_and_setup_refuse_two_servos_on_one_id",
-            "tests/drivers/test_first_hour_round2.py::test_homing_offset_and_reverse_mode_are_reported_by_doctor_and_reset_by_setup",
-        ],
+        ["tests/drivers/test_bite_setup.py"],
     ),
     # the bench tools: scan and doctor's checks
     "scan": (
@@ -292,9 +302,9 @@ MODULES: dict[str, tuple[str, list[str]]] = {
 }
 
 
-# Entries without a fast selection yet (each a run's or a recording's worth of seconds per mutant): run
-# by name, not by `all`, whose 20-minute budget they would exceed on their own (docs/testing.md, Round 5).
-NOT_IN_ALL = ("identify_fit", "identify_experiments", "run", "setup")
+# Entries below 90 % detected (docs/testing.md, Round 6): run by name, not by `all`, until their selections
+# kill enough (run: 64 %, setup: 58 %, each about a minute of CPU; docs/mutation/run.md, setup.md).
+NOT_IN_ALL = ("run", "setup")
 
 
 def _configure(name: str) -> None:
