@@ -216,9 +216,14 @@ def test_the_rotations_turn_at_the_window_and_end_in_a_free_swing() -> None:
 
 
 def test_the_whole_sequence_in_order_with_torque_off_at_the_end() -> None:
-    for prbs_s in (0.1, 0.0):
+    for prbs_s, ramp_rate in ((0.1, 0.08), (0.0, 0.0)):
         spec = SequenceSpec(
-            prbs_s=prbs_s, breakaway_steps=1, breakaway_step_s=0.05, swing_s=0.5, release_angle=0.8
+            prbs_s=prbs_s,
+            breakaway_steps=1,
+            breakaway_step_s=0.05,
+            swing_s=0.5,
+            release_angle=0.8,
+            ramp_rate=ramp_rate,
         )
         rig, servo, _ = _rig(spec)
         rig.mount = 0.02
@@ -227,12 +232,13 @@ def test_the_whole_sequence_in_order_with_torque_off_at_the_end() -> None:
         rec = run_sequence(rig, spec)
         names = [t.name for t in rec.traces]
         mid = ["prbs", "rest"] if prbs_s else []
+        ramp = ["ramp 1", "rest", "ramp 2", "rest"] if ramp_rate else []  # each ramp, then a braked rest
         b = [
             x
             for i, st in enumerate(rec.breakaway)
             for x in (["breakaway " + "+-"[i] + "0"] + ["rest"] * st.moved)
         ]
-        assert names == ["rest", *b, *mid,
+        assert names == ["rest", *b, *mid, *ramp,
                          "swing + drive", "swing + free", "swing - drive", "swing - free",
                          "rotation +", "rotation -", "rotation slow", "rotation free"]  # fmt: skip
         assert legs.log[0][2] == 0.3 and legs.log[0][3](0.0, 0.0, 0.0) is None
@@ -244,6 +250,7 @@ def test_the_whole_sequence_in_order_with_torque_off_at_the_end() -> None:
         # the swings and rotations are planned from the rest angle minus the mount
         kinds = ["rest", *["breakaway" if n.startswith("breakaway") else "rest" for n in b]]
         kinds += ["prbs", "rest"] if prbs_s else []
+        kinds += ["ramp", "rest", "ramp", "rest"] if ramp_rate else []
         assert [t.kind for t in rec.traces] == [*kinds, *["swing"] * 4, *["rotation"] * 3, "swing"]
         for name, sign in (("swing + drive", 1.0), ("swing - drive", -1.0)):
             until = legs.log[names.index(name)][4]
