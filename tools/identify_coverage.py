@@ -226,8 +226,8 @@ def print_table(rows: list[dict[str, Any]], title: str, field: str = "z") -> Non
 
 SERIES = {  # label -> (study, field, colour, marker)
     "the classic s^2 (J^T J)^-1": ("model family", "z_iid", "tab:gray", "x"),
-    "segment sandwich (shipped)": ("model family", "z", "tab:blue", "o"),
-    "sandwich, Stribeck plant (model error)": ("mismatch", "z", "tab:red", "^"),
+    "segment jackknife, Student t (shipped)": ("model family", "z", "tab:blue", "o"),
+    "jackknife, Stribeck plant (model error)": ("mismatch", "z", "tab:red", "^"),
 }
 
 
@@ -295,9 +295,9 @@ def main() -> int:
             results[label] = rows
     if "model family" in results:
         print_table(results["model family"], "model family: the classic s^2 (J^T J)^-1", "z_iid")
-        print_table(results["model family"], "model family: the segment sandwich (shipped)")
+        print_table(results["model family"], "model family: the segment jackknife with Student t (shipped)")
     if "mismatch" in results:
-        print_table(results["mismatch"], "Stribeck plant (outside the model): the segment sandwich")
+        print_table(results["mismatch"], "Stribeck plant (outside the model): the segment jackknife")
     every = [r for rows in results.values() for r in rows if "error" not in r]
     refused = [r["seed"] for r in every if r["run_exit"] == 2]
     unlabelled = [r["seed"] for r in every if not r["torque_scale_labelled"]]

@@ -18,9 +18,11 @@ The fit is output error with multiple shooting: the records are cut into short s
 resolved inside the step as the gears have them) from its own
 fitted initial state, against Present Position (quantization tick / sqrt 12) and Present Velocity
 (corrected for truncation when the velocity check says so; LSB / sqrt 12). Confidence intervals: the
-sandwich covariance over the segments (hil.identify.covariance: the quantization error is not white, so
-the classic s^2 (J^T J)^-1 was 2-5 x too narrow); s^2, the residual variance per degree of freedom, is
-kept as the check that the quantization explains the residual.
+delete-one-segment jackknife over the segments, with Student's t (hil.identify.covariance: the
+quantization error is not white, so the classic s^2 (J^T J)^-1 was 2-5 x too narrow, and a segment that
+carries much of a parameter's information hides part of its error in its own residual); s^2, the
+residual variance per degree of freedom, is kept as the check that the quantization explains the
+residual.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
 from drivers.control_table import RAD_PER_TICK, RAD_S_PER_P2_VEL
-from hil.identify.covariance import sandwich
+from hil.identify.covariance import cluster_jackknife, student_scale
 from hil.identify.experiments import BreakawayStep, Trace
 
 LSB = RAD_S_PER_P2_VEL
@@ -278,7 +280,8 @@ def simulate(
 @dataclass(frozen=True, slots=True, eq=False)
 class ModelFit:
     """The fitted joint model: every global parameter (fixed ones included, with zero variance), the
-    covariance of the free ones (`free` order; hil.identify.covariance), residual RMS per channel, the
+    covariance of the free ones (`free` order; hil.identify.covariance: the segment jackknife times
+    (t_0.975,G-1 / z_0.975)^2, so that +-1.96 sd is the t interval), residual RMS per channel, the
     residual variance per degree of freedom (1 = the quantization explains the residual), the segments
     with their fitted initial states (for the figures), and the classic s^2 (J^T J)^-1 that `cov`
     replaced (for tools/identify_coverage.py's before and after)."""
@@ -341,7 +344,8 @@ def fit_model(
     dof = max(1, n_res - z0.size)
     s2 = float(2.0 * res.cost / dof)
     cluster = np.tile(np.repeat(np.arange(n_s), n_l), 2)  # the residual rows' segments (both channels)
-    cov = sandwich(res.jac, res.fun, cluster, neighbours(seg), n_g)
+    # the segment jackknife, scaled so that report's +-1.96 sd is Student's t with n_s - 1 dof
+    cov = cluster_jackknife(res.jac, res.fun, cluster, n_g) * student_scale(n_s)
     jac = sparse.csr_matrix(res.jac)
     cov_iid = s2 * np.linalg.pinv((jac.T @ jac).toarray())[:n_g, :n_g]
     p, th0, om0 = unpack(res.x)
