@@ -28,6 +28,12 @@ guide's recommendation too): `student_scale` is the factor (t_0.975,G-1 / z_0.97
 apply to the covariance, so that the report's +-1.96 sd is that t interval (1.01-1.04 x in sd for the
 44-121 segments of an identification). Nothing is tuned: no factor, no bandwidth.
 
+Measured (tools/identify_coverage.py, docs/identify_coverage.md): over 24 emulated truths 135 of 144
+intervals hold the truth, 94 % (the CV1 sandwich: 123/144 = 85 % on the same fits; the classic formula
+78 %), none lies 2 half-widths off (the worst 1.38), and the errors spread 0.56 half-widths, against 0.51
+for a true 95 % interval. Still unmodelled: segments of different legs that pass the same angles or
+speeds share their quantization error (a fixed function of the state), which no clustering holds.
+
 Not used any more in the main fit: Newey-West's Bartlett weight 1/2 on neighbouring segments of a record.
 Measured with the true errors, the neighbours' cross terms are 0 within their standard error (-0.01 to
 +0.05 of the variance); from fitted residuals they came out negative (to -0.07 on the mount: the fitted

@@ -121,9 +121,9 @@ def errors() -> list[tuple[int, str, float]]:
 
 def test_no_estimate_lies_two_half_widths_or_more_off_the_truth(errors: list[tuple[int, str, float]]) -> None:
     """For a true 95 % interval that is a 3.9-sigma event (1 in 11 000 per interval). The old covariance
-    s^2 (J^T J)^-1 had truth 2's Coulomb friction 6.2 and its drag 4.5 half-widths off (now: 1.31 at
-    most). Not a guarantee for every truth: in the 24-truth study none of 144 lies past 2 (the worst 1.74;
-    with the fit's old tanh friction 2 did, 2.12 and 2.05)."""
+    s^2 (J^T J)^-1 had truth 2's Coulomb friction 6.2 and its drag 4.5 half-widths off. Not a guarantee
+    for every truth: in the 24-truth study none of 144 lies past 2 (the worst 1.38 with the segment
+    jackknife; with the fit's old tanh friction 2 did, 2.12 and 2.05)."""
     assert len(errors) == 6 * len(TRUTHS)  # one of friction_viscous / damping is estimated per truth
     worst = max(errors, key=lambda e: abs(e[2]))
     assert abs(worst[2]) < 2.0, worst
@@ -132,15 +132,9 @@ def test_no_estimate_lies_two_half_widths_or_more_off_the_truth(errors: list[tup
     assert median > 0.15, median
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="coverage is 88 % over 24 truths, not 95 % (4 of these 24 miss, all within 1.31 half-widths): "
-    "the common bias is gone (the fit's exact Coulomb friction), but the errors spread 1.35 x a true "
-    "interval's (the earlier analysis: the constant-duty rotations repeat their speed-quantization "
-    "error every turn) "
-    "(docs/identify_coverage.md)",
-)
 def test_about_95_percent_of_the_intervals_hold_the_truth(errors: list[tuple[int, str, float]]) -> None:
-    """The issue's bar: at most 3 of 24 miss (at a true 95 %, binomial probability 0.97)."""
+    """The issue's bar: at most 3 of 24 miss (at a true 95 %, binomial probability 0.97). A strict xfail
+    until the segment jackknife replaced the sandwich (4 of 24 missed then, all within 1.31 half-widths;
+    docs/identify_coverage.md)."""
     misses = [(i, k, round(z, 2)) for i, k, z in errors if abs(z) > 1.0]
     assert len(misses) <= 3, misses
