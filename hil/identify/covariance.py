@@ -17,7 +17,7 @@ recommend over CV1):
 with X~_s the segment's rows of the globals' Jacobian with its own initial-state columns projected out
 (dropping a segment drops its initial state too: Pustejovsky and Tipton 2018 on fixed effects),
 B = sum_s X~_s^T X~_s, and d_s the change of the globals when segment s is left out. The classic cluster
-sandwich (`sandwich`, CV1: r_s in place of (I - H_s)^-1 r_s) uses the fitted residuals as if they were the
+sandwich (CV1: r_s in place of (I - H_s)^-1 r_s) uses the fitted residuals as if they were the
 errors; but a segment that carries much of a parameter's information pulls the fit toward itself, and its
 residual shows only (I - H_s) of its error. Measured on 12 of the study's truths with the emulator's true
 state at every read (docs/identify_coverage.md): the fitted residuals' cluster variance was 0.53-1.0 x the
@@ -42,44 +42,10 @@ residuals' scores sum to zero by the normal equations), so the term only narrowe
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 from scipy import sparse, stats
 
 Z95 = 1.959963984540054
-
-
-def segment_scores(
-    jac: sparse.spmatrix | np.ndarray, r: np.ndarray, cluster: np.ndarray, n_seg: int
-) -> np.ndarray:
-    """(n_seg, n_params): each segment's score J_s^T r_s; `cluster` gives every residual row's segment."""
-    jac = sparse.csr_matrix(jac)
-    weighted = sparse.csr_matrix(jac.multiply(np.asarray(r, dtype=float)[:, None]))
-    rows = np.arange(cluster.size)
-    member = sparse.csr_matrix((np.ones(cluster.size), (cluster, rows)), shape=(n_seg, cluster.size))
-    return np.asarray((member @ weighted).todense())
-
-
-def sandwich(
-    jac: sparse.spmatrix | np.ndarray,
-    r: np.ndarray,
-    cluster: np.ndarray,
-    neighbours: Sequence[tuple[int, int]],
-    n_keep: int,
-) -> np.ndarray:
-    """The cluster sandwich CV1 of the first `n_keep` parameters (the globals), with Newey-West's Bartlett
-    weight 1/2 on the `neighbours` pairs' cross terms, times G / (G - 1): the main fit's covariance before
-    `cluster_jackknife` replaced it (module docstring); hil.identify.friction_fit still uses it."""
-    n_seg = int(cluster.max()) + 1
-    jac = sparse.csr_matrix(jac)
-    bread = np.linalg.pinv((jac.T @ jac).toarray())[:n_keep]
-    g = segment_scores(jac, r, cluster, n_seg) @ bread.T  # (n_seg, n_keep): each segment's pull
-    meat = g.T @ g
-    for a, b in neighbours:
-        cross = np.outer(g[a], g[b])
-        meat += 0.5 * (cross + cross.T)
-    return n_seg / max(n_seg - 1, 1) * meat
 
 
 def student_scale(n_clusters: int) -> float:
@@ -123,6 +89,14 @@ def cluster_jackknife(
         with np.errstate(divide="ignore"):
             gain = np.where(lam < 1.0 - 1e-12, 1.0 / (1.0 - lam) - 1.0, np.inf)
         proj = uw.T @ rs
-        rs_out = rs + uw @ np.where(proj != 0.0, gain * proj, 0.0)
-        d[s] = b_inv @ (x.T @ rs_out)
-    return (n_cl - 1) / n_cl * (d.T @ d)
+        with np.errstate(invalid="ignore"):  # inf - inf where a segment alone determines a direction
+            rs_out = rs + uw @ np.where(proj != 0.0, gain * proj, 0.0)
+            d[s] = b_inv @ (x.T @ rs_out)
+    # a global whose leave-one-out change is not finite (the direction a segment alone determines, and any
+    # global whose change mixes with it) has an infinite variance, not NaN: NaN compares False with every
+    # bound and would pass as determined; its column is left out of the others' covariances
+    lost = ~np.all(np.isfinite(d), axis=0)
+    d[:, lost] = 0.0
+    cov = (n_cl - 1) / n_cl * (d.T @ d)
+    cov[lost, lost] = np.inf
+    return cov

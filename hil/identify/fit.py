@@ -356,17 +356,6 @@ def fit_model(
     return ModelFit(p, free, cov, rms_th, rms_om, s2, n_res, seg, th0.copy(), om0.copy(), cov_iid)
 
 
-def neighbours(seg: Segments) -> list[tuple[int, int]]:
-    """Pairs of segments that follow each other without a gap in one record (a window cut at its length)."""
-    n_fit = np.count_nonzero(seg.w_theta, axis=1)
-    out = []
-    for s in range(len(seg.origin) - 1):
-        (i, k), (j, k_next) = seg.origin[s], seg.origin[s + 1]
-        if i == j and k_next == k + int(n_fit[s]):
-            out.append((s, s + 1))
-    return out
-
-
 @dataclass(frozen=True, slots=True)
 class Stiction:
     """The breakaway (static friction) torque [N m]: the largest friction any bisection step showed, with

@@ -62,9 +62,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.sparse import csr_matrix
 
-from hil.identify.covariance import sandwich
+from hil.identify.covariance import cluster_jackknife, student_scale
 from hil.identify.experiments import Trace
-from hil.identify.fit import TICK, ModelFit, Segments, make_segments, neighbours
+from hil.identify.fit import TICK, ModelFit, Segments, make_segments
 
 __all__ = [
     "RIGID",
@@ -172,7 +172,7 @@ def _solve(
     seg: Segments, p0: dict[str, float], free: Sequence[str], lo: dict[str, float], hi: dict[str, float]
 ) -> tuple[dict[str, float], np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Least squares of `free` and every window's initial state: (params, th0, om0, cov of free (the
-    sandwich), its classic s^2 (J^T J)^-1, s2).
+    segment jackknife, Student's t), its classic s^2 (J^T J)^-1, s2).
     The Jacobian is forward differences, all columns in one batched integration (the windows stacked once
     per perturbed global, plus once for every initial angle and once for every initial speed: a window's
     initial state moves only its own rows)."""
@@ -228,10 +228,11 @@ def _solve(
     n_res = int(np.count_nonzero(w_th) + np.count_nonzero(w_om))
     s2 = float(2.0 * res.cost / max(1, n_res - z0.size))
     cov_iid = s2 * np.linalg.pinv((res.jac.T @ res.jac).toarray())[:n_g, :n_g]
-    # the segment-cluster sandwich of hil.identify.covariance, as the main fit's: the residual is the servo's
-    # quantization, correlated inside a window, and s^2 (J^T J)^-1 alone was 2-5x too narrow (issue 24)
+    # the segment jackknife with Student's t of hil.identify.covariance, as the main fit's: the residual is
+    # the servo's quantization, correlated inside a window, and s^2 (J^T J)^-1 alone was 2-5x too narrow
+    # (issue 24)
     cluster = np.tile(np.repeat(np.arange(n_s), n_l), 2)
-    cov = sandwich(res.jac, res.fun, cluster, neighbours(seg), n_g) if n_g else cov_iid
+    cov = cluster_jackknife(res.jac, res.fun, cluster, n_g) * student_scale(n_s) if n_g else cov_iid
     p, a, w = unpack(res.x)
     return p, a.copy(), w.copy(), cov, cov_iid, s2
 

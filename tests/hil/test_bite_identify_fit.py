@@ -27,7 +27,6 @@ from hil.identify.fit import (
     corrected_speed,
     fit_model,
     make_segments,
-    neighbours,
     simulate,
     stiction,
 )
@@ -136,7 +135,6 @@ def test_windows_are_cut_at_the_length_and_follow_each_other() -> None:
     assert seg.origin == ((0, 0), (0, 250), (0, 500))
     assert seg.duty.shape == (3, 250)
     assert np.count_nonzero(seg.w_theta, axis=1).tolist() == [250, 250, 100]
-    assert neighbours(seg) == [(0, 1), (1, 2)]
     # the last window is padded with its last sample and weight 0, its steps with the period
     assert np.all(seg.theta[2, 100:] == seg.theta[2, 99])
     assert np.all(seg.w_omega[2, 100:] == 0.0) and np.all(seg.dt[2] == pytest.approx(1e-3))
@@ -157,7 +155,6 @@ def test_a_missed_read_a_gap_and_a_stop_end_a_window() -> None:
     # when the 31 around it read zero speed within a tick, i.e. 480 + 15 .. 559 - 15 | from 545 on
     assert starts == [0, 101, 301, 545]
     assert n_fit == [100, 200, 495 - 301, 700 - 545]
-    assert (0, 1) not in neighbours(seg) and (2, 3) not in neighbours(seg)
 
 
 def _with(tr: Trace, v: np.ndarray, theta: np.ndarray) -> Trace:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hil.identify.covariance import cluster_jackknife, sandwich, student_scale
+from hil.identify.covariance import cluster_jackknife, student_scale
 
 N_SEG, LEN, RHO = 40, 60, 0.9
 BETA = np.array([1.5, -0.7])
@@ -39,6 +39,16 @@ def _errors(rng: np.random.Generator) -> np.ndarray:
     return e.ravel()
 
 
+def _cv1(X: np.ndarray, r: np.ndarray, cluster: np.ndarray, n_keep: int) -> np.ndarray:
+    """The cluster sandwich CV1, G / (G - 1) B^-1 (sum_s X_s^T r_s r_s^T X_s) B^-1, of the first
+    `n_keep` parameters (the main fit's covariance before the jackknife)."""
+    n_seg = int(cluster.max()) + 1
+    bread = np.linalg.pinv(X.T @ X)[:n_keep]
+    scores = np.stack([X[cluster == s].T @ r[cluster == s] for s in range(n_seg)])
+    g = scores @ bread.T
+    return n_seg / (n_seg - 1) * (g.T @ g)
+
+
 def _coverage(method: str, informed: int = N_SEG, replicates: int = 300) -> np.ndarray:
     """Per global, the fraction of 95 % intervals (+-1.96 sd of `method`'s covariance) holding the truth."""
     rng = np.random.default_rng(7)
@@ -52,8 +62,8 @@ def _coverage(method: str, informed: int = N_SEG, replicates: int = 300) -> np.n
         r = X @ z - y
         if method == "jackknife":
             cov = cluster_jackknife(X, r, CLUSTER, 2) * student_scale(N_SEG)
-        elif method == "sandwich":  # CV1, the main fit's covariance before (no neighbours here)
-            cov = sandwich(X, r, CLUSTER, [], 2)
+        elif method == "sandwich":  # CV1, the main fit's covariance before, written here
+            cov = _cv1(X, r, CLUSTER, 2)
         else:  # the classic s^2 (X^T X)^-1, independently written
             s2 = float(r @ r) / (X.shape[0] - X.shape[1])
             cov = s2 * np.linalg.inv(X.T @ X)[:2, :2]
@@ -102,3 +112,18 @@ def test_a_parameter_seen_by_few_segments_is_covered_where_the_sandwich_was_not(
     new = _coverage("jackknife", informed=6, replicates=400)[1]
     assert old < 0.90, old  # it measures 87.5 %
     assert 0.92 <= new <= 0.975, new  # it measures 93.75 %
+
+
+def test_a_global_one_segment_alone_determines_has_an_infinite_variance_not_nan() -> None:
+    """The second global seen by one segment only: left out, nothing determines it, so its variance is
+    inf (reported as undetermined); NaN would compare False with every bound and pass as determined. The
+    closed form's change of the first global, seen by all, mixes with that direction here, so it is inf
+    too: conservative (a refit without the segment would still determine it), never NaN."""
+    rng = np.random.default_rng(5)
+    X = _design(informed=1)
+    r = rng.normal(size=X.shape[0])
+    cov = cluster_jackknife(X, r, CLUSTER, 2)
+    assert cov[1, 1] == np.inf and cov[0, 0] == np.inf
+    assert not np.isnan(cov).any()
+    informed = cluster_jackknife(_design(informed=2), r, CLUSTER, 2)  # two segments see it: finite
+    assert np.all(np.isfinite(informed)) and informed[1, 1] > 0.0
