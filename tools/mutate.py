@@ -253,9 +253,9 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         # hil/commands/hardware.py: setup (cmd_setup, _locate_for_setup, restore_replies, _verify,
         # read_block, _factory_frame), scan's table, the argument checks. Round 6: in process through the
         # emulator's SDK port (lock step, ~0.1 s a setup), not the CLI on a pty (test_pty_cli.py and
-        # test_first_hour_round2.py keep those, in real time)
+        # test_first_hour_round2.py keep those, in real time); the parser hil.cli builds, option by option
         "hil/commands/hardware.py",
-        ["tests/drivers/test_bite_setup.py"],
+        ["tests/drivers/test_bite_setup.py", "tests/drivers/test_bite_setup_parser.py"],
     ),
     # the bench tools: scan and doctor's checks
     "scan": (
