@@ -245,9 +245,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "run": (
         # round 6: the built run's pieces (recording size, supply sag, stall note, driver's guess, exit
-        # codes, a recording failed at the flush) and one 50 ms virtual-time run (not whole moves)
+        # codes, a recording failed at the flush) and one 50 ms virtual-time run (not whole moves); the
+        # stops that end badly (no first read, unconfirmed, missed target, failing sink and summary)
         "hil/runtime/run.py",
-        ["tests/hil/test_bite_run.py"],
+        ["tests/hil/test_bite_run.py", "tests/hil/test_bite_run_stops.py"],
     ),
     "setup": (
         # hil/commands/hardware.py: setup (cmd_setup, _locate_for_setup, restore_replies, _verify,
