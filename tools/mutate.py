@@ -256,7 +256,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         # emulator's SDK port (lock step, ~0.1 s a setup), not the CLI on a pty (test_pty_cli.py and
         # test_first_hour_round2.py keep those, in real time); the parser hil.cli builds, option by option
         "hil/commands/hardware.py",
-        ["tests/drivers/test_bite_setup.py", "tests/drivers/test_bite_setup_parser.py"],
+        [
+            "tests/drivers/test_bite_setup.py",
+            "tests/drivers/test_bite_setup_parser.py",
+            "tests/drivers/test_bite_scan_command.py",
+        ],
     ),
     # the bench tools: scan and doctor's checks
     "scan": (
