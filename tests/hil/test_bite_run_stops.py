@@ -49,7 +49,9 @@ def test_a_servo_that_never_reads_ends_comm_lost_unarmed_with_each_try_recorded(
     # the supervisor's tolerance is 5 consecutive failed reads: the fifth ends it, the four before are rows
     c = res.columns
     assert res.rows.shape[0] == 4 and np.all(res.rows[:, c.index("state")] == float(Phase.FIRST_READ))
-    assert np.all(res.rows[:, c.index("t_read")] > 0.0)  # each try's read time, measured
+    t_read = res.rows[:, c.index("t_read")]
+    assert np.all((t_read > 0.0) & (t_read < 1.0))  # each try's read time, measured (not a clock time)
+    assert run.ended_by is not None and run.end_reason is ExitReason.COMM_LOST
     assert np.all(res.rows[:, c.index("t_compute")] == 0.0) and np.all(res.rows[:, c.index("t_write")] == 0.0)
     assert np.all(np.diff(res.rows[:, c.index("t")]) > 0.4)  # each a 0.5 s reply timeout apart, in order
     assert np.all(np.isnan(res.rows[:, c.index("theta")]))  # no state: nothing in the joint's columns
@@ -181,3 +183,41 @@ def test_the_sink_is_told_every_event_and_the_log_line_the_serious_ones() -> Non
     assert sink.events == run.events and logged == ["b", "c", "d"]
     _reason, _detail, summary = run._stop(ExitReason.DURATION, "x")
     assert sink.closed == 1 and written == [summary]  # the summary written is the one returned
+
+
+def test_the_record_of_a_short_run_is_what_the_run_did() -> None:
+    exp, _logged = _exp()
+    run = exp.run
+    res = run.execute()
+    assert res.detail == "--duration 0.05 s reached" and run.ended_by is None and run.end_reason is res.reason
+    rec = run.record()
+    assert rec.period == 1e-3 and rec.cycles == res.rows.shape[0] == run.cycles.n > 40
+    assert rec.missed_reads == 0 and rec.torque_sent and not rec.link_lost  # a duration stop: link kept
+    assert rec.stop is run.outcome.stop and rec.stop is not None and rec.stop.confirmed
+    assert rec.events == tuple(run.events) and rec.notes == tuple(run.notes)
+    assert rec.feasibility == tuple(run.feasibility) and len(rec.feasibility) > 0
+    assert rec.loop.cycles == run.timing.n
+    assert 0.05 <= run.timing.t_end <= 0.06  # the loop's end on the run's clock
+    c = res.columns
+    first = res.rows[0]
+    assert 0.0 < first[c.index("t_read")] < 1.0  # the first valid read's cost, measured (not a clock time)
+    assert first[c.index("t_compute")] == 0.0 and first[c.index("t_write")] == 0.0
+
+
+def test_a_run_never_started_or_ended_comm_lost_counts_the_link_as_lost() -> None:
+    run = _unstarted()
+    assert run.record().link_lost and run.record().stop is None  # not yet stopped: nothing known
+    run._stop(ExitReason.COMM_LOST, "lost")
+    assert run.end_reason is ExitReason.COMM_LOST and run.record().link_lost
+    run = _unstarted()
+    run._stop(ExitReason.DURATION, "x")
+    assert run.end_reason is ExitReason.DURATION and not run.record().link_lost
+
+
+def test_the_stop_notes_are_asked_after_the_stop_and_kept_as_warnings() -> None:
+    run = _unstarted()
+    run.stop_notes = [lambda: "the hold drifted 0.02 rad", lambda: None, lambda: ""]
+    _reason, _detail, summary = run._stop(ExitReason.DURATION, "--duration 0.05 s reached")
+    assert run.notes == ["the hold drifted 0.02 rad"]
+    assert ("the hold drifted 0.02 rad", "warn") in [e[1:] for e in run.events]
+    assert "the hold drifted 0.02 rad" in summary["notes"]
