@@ -174,3 +174,29 @@ def test_a_short_run_arms_at_goal_pwm_0_and_returns_what_it_did() -> None:
     assert res.summary["exit_code"] == 0 and res.summary["exit_reason"] == "duration"
     assert res.stats.cycles == run.timing.n and res.rows.shape[0] == run.cycles.n
     assert run.record().t_arm == run.supervisor.t_arm and run.record().torque_sent
+
+
+def test_a_stall_of_exactly_20_ms_is_noted_and_a_long_one_counted_in_ms() -> None:
+    run = _run()
+    _timed(run, [0.0, 0.02, 0.021])  # 0.02 - 0.0 is exactly 20 ms in binary
+    run._stall(ExitReason.COMPLETED, "done")
+    assert run.notes == [
+        "the loop did not run for 20 ms from t = 0.000 s (on the clock, 19 deadlines missed): the process "
+        "was stalled (SIGSTOP, a VM pause, swapping, an overloaded machine), not the bus"
+    ]
+    run = _run()
+    _timed(run, [0.0, 1.0, 1.001], io=(0.6, 0.39))  # 990 ms of the 1000 inside the read and write
+    run._stall(ExitReason.COMPLETED, "done")
+    assert run.notes[0].startswith(
+        "the loop did not run for 1000 ms from t = 0.000 s (on the clock, 999 deadlines missed): 990 ms of "
+        "it inside one bus read or write"
+    )
+
+
+def test_a_stall_that_reaches_within_250_ms_of_a_faults_end_is_named() -> None:
+    run = _run()
+    _timed(run, [0.0, 0.25], t_end=0.5)  # it ended at 0.25 s, exactly 250 ms before the end
+    assert run._stall(ExitReason.WATCHDOG, "tripped").startswith("tripped; the loop did not run for 250 ms")
+    run = _run()
+    _timed(run, [0.0, 0.03])  # the loop's end not set: the clock's now (0 s here) stands for it
+    assert run._stall(ExitReason.WATCHDOG, "tripped").startswith("tripped; the loop did not run for 30 ms")
