@@ -50,6 +50,7 @@ def _voltages(run: Run, volts: list[float]) -> None:
         ([12.0, 11.0, 10.19, 11.5], "supply sagged to 10.2 V from 12.0 V at the start (more than 15%)"),
         ([math.nan, 0.0, 11.0, 9.3], "supply sagged to 9.3 V from 11.0 V"),  # from the first valid reading
         ([12.0, math.nan, 0.0], None),  # one valid reading: nothing to compare
+        ([12.0, 0.5], "supply sagged to 0.5 V from 12.0 V"),  # a brown-out's 0.5 V is a reading, 0 V none
     ],
 )
 def test_a_supply_that_sagged_more_than_15_percent_is_noted(volts: list[float], note: str | None) -> None:
@@ -60,7 +61,7 @@ def test_a_supply_that_sagged_more_than_15_percent_is_noted(volts: list[float], 
         assert run.notes == [] and run.events == []
     else:
         assert len(run.notes) == 1 and run.notes[0].startswith(note)
-        assert "check the power supply and its leads" in run.notes[0]
+        assert run.notes[0].endswith("assumed; check the power supply and its leads")
         assert run.events[-1][1:] == (run.notes[0], "warn")
 
 

@@ -190,6 +190,7 @@ def test_the_record_of_a_short_run_is_what_the_run_did() -> None:
     run = exp.run
     res = run.execute()
     assert res.detail == "--duration 0.05 s reached" and run.ended_by is None and run.end_reason is res.reason
+    assert run.supervisor.signals.stopping is True  # from the stop on, every signal is deferred
     rec = run.record()
     assert rec.period == 1e-3 and rec.cycles == res.rows.shape[0] == run.cycles.n > 40
     assert rec.missed_reads == 0 and rec.torque_sent and not rec.link_lost  # a duration stop: link kept
