@@ -160,3 +160,47 @@ def test_setup_of_a_missing_servo_says_it_searched_every_rate_and_protocol() -> 
     with pytest.raises(UserError) as e, contextlib.redirect_stderr(io.StringIO()):
         cmd_setup(args)
     assert " at any standard rate, protocol 1 or 2: check power and cable" in str(e.value)
+
+
+def _setup_args(emu: EmulatedBus, **kw: object) -> argparse.Namespace:
+    base = {"id": 1, "new_id": None, "new_baud": None, "baud": None, "current_baud": None, "protocol": None}
+    return argparse.Namespace(port=EmulatedPortHandler(emu), reply_margin_ms=10.0, **{**base, **kw})
+
+
+def _run_setup(emu: EmulatedBus, **kw: object) -> None:
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert cmd_setup(_setup_args(emu, **kw)) == 0
+
+
+def test_setup_takes_ids_0_and_252_and_turns_torque_off_and_the_delay_to_0() -> None:
+    for new_id in (0, 252):
+        emu = _bus([(1, 57600, 2)])
+        _run_setup(emu, new_id=new_id, baud="57600,115200")
+        assert emu.servo(new_id).register("ID") == new_id
+    emu = _bus([(1, 57600, 2)])
+    emu.servo(1).poke("Torque Enable", 1)
+    emu.servo(1).poke("Return Delay Time", 1)  # 2 us: still not 0
+    _run_setup(emu, baud="57600,115200")
+    assert emu.servo(1).register("Torque Enable") == 0 and emu.servo(1).register("Return Delay Time") == 0
+
+
+def test_setups_old_style_rate_is_bounded_like_any_rate() -> None:
+    emu = _bus([(1, 57600, 2)])
+    for baud, bad in [("0", 0), ("10000001", 10_000_001)]:
+        with pytest.raises(UserError) as e, contextlib.redirect_stderr(io.StringIO()):
+            cmd_setup(_setup_args(emu, baud=baud))
+        assert str(e.value) == f"--baud {baud!r}: {bad} is outside 1..10000000"
+
+
+def test_a_servo_whose_replies_do_not_come_back_is_named_ping_only() -> None:
+    emu = build_bus(
+        EmulatorConfig(ids=(1,), model="MX-28(2.0)", baud=57600), VirtualClock(), wire_timing=False
+    )
+    emu.servo(1).poke("Status Return Level", 0)
+    emu.faults.drop_instructions(10**6, instruction="WRITE", address=68)  # Status Return Level (2.0 table)
+    with pytest.raises(UserError) as e, contextlib.redirect_stderr(io.StringIO()):
+        cmd_setup(_setup_args(emu, baud="57600"))
+    assert str(e.value).startswith(
+        "servo ID 1 on "
+    ) and " answers PING but not READ: its Status Return" in str(e.value)
+    assert "`tbg-hil setup --port " in str(e.value) and " --id 1` sets it back to 2" in str(e.value)
