@@ -101,6 +101,7 @@ def test_a_completed_plan_without_a_valid_final_state_is_a_missed_target() -> No
     assert run.events[-1][1:] == (f"safe stop: missed_target: {miss}", "error")
     assert summary["exit_reason"] == "missed_target" and summary["exit_code"] == 3
     assert summary["detail"] == miss
+    assert summary["events"][-1]["text"] == f"safe stop: missed_target: {miss}"  # the summary has its events
     # only a completed plan is judged: a --duration stop is what the user asked for
     run = _unstarted()
     reason, detail, summary = run._stop(ExitReason.DURATION, "--duration 0.05 s reached")
@@ -152,6 +153,7 @@ def test_a_failed_recording_and_an_unwritable_summary_lose_nothing_else() -> Non
     assert sink.closed == 1  # closed once, its error kept from ending the stop
     assert (reason, detail) == (ExitReason.RECORDING_ERROR, "disk full: /data/run.parquet")
     assert summary["exit_reason"] == "recording_error" and summary["detail"] == "disk full: /data/run.parquet"
+    assert summary["exit_code"] == 1  # a confirmed stop: the fault's code, not the unconfirmed 4
     assert [e[1:] for e in run.events[-2:]] == [
         ("safe stop: duration: --duration 0.05 s reached", "info"),
         ("recording_error: disk full: /data/run.parquet", "error"),
@@ -174,8 +176,10 @@ def test_the_sink_is_told_every_event_and_the_log_line_the_serious_ones() -> Non
     run.sink = sink = _Sink()
     written: list[dict[str, Any]] = []
     run.write_summary = written.append
+    run.clock.advance(0.25)  # type: ignore[attr-defined]
     for text, level in [("a", "info"), ("b", "warn"), ("c", "error"), ("d", "critical"), ("e", "debug")]:
         run._event(text, level)
+    assert run.events[0][0] == 0.25  # each event at the run's clock
     run._event("f")
     assert [e[1:] for e in sink.events] == [
         ("a", "info"), ("b", "warn"), ("c", "error"), ("d", "critical"), ("e", "debug"), ("f", "info")
