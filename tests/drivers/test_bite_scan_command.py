@@ -204,3 +204,11 @@ def test_a_servo_whose_replies_do_not_come_back_is_named_ping_only() -> None:
         "servo ID 1 on "
     ) and " answers PING but not READ: its Status Return" in str(e.value)
     assert "`tbg-hil setup --port " in str(e.value) and " --id 1` sets it back to 2" in str(e.value)
+
+
+def test_the_reserved_id_253_is_not_scanned_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(hardware, "is_pty", lambda _port: True)  # the emulator stands behind a pty
+    # 253 is reserved (the e-manual: IDs 0..252, 254 broadcast); a 1.0 servo, as 1.0 pings ID by ID
+    emu = _bus([(253, 57600, 1)])
+    with pytest.raises(UserError, match=r"IDs 0-252\)"):
+        _scan(emu, protocol=1)

@@ -134,9 +134,10 @@ def test_each_option_shows_its_help_and_the_hidden_ones_do_not(monkeypatch: pyte
     out = io.StringIO()
     with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
         _parse("--help")
-    listed = out.getvalue()
-    assert "find servos: ID, model, firmware, protocol, baud rate" in listed
-    assert "set a servo's ID, baud rate and return delay, verified" in listed
+    listed = {line.split(None, 1)[0]: line.split(None, 1)[1] for line in out.getvalue().splitlines()
+              if line.startswith("    ") and len(line.split(None, 1)) == 2}  # fmt: skip
+    assert listed["scan"] == "find servos: ID, model, firmware, protocol, baud rate"
+    assert listed["setup"] == "set a servo's ID, baud rate and return delay, verified"
 
 
 def test_the_parsed_lines_run_scan_and_setup_with_the_margin_checked() -> None:
