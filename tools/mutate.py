@@ -308,8 +308,9 @@ MODULES: dict[str, tuple[str, list[str]]] = {
 
 
 # Entries below 90 % detected (docs/testing.md, Round 6): run by name, not by `all`, until their selections
-# kill enough (run: 64 %, setup: 58 %, each about a minute of CPU; docs/mutation/run.md, setup.md).
-NOT_IN_ALL = ("run", "setup")
+# kill enough (setup: 89.8 % at 04:54, ~2.5 min of CPU; docs/mutation/setup.md). run reached 90.2 % at
+# 04:57 (docs/mutation/run.md) and is in `all`.
+NOT_IN_ALL = ("setup",)
 
 
 def _configure(name: str) -> None:
