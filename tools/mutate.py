@@ -307,10 +307,9 @@ MODULES: dict[str, tuple[str, list[str]]] = {
 }
 
 
-# Entries below 90 % detected (docs/testing.md, Round 6): run by name, not by `all`, until their selections
-# kill enough (setup: 89.8 % at 04:54, ~2.5 min of CPU; docs/mutation/setup.md). run reached 90.2 % at
-# 04:57 (docs/mutation/run.md) and is in `all`.
-NOT_IN_ALL = ("setup",)
+# Entries below 90 % detected (docs/testing.md, Round 6) are run by name, not by `all`, until their selections
+# kill enough. run (90.2 %) and setup (90.1 %) reached it at 04:57 and 05:00 (docs/mutation/run.md, setup.md).
+NOT_IN_ALL: tuple[str, ...] = ()
 
 
 def _configure(name: str) -> None:
