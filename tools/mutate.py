@@ -245,17 +245,22 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "run": (
         # round 6: the built run's pieces (recording size, supply sag, stall note, driver's guess, exit
-        # codes, a recording failed at the flush) and one 50 ms virtual-time run (not whole moves)
+        # codes, a recording failed at the flush) and one 50 ms virtual-time run (not whole moves); the
+        # stops that end badly (no first read, unconfirmed, missed target, failing sink and summary)
         "hil/runtime/run.py",
-        ["tests/hil/test_bite_run.py"],
+        ["tests/hil/test_bite_run.py", "tests/hil/test_bite_run_stops.py"],
     ),
     "setup": (
         # hil/commands/hardware.py: setup (cmd_setup, _locate_for_setup, restore_replies, _verify,
         # read_block, _factory_frame), scan's table, the argument checks. Round 6: in process through the
         # emulator's SDK port (lock step, ~0.1 s a setup), not the CLI on a pty (test_pty_cli.py and
-        # test_first_hour_round2.py keep those, in real time)
+        # test_first_hour_round2.py keep those, in real time); the parser hil.cli builds, option by option
         "hil/commands/hardware.py",
-        ["tests/drivers/test_bite_setup.py"],
+        [
+            "tests/drivers/test_bite_setup.py",
+            "tests/drivers/test_bite_setup_parser.py",
+            "tests/drivers/test_bite_scan_command.py",
+        ],
     ),
     # the bench tools: scan and doctor's checks
     "scan": (
@@ -302,9 +307,9 @@ MODULES: dict[str, tuple[str, list[str]]] = {
 }
 
 
-# Entries below 90 % detected (docs/testing.md, Round 6): run by name, not by `all`, until their selections
-# kill enough (run: 64 %, setup: 58 %, each about a minute of CPU; docs/mutation/run.md, setup.md).
-NOT_IN_ALL = ("run", "setup")
+# Entries below 90 % detected (docs/testing.md, Round 6) are run by name, not by `all`, until their selections
+# kill enough. run (90.2 %) and setup (90.1 %) reached it at 04:57 and 05:00 (docs/mutation/run.md, setup.md).
+NOT_IN_ALL: tuple[str, ...] = ()
 
 
 def _configure(name: str) -> None:
