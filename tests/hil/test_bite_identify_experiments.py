@@ -28,6 +28,7 @@ from hil.identify.experiments import (
     Trace,
     breakaway,
     prbs,
+    ramps,
     rotations,
     run_sequence,
     swing,
@@ -272,3 +273,47 @@ def test_a_torque_off_the_servo_does_not_confirm_stops_the_run_as_a_hardware_err
     assert str(e.value.detail).startswith("torque off not confirmed: ") and len(e.value.detail) > 27
     assert not rig.armed and not rig.sup.armed
     rig.torque_off()  # nothing armed: nothing to do, no second stop
+
+
+def test_the_ramps_creep_at_their_rate_hold_back_off_turn_and_end_as_specified() -> None:
+    """The two duty ramps (issue 23) worked out here from the spec: a full 0 -> + -> - -> 0 cycle at
+    ramp_rate, then 0 -> + -> 0 at three times it, each followed by a 0.3 s braked rest (duty 0). The duty
+    grows at the rate while the joint creeps (|dq| < 0.6 rad/s), holds between that and three times it
+    (toward the slope), backs off at ten times the rate above; it turns at rest +- ramp_angle *
+    release_angle (kept 0.6 rad inside the window) or at +-duty_max, and the leg ends once its turns are
+    done and the duty is back through 0, or with the joint 0.3 rad past a turn."""
+    creep = 0.6  # [rad/s], the module's RAMP_CREEP, as the docstring states it
+    spec = SequenceSpec(ramp_rate=0.1, ramp_angle=0.5, release_angle=1.0, duty_max=0.3, leg_timeout_s=5.0)
+    rig, _servo, _ = _rig(spec, window=(-1.0, 1.5))
+    legs = Legs(rig, cap=1e-9)  # each policy called once at t = 0 (duty 0): fresh for the checks below
+    rest = 0.1
+    out = ramps(rig, spec, rest)
+    assert [t.name for t in out] == ["ramp 1", "rest", "ramp 2", "rest"]
+    assert [t.kind for t in out] == ["ramp", "rest", "ramp", "rest"]
+    assert [d for _n, _k, d, *_ in legs.log] == [10.0, 0.3, 10.0, 0.3]
+    assert legs.log[1][3](0.0, 0.0, 0.0) == 0.0 and legs.log[1][4] is None  # braked, not torque off
+    hi, lo = min(1.5 - 0.6, rest + 0.5), max(-1.0 + 0.6, rest - 0.5)  # 0.6 and -0.4
+    for i, rate, need in ((0, 0.1, 2), (2, 0.3, 1)):
+        pol, done = legs.log[i][3], legs.log[i][4]
+
+        def at(x: float, rate: float = rate) -> float:  # the time at which the ramp reached duty 0.1 x
+            return x * 0.1 / rate
+
+        assert pol(at(1.0), rest, 0.0) == pytest.approx(0.1)  # creeping: up at the rate
+        assert pol(at(1.5), rest, 0.3 * creep) == pytest.approx(0.15)
+        assert pol(at(2.0), rest, 2.0 * creep) == pytest.approx(0.15)  # moving: held
+        assert pol(at(2.1), rest, 3.5 * creep) == pytest.approx(0.15 - 10 * 0.01)  # backs off
+        assert pol(at(2.2), rest, -2.0 * creep) == pytest.approx(0.05)  # away from the slope: held
+        assert not done(at(2.2), rest, 0.0)
+        assert pol(at(2.3), hi, 0.0) == pytest.approx(0.06)  # at the turn: this call still ramps up
+        assert pol(at(3.3), rest, 0.0) == pytest.approx(-0.04)  # now down
+        if need == 2:
+            assert not done(at(3.3), rest, 0.0)  # one turn of two
+            assert pol(at(30.0), rest, 0.0) == -0.3  # a long creep: clipped at -duty_max, turned there
+            assert pol(at(31.0), rest, 0.0) == pytest.approx(-0.2)  # up again
+            assert not done(at(31.0), rest, 0.0)  # two turns, but the duty is not back through 0
+            assert pol(at(33.5), rest, 0.0) == pytest.approx(0.05)
+            assert done(at(33.5), rest, 0.0)  # back through 0: the full cycle ends
+        else:
+            assert done(at(3.3), rest, 0.0)  # its one turn done and the duty back through 0: it ends
+        assert done(0.0, hi + 0.31, 0.0) and done(0.0, lo - 0.31, 0.0)  # 0.3 rad past a turn
