@@ -317,3 +317,29 @@ def test_the_ramps_creep_at_their_rate_hold_back_off_turn_and_end_as_specified()
         else:
             assert done(at(3.3), rest, 0.0)  # its one turn done and the duty back through 0: it ends
         assert done(0.0, hi + 0.31, 0.0) and done(0.0, lo - 0.31, 0.0)  # 0.3 rad past a turn
+
+
+@pytest.mark.parametrize("rest", [0.1, -0.1])
+def test_the_ramps_turn_and_stop_at_their_exact_angles_and_speeds(rest: float) -> None:
+    """The ramps' boundaries, each policy fresh: the turn angles from the window where it binds (0.6 rad
+    inside, window (-1, 1)) and from rest +- ramp_angle * release_angle (0.5 x 0.8) where that does; the
+    turn at the angle itself; the back-off from exactly three times the creep speed, the hold from exactly
+    the creep speed; the leg's end only beyond 0.3 rad past a turn."""
+    creep = 0.6
+    spec = SequenceSpec(ramp_rate=0.1, ramp_angle=0.5, release_angle=0.8, duty_max=0.3, leg_timeout_s=5.0)
+    rig, _servo, _ = _rig(spec, window=(-1.0, 1.0))
+    legs = Legs(rig, cap=1e-9)
+    ramps(rig, spec, rest)
+    hi, lo = min(1.0 - 0.6, rest + 0.4), max(-1.0 + 0.6, rest - 0.4)  # one of each binds per case
+    assert (hi, lo) == pytest.approx((0.4, -0.3) if rest > 0 else (0.3, -0.4))
+    pol, done = legs.log[0][3], legs.log[0][4]
+    for q in (hi + 0.3 - 1e-9, lo - 0.3 + 1e-9, hi + 0.3, lo - 0.3):
+        assert not done(0.0, q, 0.0), q  # up to 0.3 rad past a turn, inclusive, the leg goes on
+    assert done(0.0, hi + 0.3 + 1e-9, 0.0) and done(0.0, lo - 0.3 - 1e-9, 0.0)
+    assert pol(1.0, hi - 1e-9, creep) == pytest.approx(0.0)  # exactly the creep speed: held (at 0)
+    assert pol(2.0, hi - 1e-9, 0.0) == pytest.approx(0.1)  # creeping: up
+    assert pol(2.05, hi - 1e-9, 3 * creep) == pytest.approx(0.1 - 10 * 0.1 * 0.05)  # exactly 3x: back
+    assert pol(3.0, hi, 0.0) == pytest.approx(0.05 + 0.095)  # at the turn angle exactly: still up ...
+    assert pol(4.0, lo + 1e-9, 0.0) == pytest.approx(0.045)  # ... and turned there: down now
+    assert pol(5.0, lo, 0.0) == pytest.approx(-0.055)  # at the lower turn angle exactly: turns again
+    assert pol(6.0, lo, 0.0) == pytest.approx(0.045)  # up again
