@@ -70,6 +70,7 @@ __all__ = [
     "RIGID",
     "FrictionChoice",
     "choose_friction",
+    "cv_model",
     "fit_friction",
     "held_out_rms",
     "simulate",
@@ -255,12 +256,18 @@ RICH_GUESS = {"stribeck": 0.5, "stribeck_velocity": 1.0, "load_motor": 0.05, "lo
               "load_motor_stribeck": 0.05, "load_external_stribeck": 0.02}  # fmt: skip
 
 
+def cv_model(main: dict[str, float]) -> dict[str, float]:
+    """The main fit's Coulomb-viscous model in this module's terms: its rigid body (RIGID) and Coulomb
+    level, the richer terms at 0."""
+    return {**CV_ZERO, **{n: main[n] for n in (*RIGID, "coulomb")}}
+
+
 def fit_friction(seg: Segments, rigid: dict[str, float], alpha: float = 1.0) -> ModelFit:
     """The richer budget with the Stribeck exponent `alpha`, fitted on `seg` by multiple shooting with the
     rigid body (RIGID) held at `rigid`, the main fit's estimates: only the Coulomb level and RICH are free,
     started from scale-free guesses (the Stribeck peak as a share of the main fit's Coulomb level). The
     covariance is the friction terms' given that rigid body."""
-    p0 = {**CV_ZERO, **{n: rigid[n] for n in (*RIGID, "coulomb")}, "stribeck_exponent": alpha}
+    p0 = {**cv_model(rigid), "stribeck_exponent": alpha}
     p0.update({n: RICH_GUESS[n] * (rigid["coulomb"] if n == "stribeck" else 1.0) for n in RICH})
     free = ("coulomb", *RICH)
     p, th0, om0, cov, cov_iid, s2 = _solve(seg, p0, free, LOWER, UPPER)
@@ -308,7 +315,7 @@ def choose_friction(
     richer friction on its rigid body (one fit per exponent in ALPHAS, on alternate windows), both scored
     on the others; pick by the margin rule."""
     fit_seg, held = split(windows(traces, truncated, period))
-    cv = {**CV_ZERO, **{n: main[n] for n in (*RIGID, "coulomb")}}
+    cv = cv_model(main)
     r_cv = held_out_rms(cv, held)
     fits = [fit_friction(fit_seg, main, alpha=a) for a in ALPHAS]
     scores = [held_out_rms(f.params, held) for f in fits]

@@ -100,11 +100,10 @@ def estimates(cfg: AppConfig, result: Any, anchor: str) -> list[Estimate]:
         out.append(Estimate("motor.R", motor.R, 0.0, "ohm", scale))
     else:
         add("motor.R", lambda p: kt / p["a"], "ohm")
-    if rich:  # the richer model's Coulomb level, fitted with its terms on the main fit's rigid body
-        given = "; its interval given the main fit's rigid body (Stribeck + load model)"
-        add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque + given, of=choice.rich)
-    else:
-        add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque)
+    # the richer model's Coulomb level, when chosen, is fitted with its terms on the main fit's rigid body
+    given = "; its interval given the main fit's rigid body (Stribeck + load model)" if rich else ""
+    coulomb_fit = choice.rich if rich else fit
+    add("motor.friction_coulomb", lambda p: p["coulomb"], "N m", torque + given, of=coulomb_fit)
     b, b_hw = _propagate(fit, lambda p: p["b"])
     drag_free = b < fv  # the joint's whole viscous term is below the config's gear share: no room for a drag
     if drag_free:
